@@ -1,0 +1,39 @@
+# gv: the two commands of the README, plus lint. Each bootstraps the environment first
+# (scripts/setup-env.sh is idempotent: Debian packages, a venv, pinned pip packages).
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.gv-installed
+
+.PHONY: all setup demo test lint format bench clean
+
+all: test
+
+$(STAMP): pyproject.toml constraints.txt scripts/setup-env.sh
+	GV_VENV=$(VENV) ./scripts/setup-env.sh
+
+setup: $(STAMP)
+
+# The main job: bake a sample and show what the file holds (on PoCL, the CPU device).
+demo: $(STAMP)
+	@mkdir -p out
+	$(VENV)/bin/gv-bake sample -o out/sample.gvo --depth 4
+	$(VENV)/bin/gv-bake info out/sample.gvo
+	$(VENV)/bin/gv-bake verify out/sample.gvo
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
+format: $(STAMP)
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+test: $(STAMP) lint
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) bench/run_all.py
+
+clean:
+	rm -rf out build *.egg-info .pytest_cache .mypy_cache .ruff_cache

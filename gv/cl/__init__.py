@@ -1,0 +1,1 @@
+"""OpenCL plumbing: device selection, program cache, device struct layouts."""

@@ -1,0 +1,81 @@
+"""Building the OpenCL programs in ``gv.kernels``: once per context and option set.
+
+Kernel sources are package data (``kernels/*.cl`` and shared ``*.h`` headers) found with
+``importlib.resources``; headers are combined by ``#include`` through ``-I``. Every build
+uses ``-cl-std=CL1.2``: both PoCL and NVIDIA's driver report OpenCL C 1.2, and building the
+same way on PoCL (CI) catches what the GPU compiler would refuse.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.resources
+import threading
+from pathlib import Path
+
+import pyopencl as cl
+
+from gv.cl.device import GvContext
+from gv.errors import GvDeviceError
+
+CL_STD = "-cl-std=CL1.2"
+
+_lock = threading.Lock()
+_cache: dict[tuple[int, str, tuple[tuple[str, str], ...]], cl.Program] = {}
+_kernel_dir_cm = None
+_kernel_dir: Path | None = None
+
+
+def kernel_dir() -> Path:
+    """The folder holding the kernel sources (extracted once if the package is zipped)."""
+    global _kernel_dir, _kernel_dir_cm
+    if _kernel_dir is None:
+        _kernel_dir_cm = contextlib.ExitStack()
+        _kernel_dir = Path(
+            _kernel_dir_cm.enter_context(importlib.resources.as_file(importlib.resources.files("gv.kernels")))
+        )
+    return _kernel_dir
+
+
+def kernel_source(name: str) -> str:
+    path = kernel_dir() / name
+    if not path.is_file():
+        raise GvDeviceError(f"kernel source {name!r} is not in {kernel_dir()}")
+    return path.read_text(encoding="utf-8")
+
+
+def _options(defines: dict[str, object]) -> list[str]:
+    opts = [CL_STD, "-I", str(kernel_dir())]
+    for key, value in sorted(defines.items()):
+        opts.append(f"-D{key}={value}")
+    return opts
+
+
+def build(ctx: GvContext, name: str, defines: dict[str, object] | None = None) -> cl.Program:
+    """The built program for ``kernels/<name>`` with ``-D`` defines, cached per context."""
+    defines = defines or {}
+    key = (id(ctx.context), name, tuple(sorted((k, str(v)) for k, v in defines.items())))
+    with _lock:
+        program = _cache.get(key)
+        if program is None:
+            source = kernel_source(name)
+            try:
+                program = cl.Program(ctx.context, source).build(options=_options(defines))
+            except cl.RuntimeError as exc:  # build log is in the message
+                raise GvDeviceError(f"building {name} for {ctx.info.name} failed:\n{exc}") from exc
+            _cache[key] = program
+    return program
+
+
+def build_source(ctx: GvContext, source: str, tag: str) -> cl.Program:
+    """Build an inline source (struct layout probes, tests) with the same options."""
+    key = (id(ctx.context), "<inline>" + tag + str(hash(source)), ())
+    with _lock:
+        program = _cache.get(key)
+        if program is None:
+            try:
+                program = cl.Program(ctx.context, source).build(options=_options({}))
+            except cl.RuntimeError as exc:
+                raise GvDeviceError(f"building {tag} for {ctx.info.name} failed:\n{exc}") from exc
+            _cache[key] = program
+    return program

@@ -1,0 +1,31 @@
+"""The ``gv_volume`` struct: a file's geometry as kernels see it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gv.cl.structs import DeviceStruct
+
+VOLUME_DTYPE = np.dtype(
+    [
+        ("origin", np.float32, (4,)),
+        ("size", np.float32),
+        ("brick_res", np.uint32),
+        ("border", np.uint32),
+        ("max_depth", np.uint32),
+    ],
+    align=True,
+)
+VOLUME = DeviceStruct("gv_volume", "gv_common.h", VOLUME_DTYPE)
+
+
+def volume_record(
+    origin: tuple[float, float, float], size: float, brick_res: int, border: int, max_depth: int
+) -> np.ndarray:
+    rec = np.zeros((), dtype=VOLUME_DTYPE)
+    rec["origin"] = (*origin, 0.0)
+    rec["size"] = size
+    rec["brick_res"] = brick_res
+    rec["border"] = border
+    rec["max_depth"] = max_depth
+    return rec

@@ -1,0 +1,1 @@
+"""The .gvo brick-octree file: layout, writer, reader, in-memory builder."""

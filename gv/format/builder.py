@@ -1,0 +1,221 @@
+"""In-memory octree builder: the one API through which every baking tool writes a file.
+
+Nodes are decided top-down. The root exists from the start; for each node a tool calls
+exactly one of ``set_empty``, ``set_terminal`` or ``set_brick``, and may ``subdivide`` a
+brick node into its 2³ children, which must then be decided in turn. Bricks go to the
+streaming writer as soon as they are given, so only the node table stays in memory.
+
+    layout = BrickLayout(8, 1, (DENSITY,))
+    with OctreeBuilder("out.gvo", layout, origin=(-1, -1, -1), size=2.0) as b:
+        b.set_brick(b.root, {"density": voxels})   # voxels: (10, 10, 10) float32
+        for child in b.subdivide(b.root):
+            b.set_empty(child)
+        b.finish(provenance={"tool": "example"})
+
+Geometry: the root cube is [origin, origin + size]³ in world units. A node at level d with
+integer coordinates (i, j, k) covers origin + size·2^-d·([i, i+1] × [j, j+1] × [k, k+1]);
+its brick has ``brick_res`` interior voxels per side, voxel centres at
+origin + size·2^-d·((i, j, k) + (v + ½)/brick_res) for v in [0, brick_res), and one border
+voxel on each side continuing that lattice (so trilinear filtering is seamless across
+bricks). Children of a tile are ordered x fastest: child c has offset (c&1, c>>1&1, c>>2&1).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from gv.errors import GvError, GvInputError
+from gv.format.channels import BrickLayout
+from gv.format.layout import BRICK, EMPTY, MAX_DEPTH, NONE, TERMINAL, node_record_dtype
+from gv.format.writer import GvoWriter
+
+UNDECIDED = 255
+CHILD_OFFSETS = np.array([(c & 1, (c >> 1) & 1, (c >> 2) & 1) for c in range(8)], dtype=np.int64)
+
+
+class OctreeBuilder:
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        layout: BrickLayout,
+        *,
+        origin: tuple[float, float, float],
+        size: float,
+        codec: str = "zstd",
+    ) -> None:
+        self.layout = layout
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.size = float(size)
+        self._writer = GvoWriter(path, layout, origin=origin, size=size, codec=codec)
+        self._dtype = node_record_dtype(layout.components)
+        self._capacity = 0
+        self._count = 0
+        self._nodes = np.zeros(0, dtype=self._dtype)
+        self._coords = np.zeros((0, 3), dtype=np.int64)
+        self._new_nodes(1, level=0, coords=np.zeros((1, 3), dtype=np.int64))
+
+    # -- storage --------------------------------------------------------------------------
+    def _new_nodes(self, n: int, level: int, coords: np.ndarray) -> np.ndarray:
+        if self._count + n > self._capacity:
+            cap = max(1024, 2 * (self._count + n))
+            grown = np.zeros(cap, dtype=self._dtype)
+            grown[: self._count] = self._nodes[: self._count]
+            grown_coords = np.zeros((cap, 3), dtype=np.int64)
+            grown_coords[: self._count] = self._coords[: self._count]
+            self._nodes, self._coords, self._capacity = grown, grown_coords, cap
+        ids = np.arange(self._count, self._count + n)
+        self._nodes["kind"][ids] = UNDECIDED
+        self._nodes["level"][ids] = level
+        self._nodes["child"][ids] = NONE
+        self._nodes["brick"][ids] = NONE
+        self._coords[ids] = coords
+        self._count += n
+        return ids
+
+    def _check_undecided(self, node: int) -> None:
+        if not 0 <= node < self._count:
+            raise GvError(f"node {node} does not exist")
+        if self._nodes["kind"][node] != UNDECIDED:
+            raise GvError(f"node {node} was already decided")
+
+    # -- queries ----------------------------------------------------------------------------
+    @property
+    def root(self) -> int:
+        return 0
+
+    @property
+    def node_count(self) -> int:
+        return self._count
+
+    @property
+    def brick_count(self) -> int:
+        return self._writer.brick_count
+
+    def level(self, node: int) -> int:
+        return int(self._nodes["level"][node])
+
+    def coords(self, node: int) -> tuple[int, int, int]:
+        """Integer coordinates (i, j, k) of the node within its level."""
+        i, j, k = self._coords[node]
+        return int(i), int(j), int(k)
+
+    def node_box(self, node: int) -> tuple[np.ndarray, float]:
+        """(world-space min corner, edge length) of the node's cube."""
+        edge = self.size / (1 << self.level(node))
+        return self.origin + edge * self._coords[node].astype(np.float64), edge
+
+    def voxel_centers(self, node: int) -> np.ndarray:
+        """World positions (S, S, S, 3) of the node's brick voxels, border included, [z, y, x]."""
+        lo, edge = self.node_box(node)
+        b, r = self.layout.border, self.layout.brick_res
+        t = (np.arange(-b, r + b, dtype=np.float64) + 0.5) / r * edge
+        z, y, x = np.meshgrid(t, t, t, indexing="ij")
+        return np.stack([x + lo[0], y + lo[1], z + lo[2]], axis=-1)
+
+    # -- decisions --------------------------------------------------------------------------
+    def _values(self, values: dict[str, object]) -> np.ndarray:
+        vec = np.zeros(self.layout.components, dtype=np.float32)
+        unknown = sorted(set(values) - {c.name for c in self.layout.channels})
+        if unknown:
+            raise GvInputError(f"unknown channels {unknown}")
+        for name, sl in self.layout.component_slices().items():
+            if name in values:
+                c = self.layout.channel(name)
+                v = np.broadcast_to(np.asarray(values[name], dtype=np.float32), (c.components,))
+                if not np.all(np.isfinite(v)):
+                    raise GvInputError(f"terminal value of {name} is not finite")
+                vec[sl] = c.dequantize(c.quantize(v))  # what a reader would get from a brick
+        return vec
+
+    def set_empty(self, node: int) -> None:
+        """Nothing there: density and every other channel read as zero."""
+        self._check_undecided(node)
+        self._nodes["kind"][node] = EMPTY
+
+    def set_terminal(self, node: int, values: dict[str, object]) -> None:
+        """Constant over the whole node (e.g. the dense core); channels not given are zero."""
+        self._check_undecided(node)
+        vec = self._values(values)
+        rec = self._nodes[node : node + 1]
+        rec["kind"] = TERMINAL
+        rec["value"] = vec
+        rec["min"] = vec
+        rec["max"] = vec
+
+    def set_brick(self, node: int, voxels: dict[str, np.ndarray]) -> int:
+        """Store a brick for the node (streamed to the file now); returns its brick index."""
+        self._check_undecided(node)
+        brick = self._writer.add_brick(voxels)
+        mean, lo, hi = self.layout.stats(voxels)
+        rec = self._nodes[node : node + 1]
+        rec["kind"] = BRICK
+        rec["brick"] = brick
+        rec["value"] = mean
+        rec["min"] = lo
+        rec["max"] = hi
+        return brick
+
+    def subdivide(self, node: int) -> list[int]:
+        """Create the 2³ children of a brick node; returns their ids (x fastest)."""
+        if not 0 <= node < self._count:
+            raise GvError(f"node {node} does not exist")
+        if self._nodes["kind"][node] != BRICK:
+            raise GvError(f"only brick nodes are subdivided (node {node} is not one)")
+        if self._nodes["child"][node] != NONE:
+            raise GvError(f"node {node} is already subdivided")
+        level = self.level(node) + 1
+        if level > MAX_DEPTH:
+            raise GvInputError(f"depth {level} exceeds the format's maximum {MAX_DEPTH}")
+        coords = 2 * self._coords[node] + CHILD_OFFSETS
+        ids = self._new_nodes(8, level, coords)
+        self._nodes["child"][node] = ids[0]
+        return [int(i) for i in ids]
+
+    # -- output -----------------------------------------------------------------------------
+    def _bfs_order(self) -> np.ndarray:
+        nodes = self._nodes[: self._count]
+        order = [0]
+        head = 0
+        while head < len(order):
+            child = int(nodes["child"][order[head]])
+            if child != NONE:
+                order.extend(range(child, child + 8))
+            head += 1
+        return np.asarray(order, dtype=np.int64)
+
+    def finish(self, provenance: dict | None = None) -> Path:
+        """Check that every node is decided, put nodes in breadth-first order, write the file."""
+        nodes = self._nodes[: self._count].copy()
+        undecided = np.flatnonzero(nodes["kind"] == UNDECIDED)
+        if len(undecided):
+            self._writer.abort()
+            raise GvError(f"{len(undecided)} nodes were never decided (first: node {int(undecided[0])})")
+        order = self._bfs_order()
+        if not np.array_equal(order, np.arange(len(nodes))):
+            new_index = np.zeros(len(nodes), dtype=np.int64)
+            new_index[order] = np.arange(len(order))
+            nodes = nodes[order]
+            has_child = nodes["child"] != NONE
+            nodes["child"][has_child] = new_index[nodes["child"][has_child].astype(np.int64)]
+        return self._writer.finish(nodes, provenance)
+
+    def abort(self) -> None:
+        self._writer.abort()
+
+    def __enter__(self) -> OctreeBuilder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is not None:
+            self.abort()
+        elif not self._writer.finished:
+            self.abort()

@@ -1,0 +1,23 @@
+/* Shared definitions for every gv kernel (OpenCL C 1.2). */
+#ifndef GV_COMMON_H
+#define GV_COMMON_H
+
+/* Sentinel for "no index" in node/brick references, same as gv.format.layout.NONE. */
+#define GV_NONE 0xFFFFFFFFu
+
+/* Node kinds, same as gv.format.layout. */
+#define GV_EMPTY 0u
+#define GV_TERMINAL 1u
+#define GV_BRICK 2u
+
+/* Where a volume sits in its own model space and how its bricks are shaped.
+ * Host twin: gv.cl.volume.VOLUME_DTYPE (checked on the device by the tests). */
+typedef struct {
+    float4 origin;   /* xyz: min corner of the root cube; w: unused */
+    float size;      /* edge of the root cube */
+    uint brick_res;  /* interior voxels per brick side */
+    uint border;     /* border voxels per side */
+    uint max_depth;  /* deepest level of the file */
+} gv_volume;
+
+#endif

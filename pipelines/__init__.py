@@ -1,0 +1,1 @@
+"""User-facing layer: pipeline objects and scene files."""

@@ -1,0 +1,1 @@
+"""Runtime: device cache, ray-guided producer and cone-tracing renderer."""

@@ -1,0 +1,106 @@
+"""Device selection rules and device struct layouts (on the real device, PoCL in CI)."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import pkgutil
+import subprocess
+import sys
+
+import pytest
+
+import gv
+from gv.cl import device as device_mod
+from gv.cl.device import POCL_PLATFORM, choose_device, get_context, list_devices
+from gv.cl.structs import REGISTRY
+from gv.errors import GvDeviceError
+
+
+def test_default_is_pocl_cpu(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("GV_DEVICE", raising=False)
+    info, _ = choose_device()
+    assert info.platform == POCL_PLATFORM
+    assert info.kind == "cpu"
+
+
+@pytest.mark.parametrize("spec", ["pocl", "cpu", "0:0", "portable computing"])
+def test_explicit_specs_select_pocl(spec: str) -> None:
+    info, _ = choose_device(spec)
+    assert info.platform == POCL_PLATFORM
+
+
+def test_environment_variable_is_used(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("GV_DEVICE", "no-such-device-anywhere")
+    with pytest.raises(GvDeviceError, match="no-such-device-anywhere"):
+        choose_device()
+    # an explicit spec wins over the environment
+    info, _ = choose_device("pocl")
+    assert info.platform == POCL_PLATFORM
+
+
+def test_unknown_spec_lists_available_devices() -> None:
+    with pytest.raises(GvDeviceError) as err:
+        choose_device("gpu-that-is-not-here")
+    labels = [info.label for info, _ in list_devices()]
+    assert labels and all(label in str(err.value) for label in labels)
+
+
+def test_no_platform_says_what_to_install() -> None:
+    env = dict(os.environ, OCL_ICD_VENDORS="/nonexistent-icd-dir")
+    code = "from gv.cl.device import choose_device\nchoose_device()"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode != 0
+    assert "no OpenCL platform found" in out.stderr
+    assert "pocl-binary-distribution" in out.stderr
+
+
+def test_cli_reports_missing_platform_with_exit_1(tmp_path) -> None:
+    env = dict(os.environ, OCL_ICD_VENDORS="/nonexistent-icd-dir")
+    out = subprocess.run([sys.executable, "-m", "gv.runtime.cli", "devices"], env=env, capture_output=True, text=True)
+    assert out.returncode == 1
+    assert out.stderr.count("\n") == 1 and "no OpenCL platform found" in out.stderr
+
+
+def test_context_is_shared_per_device() -> None:
+    assert get_context("pocl") is get_context("cpu")
+    assert device_mod.get_context() is get_context("pocl")
+
+
+def _import_all_gv_modules() -> None:
+    for mod in pkgutil.walk_packages(gv.__path__, "gv."):
+        importlib.import_module(mod.name)
+    for sub in ("gv.tools", "gv.runtime", "gv.pipelines"):
+        pkg = importlib.import_module(sub)
+        for mod in pkgutil.walk_packages(pkg.__path__, sub + "."):
+            importlib.import_module(mod.name)
+
+
+def test_every_device_struct_matches_its_dtype(ctx) -> None:
+    _import_all_gv_modules()
+    assert any(s.c_name == "gv_volume" for s in REGISTRY)
+    for struct in REGISTRY:
+        struct.check(ctx)
+
+
+def test_layout_mismatch_is_detected(ctx) -> None:
+    import numpy as np
+
+    from gv.cl.structs import DeviceStruct
+
+    wrong = DeviceStruct(
+        "gv_volume",
+        "gv_common.h",
+        np.dtype(
+            [
+                ("origin", np.float32, (3,)),
+                ("size", np.float32),
+                ("brick_res", np.uint32),
+                ("border", np.uint32),
+                ("max_depth", np.uint32),
+            ]
+        ),
+    )
+    REGISTRY.remove(wrong)
+    with pytest.raises(GvDeviceError, match="gv_volume"):
+        wrong.check(ctx)

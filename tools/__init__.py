@@ -1,0 +1,1 @@
+"""Baking tools: sources (procedural noise, meshes, OpenVDB grids) to .gvo brick octrees."""
