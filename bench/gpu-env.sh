@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Source this on the GPU machine (no network, Python 3.12, NumPy 2): it registers NVIDIA's
+# OpenCL driver, installs the carried wheels (.wheels/, from bench/fetch-gpu-wheels.sh) into
+# /tmp/gvpy and makes `import gv` work from this checkout without building anything.
+set -euo pipefail
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+mkdir -p /etc/OpenCL/vendors
+[ -f /etc/OpenCL/vendors/nvidia.icd ] || echo /usr/local/nvidia/lib64/libnvidia-opencl.so.1 >/etc/OpenCL/vendors/nvidia.icd
+if [ ! -d /tmp/gvpy/pyopencl ]; then
+    python3 -m pip install -q --no-index --no-deps --target /tmp/gvpy "$here"/.wheels/*.whl
+fi
+# gv's sub-packages are top-level folders of the repo: mirror the installed layout.
+rm -rf /tmp/gvsrc && mkdir -p /tmp/gvsrc && cp -r "$here/gv" /tmp/gvsrc/gv
+for d in tools runtime kernels pipelines; do ln -s "$here/$d" "/tmp/gvsrc/gv/$d"; done
+export PYTHONPATH=/tmp/gvsrc:/tmp/gvpy${PYTHONPATH:+:$PYTHONPATH}
+export GV_DEVICE=${GV_DEVICE:-nvidia}
+set +e +u
