@@ -1,0 +1,246 @@
+"""Batch baking from a manifest, for asset pipelines.
+
+A manifest (TOML) lists assets; each asset is one ``gv-bake`` command (``kind``: sample,
+hypertexture, mesh, csg, vdb, ...) with its input and its options, exactly as on the
+command line, so every source kind gv can bake can be batched and parameters mean the same
+thing in both places:
+
+    [batch]
+    output = "baked"          # folder for the outputs, relative to the manifest
+    jobs = 2                  # parallel bakes (local processes); --jobs overrides
+
+    [[asset]]
+    name = "bunny"
+    kind = "mesh"
+    input = "meshes/bunny.obj"
+    options = { depth = 5, brick-res = 8 }
+
+Each output is named ``NAME-HASH.gvo`` where HASH covers the kind, the options, the bytes of
+every input file (the input and any option naming an existing file, such as ``config``) and
+gv's version: an unchanged asset is found on disk and skipped, a changed one is baked anew.
+Outputs are written atomically, so a batch interrupted and restarted with the same
+manifest redoes only what is missing. Each bake runs in its own process: one failing (or
+crashing) asset does not stop the others.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from gv.errors import GvInputError, GvoFormatError
+from gv.format.reader import GvoFile
+from gv.version import __version__
+
+BATCH_KEYS = {"output", "jobs"}
+ASSET_KEYS = {"name", "kind", "input", "options"}
+TOP_KEYS = {"batch", "asset"}
+SUMMARY_NAME = "batch-summary.json"
+
+
+@dataclass(frozen=True)
+class Asset:
+    name: str
+    kind: str
+    input: str | None
+    options: tuple[tuple[str, object], ...]
+
+    def argv(self, base: Path, output: Path) -> list[str]:
+        args = [self.kind]
+        if self.input is not None:
+            args.append(str(base / self.input))
+        for key, value in self.options:
+            flag = "--" + key.replace("_", "-")
+            if value is True:
+                args.append(flag)
+            elif value is False:
+                continue
+            elif isinstance(value, list):
+                args += [flag, ",".join(str(v) for v in value)]
+            else:
+                text = str(value)
+                args += [flag, str(base / text) if (base / text).is_file() else text]
+        return args + ["-o", str(output)]
+
+
+@dataclass(frozen=True)
+class Manifest:
+    path: Path
+    output: Path
+    jobs: int
+    assets: tuple[Asset, ...]
+
+
+@dataclass
+class AssetResult:
+    name: str
+    kind: str
+    status: str  # "baked", "cached" or "failed"
+    output: str
+    seconds: float
+    bytes: int
+    error: str | None = None
+
+
+def _line_of(text: str, key: str) -> int | None:
+    for number, line in enumerate(text.splitlines(), start=1):
+        if line.strip().startswith(key) or f"{key} =" in line or f"{key}=" in line:
+            return number
+    return None
+
+
+def load_manifest(path: str | os.PathLike[str]) -> Manifest:
+    """Parse and check a manifest; errors name the file, the key and its line."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text)
+    except FileNotFoundError:
+        raise GvInputError(f"{path}: no such manifest") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise GvInputError(f"{path}: not valid TOML: {exc}") from None
+
+    def fail(key: str, message: str) -> None:
+        line = _line_of(text, key.split(".")[-1].split("]")[-1])
+        where = f"{path}:{line}" if line else str(path)
+        raise GvInputError(f"{where}: {key}: {message}")
+
+    for key in data:
+        if key not in TOP_KEYS:
+            fail(key, f"unknown key (expected one of {sorted(TOP_KEYS)})")
+    batch = data.get("batch", {})
+    for key in batch:
+        if key not in BATCH_KEYS:
+            fail(f"batch.{key}", f"unknown key (expected one of {sorted(BATCH_KEYS)})")
+    output = batch.get("output", "baked")
+    jobs = batch.get("jobs", 1)
+    if not isinstance(output, str) or not output:
+        fail("batch.output", "must be a folder name")
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or not 1 <= jobs <= 256:
+        fail("batch.jobs", "must be an integer in 1..256")
+    raw_assets = data.get("asset", [])
+    if not isinstance(raw_assets, list) or not raw_assets:
+        fail("asset", "the manifest lists no [[asset]]")
+    assets, names = [], set()
+    for i, a in enumerate(raw_assets):
+        for key in a:
+            if key not in ASSET_KEYS:
+                fail(f"asset[{i}].{key}", f"unknown key (expected one of {sorted(ASSET_KEYS)})")
+        name, kind = a.get("name"), a.get("kind")
+        if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+            fail(f"asset[{i}].name", "must be a plain file name")
+        if name in names:
+            fail(f"asset[{i}].name", f"{name!r} is used twice")
+        names.add(name)
+        if not isinstance(kind, str) or not kind:
+            fail(f"asset[{i}].kind", "must name a gv-bake command (sample, hypertexture, mesh, csg, vdb, ...)")
+        inp = a.get("input")
+        if inp is not None and not isinstance(inp, str):
+            fail(f"asset[{i}].input", "must be a path")
+        options = a.get("options", {})
+        if not isinstance(options, dict):
+            fail(f"asset[{i}].options", "must be a table")
+        for key, value in options.items():
+            if key in ("output", "o"):
+                fail(f"asset[{i}].options.{key}", "outputs are named by the batch")
+            if not isinstance(value, (str, int, float, bool, list)):
+                fail(f"asset[{i}].options.{key}", "must be a string, number, boolean or list")
+        assets.append(Asset(name, kind, inp, tuple(sorted(options.items()))))
+    return Manifest(path, (path.parent / output), jobs, tuple(assets))
+
+
+def asset_hash(asset: Asset, base: Path) -> str:
+    """Content hash of everything that determines the output's bytes."""
+    h = hashlib.sha256()
+    spec = {"gv": __version__, "kind": asset.kind, "options": [list(o) for o in asset.options]}
+    h.update(json.dumps(spec, sort_keys=True, default=str).encode())
+    files = [asset.input] if asset.input else []
+    files += [str(v) for _, v in asset.options if isinstance(v, str)]
+    for name in files:
+        p = base / name
+        if p.is_file():
+            h.update(name.encode() + b"\0")
+            with open(p, "rb") as f:
+                for chunk in iter(lambda: f.read(1 << 20), b""):
+                    h.update(chunk)
+        elif asset.input is not None and name == asset.input:
+            h.update(b"missing:" + name.encode())
+    return h.hexdigest()[:16]
+
+
+def _is_complete(path: Path) -> bool:
+    try:
+        GvoFile(path).close()
+        return True
+    except GvoFormatError:
+        return False
+
+
+def _bake(asset: Asset, base: Path, output: Path, device: str | None) -> AssetResult:
+    t0 = time.perf_counter()
+    cmd = [sys.executable, "-m", "gv.tools.cli", *asset.argv(base, output), "-q"]
+    if device:
+        cmd += ["--device", device]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    seconds = time.perf_counter() - t0
+    if proc.returncode == 0 and _is_complete(output):
+        return AssetResult(asset.name, asset.kind, "baked", str(output), seconds, output.stat().st_size)
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    error = lines[-1] if lines else f"gv-bake exited with {proc.returncode}"
+    return AssetResult(asset.name, asset.kind, "failed", str(output), seconds, 0, error)
+
+
+def run_batch(
+    manifest: Manifest,
+    *,
+    jobs: int | None = None,
+    device: str | None = None,
+    progress: Callable[[AssetResult, int, int], None] | None = None,
+) -> list[AssetResult]:
+    """Bake every asset not already on disk; results in manifest order."""
+    base = manifest.path.parent
+    manifest.output.mkdir(parents=True, exist_ok=True)
+    total = len(manifest.assets)
+    results: dict[str, AssetResult] = {}
+    todo = []
+    for asset in manifest.assets:
+        out = manifest.output / f"{asset.name}-{asset_hash(asset, base)}.gvo"
+        if out.exists() and _is_complete(out):
+            results[asset.name] = AssetResult(asset.name, asset.kind, "cached", str(out), 0.0, out.stat().st_size)
+            if progress:
+                progress(results[asset.name], len(results), total)
+        else:
+            todo.append((asset, out))
+    with ThreadPoolExecutor(max_workers=jobs or manifest.jobs) as pool:
+        futures = [pool.submit(_bake, asset, base, out, device) for asset, out in todo]
+        for future in as_completed(futures):
+            result = future.result()
+            results[result.name] = result
+            if progress:
+                progress(result, len(results), total)
+    return [results[a.name] for a in manifest.assets]
+
+
+def write_summary(results: list[AssetResult], path: Path) -> None:
+    """The machine-readable summary, written atomically."""
+    doc = {
+        "gv": __version__,
+        "assets": [asdict(r) for r in results],
+        "counts": {s: sum(r.status == s for r in results) for s in ("baked", "cached", "failed")},
+    }
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        json.dump(doc, f, indent=2, sort_keys=True)
+        f.write("\n")
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
