@@ -13,6 +13,7 @@ from gv.cli_common import make_parser, run
 SUBCOMMANDS = (
     "gv.tools.cli_inspect",  # info, verify
     "gv.tools.cli_sample",  # sample
+    "gv.tools.cli_batch",  # batch
 )
 
 
