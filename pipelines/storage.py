@@ -1,0 +1,322 @@
+"""Storages that plug into the I/O slots: host arrays, OpenCL buffers and images, EXR files
+and OpenGL textures.
+
+The renderer's frame lives on the device as float4 premultiplied RGBA and float linear eye
+depth (+inf: nothing), row 0 at the top. A storage moves its data into that frame
+(``read``, for input slots) or out of it (``write``, for output slots), converting pixel
+order (RGBA/BGRA), type (float32 or unorm8) and depth convention (gv.runtime.depth) on the
+device. Sizes and types are checked before any device work. A new kind of storage
+implements ``read``/``write`` and inherits ``plug``/``unplug``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyopencl as cl
+
+from gv.cl.device import GvContext
+from gv.cl.programs import build
+from gv.errors import GvInputError
+from gv.pipelines.io_slots import Slot
+from gv.runtime.depth import CONVENTIONS, check_near_far
+
+DEPTH_CODES = {name: code for code, name in enumerate(CONVENTIONS)}  # same order as kernels/depth.h
+
+
+@dataclass(frozen=True)
+class DepthFormat:
+    """How a depth storage encodes depth (see gv.runtime.depth)."""
+
+    convention: str = "eye"
+    near: float = 0.1
+    far: float = 1000.0
+
+    def __post_init__(self) -> None:
+        if self.convention not in CONVENTIONS:
+            raise GvInputError(f"unknown depth convention {self.convention!r}; use one of {', '.join(CONVENTIONS)}")
+        if self.convention in ("gl", "reversed"):
+            check_near_far(self.near, self.far, self.convention)
+
+
+@dataclass
+class Frame:
+    """The renderer's side of a transfer: device buffers and what is needed to convert."""
+
+    ctx: GvContext
+    width: int
+    height: int
+    ray_factor: cl.Buffer  # float per pixel: ‖v_e‖/|v_e3| of the camera ray
+
+    @property
+    def pixels(self) -> int:
+        return self.width * self.height
+
+    def buffer(self, channel: str) -> cl.Buffer:
+        size = self.pixels * (16 if channel == "color" else 4)
+        return cl.Buffer(self.ctx.context, cl.mem_flags.READ_WRITE, size)
+
+
+class Storage:
+    """Base of every storage: remembers which slots it is plugged into."""
+
+    kind = "storage"
+
+    def __init__(self, order: str = "RGBA", depth: DepthFormat | None = None) -> None:
+        if order not in ("RGBA", "BGRA"):
+            raise GvInputError(f"pixel order must be RGBA or BGRA, not {order!r}")
+        self.order = order
+        self.depth = depth or DepthFormat()
+        self.slots: set[Slot] = set()
+
+    def plug(self, slot: Slot) -> None:
+        self.slots.add(slot)
+
+    def unplug(self, slot: Slot) -> None:
+        self.slots.discard(slot)
+
+    def check(self, channel: str, width: int, height: int) -> None:
+        """Raise GvInputError if this storage cannot hold a width × height ``channel``."""
+
+    def read(self, frame: Frame, channel: str, out: cl.Buffer) -> None:
+        raise GvInputError(f"a {self.kind} cannot be read from")
+
+    def write(self, frame: Frame, channel: str, src: cl.Buffer) -> None:
+        raise GvInputError(f"a {self.kind} cannot be written to")
+
+    # -- device conversions shared by the storages -----------------------------------------------
+    def _program(self, frame: Frame) -> cl.Program:
+        return build(frame.ctx, "io.cl")
+
+    def _bgra(self) -> np.int32:
+        return np.int32(self.order == "BGRA")
+
+    def _depth_args(self) -> tuple:
+        d = self.depth
+        return (np.int32(DEPTH_CODES[d.convention]), np.float32(d.near), np.float32(d.far))
+
+    def _convert_in(self, frame: Frame, channel: str, staged: cl.Buffer, out: cl.Buffer, u8: bool) -> None:
+        prg = self._program(frame)
+        q = frame.ctx.queue
+        if channel == "color":
+            kernel = cl.Kernel(prg, "color_in_u8" if u8 else "color_in_f32")
+            kernel(q, (frame.pixels,), None, staged, out, self._bgra())
+        else:
+            cl.Kernel(prg, "depth_in")(q, (frame.pixels,), None, staged, out, *self._depth_args(), frame.ray_factor)
+
+    def _convert_out(self, frame: Frame, channel: str, src: cl.Buffer, staged: cl.Buffer, u8: bool) -> None:
+        prg = self._program(frame)
+        q = frame.ctx.queue
+        if channel == "color":
+            kernel = cl.Kernel(prg, "color_out_u8" if u8 else "color_out_f32")
+            kernel(q, (frame.pixels,), None, src, staged, self._bgra())
+        else:
+            cl.Kernel(prg, "depth_out")(q, (frame.pixels,), None, src, staged, *self._depth_args(), frame.ray_factor)
+
+
+def _expected_shape(channel: str, width: int, height: int) -> tuple[int, ...]:
+    return (height, width, 4) if channel == "color" else (height, width)
+
+
+class HostArray(Storage):
+    """A NumPy array: colour (H, W, 4) float32 or uint8; depth (H, W) float32/float64."""
+
+    kind = "host array"
+
+    def __init__(self, array: np.ndarray, order: str = "RGBA", depth: DepthFormat | None = None) -> None:
+        super().__init__(order, depth)
+        if not isinstance(array, np.ndarray):
+            raise GvInputError(f"a host array storage needs a numpy array, not {type(array).__name__}")
+        self.array = array
+
+    def check(self, channel: str, width: int, height: int) -> None:
+        want = _expected_shape(channel, width, height)
+        if self.array.shape != want:
+            raise GvInputError(f"{channel} array has shape {self.array.shape}, the frame needs {want}")
+        ok = (np.float32, np.uint8) if channel == "color" else (np.float32, np.float64)
+        if self.array.dtype not in ok:
+            raise GvInputError(
+                f"{channel} array has dtype {self.array.dtype}, expected one of {[np.dtype(t).name for t in ok]}"
+            )
+
+    def read(self, frame: Frame, channel: str, out: cl.Buffer) -> None:
+        self.check(channel, frame.width, frame.height)
+        u8 = self.array.dtype == np.uint8
+        host = np.ascontiguousarray(self.array if channel == "color" else self.array.astype(np.float32))
+        staged = cl.Buffer(frame.ctx.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=host)
+        self._convert_in(frame, channel, staged, out, u8)
+
+    def write(self, frame: Frame, channel: str, src: cl.Buffer) -> None:
+        self.check(channel, frame.width, frame.height)
+        if not self.array.flags.writeable:
+            raise GvInputError(f"the {channel} output array is read-only")
+        u8 = self.array.dtype == np.uint8
+        staged_dtype = np.uint8 if u8 else np.float32
+        host = np.zeros(self.array.shape, dtype=staged_dtype)
+        staged = cl.Buffer(frame.ctx.context, cl.mem_flags.WRITE_ONLY, host.nbytes)
+        self._convert_out(frame, channel, src, staged, u8)
+        cl.enqueue_copy(frame.ctx.queue, host, staged)
+        self.array[...] = host
+
+
+class CLBuffer(Storage):
+    """An OpenCL buffer on the renderer's context: float32 RGBA/BGRA, unorm8, or float depth."""
+
+    kind = "OpenCL buffer"
+
+    def __init__(
+        self, buffer: cl.Buffer, dtype: str = "float32", order: str = "RGBA", depth: DepthFormat | None = None
+    ):
+        super().__init__(order, depth)
+        if dtype not in ("float32", "uint8"):
+            raise GvInputError(f"buffer element type must be float32 or uint8, not {dtype!r}")
+        self.buffer = buffer
+        self.dtype = dtype
+
+    def check(self, channel: str, width: int, height: int) -> None:
+        per_pixel = (16 if self.dtype == "float32" else 4) if channel == "color" else 4
+        if channel == "depth" and self.dtype != "float32":
+            raise GvInputError("a depth buffer holds float32 values")
+        need = width * height * per_pixel
+        if self.buffer.size != need:
+            raise GvInputError(f"{channel} buffer is {self.buffer.size} bytes, the frame needs {need}")
+
+    def read(self, frame: Frame, channel: str, out: cl.Buffer) -> None:
+        self.check(channel, frame.width, frame.height)
+        self._convert_in(frame, channel, self.buffer, out, self.dtype == "uint8")
+
+    def write(self, frame: Frame, channel: str, src: cl.Buffer) -> None:
+        self.check(channel, frame.width, frame.height)
+        self._convert_out(frame, channel, src, self.buffer, self.dtype == "uint8")
+
+
+class CLImage(Storage):
+    """A 2D OpenCL image for colour (any channel type the device filters as float)."""
+
+    kind = "OpenCL image"
+
+    def __init__(self, image: cl.Image, order: str = "RGBA") -> None:
+        super().__init__(order)
+        self.image = image
+
+    def check(self, channel: str, width: int, height: int) -> None:
+        if channel != "color":
+            raise GvInputError("OpenCL image storages hold colour; give depth as a buffer, array or file")
+        w, h = self.image.get_image_info(cl.image_info.WIDTH), self.image.get_image_info(cl.image_info.HEIGHT)
+        if (w, h) != (width, height):
+            raise GvInputError(f"colour image is {w}×{h}, the frame is {width}×{height}")
+
+    def read(self, frame: Frame, channel: str, out: cl.Buffer) -> None:
+        self.check(channel, frame.width, frame.height)
+        k = cl.Kernel(self._program(frame), "color_in_image")
+        k(frame.ctx.queue, (frame.width, frame.height), None, self.image, out, np.int32(frame.width), self._bgra())
+
+    def write(self, frame: Frame, channel: str, src: cl.Buffer) -> None:
+        self.check(channel, frame.width, frame.height)
+        k = cl.Kernel(self._program(frame), "color_out_image")
+        k(frame.ctx.queue, (frame.width, frame.height), None, src, self.image, np.int32(frame.width), self._bgra())
+
+
+class ExrFile(Storage):
+    """An OpenEXR file: colour in R,G,B,A and depth in Z (float), written atomically."""
+
+    kind = "EXR file"
+
+    def __init__(self, path: str | os.PathLike[str], depth: DepthFormat | None = None) -> None:
+        super().__init__("RGBA", depth or DepthFormat("exr"))
+        self.path = Path(path)
+        self._written: dict[str, np.ndarray] = {}  # channels written since plugged
+
+    def plug(self, slot: Slot) -> None:
+        super().plug(slot)
+        self._written.clear()
+
+    def _load(self, channel: str, width: int, height: int) -> np.ndarray:
+        import OpenImageIO as oiio
+
+        if not self.path.is_file():
+            raise GvInputError(f"{self.path}: no such file")
+        buf = oiio.ImageBuf(str(self.path))
+        if buf.has_error:
+            raise GvInputError(f"{self.path}: {buf.geterror().strip()}")
+        spec = buf.spec()
+        if (spec.width, spec.height) != (width, height):
+            raise GvInputError(f"{self.path} is {spec.width}×{spec.height}, the frame is {width}×{height}")
+        names = list(spec.channelnames)
+        wanted = ["R", "G", "B", "A"] if channel == "color" else ["Z"]
+        missing = [n for n in wanted if n not in names]
+        if missing:
+            raise GvInputError(f"{self.path} has channels {names}, missing {missing}")
+        pixels = np.asarray(buf.get_pixels(oiio.FLOAT)).reshape(height, width, len(names))
+        picked = pixels[..., [names.index(n) for n in wanted]]
+        return np.ascontiguousarray(picked if channel == "color" else picked[..., 0], dtype=np.float32)
+
+    def check(self, channel: str, width: int, height: int) -> None:
+        if Slot.I_COLOR in self.slots or Slot.I_DEPTH in self.slots or Slot.IO_COLOR in self.slots:
+            self._load(channel, width, height)
+
+    def read(self, frame: Frame, channel: str, out: cl.Buffer) -> None:
+        HostArray(self._load(channel, frame.width, frame.height), depth=self.depth).read(frame, channel, out)
+
+    def write(self, frame: Frame, channel: str, src: cl.Buffer) -> None:
+        from gv.runtime.image_io import write_image
+
+        host = np.zeros(_expected_shape(channel, frame.width, frame.height), dtype=np.float32)
+        HostArray(host, depth=self.depth).write(frame, channel, src)
+        self._written[channel] = host
+        # colour and depth arrive one after the other: each write holds both, so the file
+        # always has R,G,B,A and, once written, Z
+        rgba = self._written.get("color", np.zeros((frame.height, frame.width, 4), np.float32))
+        write_image(self.path, rgba, self._written.get("depth"))
+
+
+class GLTexture(Storage):
+    """A moderngl texture (RGBA8 or RGBA32F colour, or a depth texture holding GL window depth).
+
+    Neither PoCL nor NVIDIA's OpenCL offers GL sharing here, so transfers go through host
+    copies. OpenGL's row 0 is the bottom of the image: rows are flipped on the way.
+    """
+
+    kind = "OpenGL texture"
+
+    def __init__(self, texture, order: str = "RGBA", depth: DepthFormat | None = None) -> None:
+        super().__init__(order, depth or DepthFormat("gl"))
+        self.texture = texture
+
+    def _is_depth(self) -> bool:
+        return bool(getattr(self.texture, "depth", False))
+
+    def check(self, channel: str, width: int, height: int) -> None:
+        if tuple(self.texture.size) != (width, height):
+            raise GvInputError(
+                f"{channel} texture is {self.texture.size[0]}×{self.texture.size[1]}, the frame is {width}×{height}"
+            )
+        if channel == "depth" and not self._is_depth():
+            raise GvInputError("the depth slot needs a depth texture")
+        if channel == "color" and (
+            self._is_depth() or self.texture.components != 4 or self.texture.dtype not in ("f1", "f4")
+        ):
+            raise GvInputError("the colour slot needs an RGBA texture of dtype f1 or f4")
+
+    def _host(self, channel: str, width: int, height: int) -> np.ndarray:
+        if channel == "depth":
+            return np.frombuffer(self.texture.read(), dtype=np.float32).reshape(height, width)
+        dtype = np.uint8 if self.texture.dtype == "f1" else np.float32
+        return np.frombuffer(self.texture.read(), dtype=dtype).reshape(height, width, 4)
+
+    def read(self, frame: Frame, channel: str, out: cl.Buffer) -> None:
+        self.check(channel, frame.width, frame.height)
+        host = np.ascontiguousarray(self._host(channel, frame.width, frame.height)[::-1])
+        HostArray(host, self.order, self.depth).read(frame, channel, out)
+
+    def write(self, frame: Frame, channel: str, src: cl.Buffer) -> None:
+        self.check(channel, frame.width, frame.height)
+        if channel == "depth":
+            host = np.zeros((frame.height, frame.width), np.float32)
+        else:
+            host = np.zeros((frame.height, frame.width, 4), np.uint8 if self.texture.dtype == "f1" else np.float32)
+        HostArray(host, self.order, self.depth).write(frame, channel, src)
+        self.texture.write(np.ascontiguousarray(host[::-1]).tobytes())
