@@ -1,0 +1,159 @@
+"""``gv-bake hypertexture``: bake a noise-displaced shape (seed section 4) into a .gvo file.
+
+Parameters come from ``--config FILE.toml`` (schema in tools/hypertexture.py), then from
+the options given on the command line, which override the file. Depth: ``--max-depth``,
+``--resolution R`` (voxels per side at the finest level) or ``--for-view X,Y,Z,FOV,WIDTH``
+(camera position, horizontal field of view in degrees, image width in pixels).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from gv.cli_common import HelpFormatter
+from gv.errors import EXIT_OK, GvInputError
+from gv.params import from_dict, load_toml, to_dict
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
+    p = sub.add_parser(
+        "hypertexture",
+        parents=[parent],
+        formatter_class=HelpFormatter,
+        help="bake a fractal-noise hypertexture (sphere, torus, box, cylinder)",
+        description=__doc__,
+    )
+    p.add_argument("-o", "--output", required=True, help="output .gvo file (written atomically)")
+    p.add_argument("--config", help="TOML parameter file")
+    p.add_argument("--json", help="also write the bake summary as JSON here")
+    p.add_argument("--codec", default="zstd", choices=("zstd", "none"), help="brick codec")
+    g = p.add_argument_group("object (override the config file)")
+    g.add_argument("--shape", choices=("sphere", "torus", "box", "cylinder"))
+    g.add_argument("--dims", type=_floats, help="shape dims, e.g. 0.6,0.25 for a torus")
+    g.add_argument("--amplitude", type=float, help="world displacement per unit of noise")
+    g.add_argument("--frequency", type=float, help="noise cells per world unit at octave 0")
+    g.add_argument("--shell", type=float, help="world width of the soft shell")
+    g.add_argument("--colormap", help="colour map over the shell (fire, nebula, ice, grey)")
+    g.add_argument("--color", type=_floats, help="constant colour r,g,b,a instead of a colour map")
+    g.add_argument("--normals", action="store_true", default=None, help="store normals")
+    g.add_argument("--brick", type=int, help="interior voxels per brick side (8 or 16)")
+    n = p.add_argument_group("noise")
+    n.add_argument("--seed", type=int)
+    n.add_argument("--octaves", type=int)
+    n.add_argument("--persistence", type=float, help="p in ]-1, 1[")
+    n.add_argument("--no-check-outside", action="store_true", help="switch off early-termination check 1")
+    n.add_argument("--no-check-inside", action="store_true", help="switch off early-termination check 2")
+    d = p.add_argument_group("depth (at most one)").add_mutually_exclusive_group()
+    d.add_argument("--max-depth", type=int, help="deepest level")
+    d.add_argument("--resolution", type=int, help="voxels per side at the finest level")
+    d.add_argument("--for-view", type=_floats, metavar="X,Y,Z,FOV,WIDTH", help="depth a view needs")
+    p.set_defaults(func=run_hypertexture)
+
+
+def params_from_args(args: argparse.Namespace):
+    """HypertextureParams from --config and the overriding options."""
+    from gv.tools.hypertexture import HypertextureParams
+
+    base = load_toml(HypertextureParams, args.config) if args.config else HypertextureParams()
+    data = to_dict(base)
+    if args.shape is not None:
+        data["shape"] = {"kind": args.shape, "dims": list(args.dims) if args.dims else _default_dims(args.shape)}
+    elif args.dims is not None:
+        data["shape"]["dims"] = list(args.dims)
+    for key in ("amplitude", "frequency", "shell", "colormap", "normals", "brick", "max_depth"):
+        if getattr(args, key) is not None:
+            data[key] = getattr(args, key)
+    if args.color is not None:
+        data["color"] = list(args.color)
+    for key in ("seed", "octaves", "persistence"):
+        if getattr(args, key) is not None:
+            data["noise"][key] = getattr(args, key)
+    if args.no_check_outside:
+        data["noise"]["check_outside"] = False
+    if args.no_check_inside:
+        data["noise"]["check_inside"] = False
+    source = f"{args.config} + command line" if args.config else "command line"
+    return from_dict(HypertextureParams, data, source=source)
+
+
+def _default_dims(shape: str) -> list[float]:
+    return {"sphere": [0.8], "torus": [0.6, 0.25], "box": [0.6, 0.6, 0.6], "cylinder": [0.5, 0.7]}[shape]
+
+
+def resolve_depth(args: argparse.Namespace, params) -> int:
+    from gv.tools import hypertexture as ht
+
+    if args.resolution is not None:
+        return ht.depth_for_resolution(args.resolution, params.brick)
+    if args.for_view is not None:
+        if len(args.for_view) != 5:
+            raise GvInputError("--for-view takes X,Y,Z,FOV,WIDTH")
+        x, y, z, fov, width = args.for_view
+        shape = params.base_shape()
+        half = ht.extent(params, shape)
+        radius = shape.bounding_radius + params.amplitude * params.noise.max_abs() + params.shell
+        if width != int(width):
+            raise GvInputError(f"--for-view image width must be an integer, got {width}")
+        return ht.depth_for_view((x, y, z), fov, int(width), half, radius, params.brick)
+    return params.max_depth
+
+
+class _Progress:
+    """One line per level on stderr, redrawn as its bricks are computed."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.level = None
+
+    def __call__(self, level: int, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        width = 30
+        filled = width if total == 0 else width * done // total
+        end = "\n" if done >= total else ""
+        bar = "#" * filled + "." * (width - filled)
+        print(f"\rlevel {level:2d} [{bar}] {done}/{total} shell nodes", end=end, file=sys.stderr, flush=True)
+
+
+def format_summary(summary: dict) -> str:
+    lines = [f"{'level':>5} {'empty':>8} {'terminal':>8} {'brick':>8} {'sampled e/t':>12} {'octaves/plain':>14}"]
+    for d, s in enumerate(summary["levels"]):
+        ratio = s["octaves"] / s["plain_octaves"] if s["plain_octaves"] else 0.0
+        sampled = f"{s['empty_sampled']}/{s['terminal_sampled']}"
+        lines.append(f"{d:>5} {s['empty']:>8} {s['terminal']:>8} {s['brick']:>8} {sampled:>12} {ratio:>14.3f}")
+    plain = summary["plain_octaves"]
+    lines.append(
+        f"{summary['bricks']} bricks, {summary['bytes'] / 2**20:.2f} MiB, {summary['seconds']:.2f} s, "
+        f"{summary['voxels_per_second'] / 1e6:.2f} Mvoxel/s, octaves evaluated {summary['octaves']} "
+        f"vs plain sum {plain} ({summary['octaves'] / plain if plain else 0:.1%})"
+    )
+    return "\n".join(lines)
+
+
+def run_hypertexture(args: argparse.Namespace) -> int:
+    from gv.cl.device import get_context
+    from gv.tools.hypertexture import bake
+
+    params = params_from_args(args)
+    depth = resolve_depth(args, params)
+    out = Path(args.output)
+    if not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise GvInputError(f"output folder {out.parent} does not exist")
+    summary = bake(get_context(args.device), params, out, depth=depth, codec=args.codec, progress=_Progress(args.quiet))
+    report = summary.as_dict()
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1), encoding="utf-8")
+    if not args.quiet:
+        print(format_summary(report))
+        print(f"wrote {summary.path}")
+    return EXIT_OK

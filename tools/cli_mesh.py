@@ -1,0 +1,191 @@
+"""``gv-bake mesh`` (a triangle mesh file) and ``gv-bake csg`` (a TOML recipe of solids).
+
+The mesh libraries and pyopenvdb are imported only when one of these commands runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import resource
+import time
+from pathlib import Path
+
+from gv.cli_common import HelpFormatter
+from gv.errors import EXIT_OK, GvInputError
+from gv.tools import csg_recipe  # light: the recipe's documentation is the command's help
+from gv.version import __version__
+
+
+def _rgba(text: str) -> tuple[float, float, float, float]:
+    try:
+        parts = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not R,G,B or R,G,B,A") from None
+    if len(parts) not in (3, 4) or not all(0.0 <= p <= 1.0 for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r}: give 3 or 4 values in [0, 1]")
+    r, g, b, *a = parts
+    return (r, g, b, a[0] if a else 1.0)
+
+
+def _bake_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--output", required=True, help="output .gvo file")
+    g = p.add_argument_group("bake")
+    g.add_argument(
+        "--depth",
+        type=int,
+        default=None,
+        help="deepest level: level d has brick_res*2^d voxels per side (None: 5 for a solid, the max_depth "
+        "of the --hypertexture parameters)",
+    )
+    g.add_argument("--brick-res", type=int, default=8, choices=(8, 16), help="interior voxels per brick side")
+    g.add_argument(
+        "--color", type=_rgba, default=(0.8, 0.8, 0.8, 1.0), help="linear R,G,B[,A] where the mesh has no colour"
+    )
+    g.add_argument("--codec", default="zstd", choices=("zstd", "none"), help="brick codec")
+    r = p.add_argument_group("repair")
+    r.add_argument("--max-hole", type=int, default=100, help="close holes of at most this many edges")
+    r.add_argument(
+        "--merge-tolerance",
+        type=float,
+        default=1e-5,
+        help="merge vertices closer than this fraction of the bounding-box diagonal",
+    )
+
+
+def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
+    p = sub.add_parser(
+        "mesh",
+        parents=[parent],
+        formatter_class=HelpFormatter,
+        help="bake a closed triangle mesh (OBJ, PLY, STL, OFF, glTF)",
+        description="Repair the mesh (pymeshlab), then bake its signed distance level by level "
+        "with density clamp(1/2 - phi/h, 0, 1) (h: the level's voxel size) and its colour.",
+    )
+    p.add_argument("input", help="mesh file")
+    _bake_options(p)
+    p.add_argument(
+        "--hypertexture",
+        metavar="PARAMS.toml",
+        default=None,
+        help="bake a hypertexture on the mesh's signed distance instead of the plain solid: gv.tools.hypertexture "
+        "parameters, whose [shape] the mesh replaces and which set brick size, colour and depth (--depth "
+        "overrides max_depth); needs an OpenCL device",
+    )
+    p.set_defaults(func=run_mesh)
+
+    p = sub.add_parser(
+        "csg",
+        parents=[parent],
+        formatter_class=HelpFormatter,
+        help="bake a CSG recipe (TOML) of meshes and primitives",
+        description="Combine meshes and primitives by union, difference and intersection with manifold3d, "
+        "then bake the result as 'gv-bake mesh' does, in the constant --color.\n\n" + (csg_recipe.__doc__ or ""),
+    )
+    p.add_argument("recipe", help="recipe .toml file")
+    _bake_options(p)
+    p.set_defaults(func=run_csg)
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    if not args.quiet:
+        print(text)
+
+
+def _digest(path: str) -> str:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as exc:
+        raise GvInputError(f"{path}: {exc.strerror}") from None
+
+
+def _bake(args: argparse.Namespace, vertices, faces, colour_mesh, tool: str, source: dict, t0: float) -> int:
+    from gv.tools.mesh_bake import bake_mesh
+
+    depth = 5 if args.depth is None else args.depth
+    params = {
+        **source,
+        "depth": depth,
+        "brick_res": args.brick_res,
+        "color": list(args.color),
+        "max_hole": args.max_hole,
+        "merge_tolerance": args.merge_tolerance,
+        "codec": args.codec,
+    }
+    prov = {"tool": tool, "version": __version__, "parameters": params}
+    rep = bake_mesh(
+        args.output,
+        vertices,
+        faces,
+        colour_mesh=colour_mesh,
+        depth=depth,
+        brick_res=args.brick_res,
+        codec=args.codec,
+        colour=args.color,
+        provenance=prov,
+        progress=(lambda s: _say(args, "  " + s)) if args.verbose else None,
+    )
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    bricks = sum(c["brick"] for c in rep.per_level)
+    _say(
+        args,
+        f"wrote {rep.path}: {len(rep.per_level)} levels, {bricks} bricks, cube origin "
+        f"{tuple(round(float(x), 6) for x in rep.origin)} size {rep.size:.6g}, "
+        f"in {time.perf_counter() - t0:.2f} s, peak memory {peak:.0f} MiB",
+    )
+    return EXIT_OK
+
+
+def run_mesh(args: argparse.Namespace) -> int:
+    from gv.tools.mesh_io import load_mesh
+    from gv.tools.mesh_repair import repair
+
+    t0 = time.perf_counter()
+    mesh = load_mesh(args.input)
+    fixed = repair(mesh.vertices, mesh.faces, merge_tolerance=args.merge_tolerance, max_hole=args.max_hole)
+    _say(args, f"{args.input}: {len(mesh.vertices)} vertices, {len(mesh.faces)} faces, colour: {mesh.colour_kind}")
+    for change in fixed.changes or ["nothing to repair"]:
+        _say(args, f"  repair: {change}")
+    if args.hypertexture is not None:
+        return _bake_hypertexture(args, fixed.vertices, fixed.faces, t0)
+    source = {"input": Path(args.input).name, "input_sha256": _digest(args.input)}
+    # Colour stays a function of the faces as loaded; the geometry is the repaired mesh.
+    return _bake(args, fixed.vertices, fixed.faces, mesh if mesh.has_colour else None, "gv-bake mesh", source, t0)
+
+
+def _bake_hypertexture(args: argparse.Namespace, vertices, faces, t0: float) -> int:
+    from gv.cl.device import get_context
+    from gv.params import load_toml
+    from gv.tools.hypertexture import HypertextureParams, bake
+    from gv.tools.mesh_hypertexture import mesh_shape
+
+    params = load_toml(HypertextureParams, args.hypertexture)
+    shape, offset = mesh_shape(vertices, faces, params, args.depth)
+    summary = bake(get_context(args.device), params, args.output, shape=shape, depth=args.depth, codec=args.codec)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    moved = tuple(round(-float(c), 6) for c in offset)
+    _say(
+        args,
+        f"wrote {summary.path}: hypertexture on the mesh (centred: moved by {moved}), "
+        f"{summary.depth + 1} levels, {summary.bricks} bricks, in {time.perf_counter() - t0:.2f} s, "
+        f"peak memory {peak:.0f} MiB",
+    )
+    return EXIT_OK
+
+
+def run_csg(args: argparse.Namespace) -> int:
+    from gv.tools.csg_build import build, manifold_arrays
+
+    t0 = time.perf_counter()
+    recipe = csg_recipe.load_recipe(args.recipe)
+    solid, log = build(recipe, merge_tolerance=args.merge_tolerance, max_hole=args.max_hole)
+    vertices, faces = manifold_arrays(solid)
+    _say(
+        args,
+        f"{args.recipe}: {len(recipe.solids)} solids, result {recipe.result!r}: "
+        f"{len(faces)} faces, volume {solid.volume():.6g}",
+    )
+    for line in log:
+        _say(args, f"  {line}")
+    source = {"recipe": Path(args.recipe).name, "recipe_sha256": _digest(args.recipe), "volume": solid.volume()}
+    return _bake(args, vertices, faces, None, "gv-bake csg", source, t0)

@@ -1,0 +1,479 @@
+"""Hypertexture objects (seed section 4.2) baked top-down into a flagged brick octree.
+
+Density = transfer(s), s = sdf(x) - amplitude * f_N(frequency * x): 1 in the dense core
+(s <= 0), 0 in the void (s >= shell), smoothstep in between. Colour comes from the shell
+coordinate s / shell through a colour map (0 = core side), so it is constant wherever the
+density is, and core nodes can be terminal. Normals (optional) are -grad(density).
+
+Parameters (one frozen dataclass, TOML or dict with the same schema, see gv.params):
+
+    [shape]   kind = "torus"  dims = [0.6, 0.25]     # tools/shapes.py for the dims
+    [noise]   seed, octaves, persistence, check_outside, check_inside (tools/noise.py)
+    amplitude = 0.08   # world units of displacement per unit of noise
+    frequency = 3.0    # noise lattice cells per world unit at octave 0
+    shell = 0.04       # world width of the soft shell
+    colormap = "fire"  # or color = [r, g, b, a] for a constant colour
+    normals = false    # add an s8 normal channel
+    brick = 8          # interior voxels per brick side, 8 or 16
+    max_depth = 5      # deepest level (the CLI can derive it from a resolution or a view)
+
+Bake (HypertextureBaker): level by level from the root, each node's density is bounded
+from the distance's Lipschitz bound and the noise bound D (tools/noise.py): void -> empty,
+core -> terminal, else a brick, subdivided until the deepest level. Bricks of a level are
+evaluated in batches, many per kernel launch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cache
+
+import numpy as np
+
+from gv.errors import GvInputError
+from gv.format.layout import MAX_DEPTH
+from gv.tools.noise import FractalParams
+from gv.tools.shapes import Shape
+
+CHILD_OFFSETS = np.array([(c & 1, (c >> 1) & 1, (c >> 2) & 1) for c in range(8)], dtype=np.int64)
+
+# Colour maps over the shell coordinate u in [0, 1] (0 = core side): control points.
+COLORMAPS = {
+    "fire": [(1.0, 0.95, 0.7), (1.0, 0.55, 0.1), (0.7, 0.1, 0.02), (0.15, 0.02, 0.0)],
+    "nebula": [(0.95, 0.9, 1.0), (0.55, 0.35, 0.9), (0.2, 0.1, 0.5), (0.05, 0.02, 0.15)],
+    "ice": [(1.0, 1.0, 1.0), (0.6, 0.85, 1.0), (0.2, 0.45, 0.8), (0.05, 0.1, 0.3)],
+    "grey": [(1.0, 1.0, 1.0), (0.0, 0.0, 0.0)],
+}
+
+
+@dataclass(frozen=True)
+class ShapeParams:
+    kind: str = "torus"
+    dims: tuple[float, ...] = (0.6, 0.25)
+
+    def __post_init__(self) -> None:
+        Shape(self.kind, self.dims)  # validates kind and dims
+
+
+@dataclass(frozen=True)
+class HypertextureParams:
+    shape: ShapeParams = field(default_factory=ShapeParams)
+    noise: FractalParams = field(default_factory=lambda: FractalParams(seed=0, octaves=10, persistence=0.5))
+    amplitude: float = 0.08
+    frequency: float = 3.0
+    shell: float = 0.04
+    colormap: str = "fire"
+    color: tuple[float, float, float, float] | None = None
+    normals: bool = False
+    brick: int = 8
+    max_depth: int = 5
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "frequency", "shell"):
+            if not math.isfinite(getattr(self, name)):
+                raise GvInputError(f"{name} must be finite, got {getattr(self, name)!r}")
+        if self.amplitude < 0:
+            raise GvInputError(f"amplitude must be >= 0, got {self.amplitude}")
+        if self.frequency <= 0 or self.shell <= 0:
+            raise GvInputError(f"frequency and shell must be > 0, got {self.frequency}, {self.shell}")
+        if self.colormap not in COLORMAPS:
+            raise GvInputError(f"unknown colormap {self.colormap!r} (one of {', '.join(COLORMAPS)})")
+        if self.color is not None and not all(math.isfinite(c) and 0 <= c <= 1 for c in self.color):
+            raise GvInputError(f"color components must be in [0, 1], got {self.color}")
+        if self.brick not in (8, 16):
+            raise GvInputError(f"brick must be 8 or 16, got {self.brick}")
+        if isinstance(self.max_depth, bool) or not 0 <= self.max_depth <= MAX_DEPTH:
+            raise GvInputError(f"max_depth must be in 0..{MAX_DEPTH} (the format's limit), got {self.max_depth}")
+        if self.noise.intervals:
+            raise GvInputError("noise intervals are derived per voxel from the shell; do not set them")
+
+    def base_shape(self) -> Shape:
+        return Shape(self.shape.kind, self.shape.dims)
+
+
+def transfer(u: np.ndarray) -> np.ndarray:
+    """Density from the shell coordinate u = s / shell: 1 for u <= 0, 0 for u >= 1, C1 between."""
+    t = np.clip(u, 0.0, 1.0)
+    return 1.0 - t * t * (3.0 - 2.0 * t)
+
+
+def colour(params: HypertextureParams, u: np.ndarray) -> np.ndarray:
+    """RGBA (..., 4) float32 for shell coordinates u (a 1024-entry table: finer than u8)."""
+    if params.color is not None:
+        return np.broadcast_to(np.asarray(params.color, dtype=np.float32), np.shape(u) + (4,)).copy()
+    table = _colour_table(params.colormap)
+    index = np.rint(np.clip(u, 0.0, 1.0) * (len(table) - 1)).astype(np.intp)
+    return table[index]
+
+
+@cache
+def _colour_table(name: str, size: int = 1024) -> np.ndarray:
+    points = np.asarray(COLORMAPS[name], dtype=np.float64)
+    t = np.linspace(0.0, len(points) - 1, size)
+    k = np.minimum(t.astype(np.int64), len(points) - 2)
+    frac = (t - k)[:, None]
+    table = np.ones((size, 4), dtype=np.float32)
+    table[:, :3] = points[k] * (1 - frac) + points[k + 1] * frac
+    return table
+
+
+def octave_weights(params: HypertextureParams, voxel: float) -> np.ndarray:
+    """Octave weights p^i * fade_i for a level of voxel size ``voxel`` (world units).
+
+    Octave i has cells of c = 1 / (frequency * 2^i * voxel) voxels. It is kept whole while
+    c >= 4 and dropped at c <= 2 (Nyquist: two samples per cell), with a weight linear in
+    log2(c) in between, so a level has only the detail it can represent and going one
+    level down brings the next octave in gradually instead of popping. Trailing zero
+    weights are trimmed; the result may be empty (a level too coarse for any octave).
+    """
+    i = np.arange(params.noise.octaves)
+    cells = 1.0 / (params.frequency * 2.0**i * voxel)
+    fade = np.clip(np.log2(cells) - 1.0, 0.0, 1.0)
+    w = params.noise.weights().astype(np.float64) * fade
+    keep = int(np.count_nonzero(fade))
+    return w[:keep].astype(np.float32)
+
+
+def extent(params: HypertextureParams, shape: Shape) -> float:
+    """Half side of the root cube: the shape grown by the largest displacement and shell."""
+    grow = params.amplitude * params.noise.max_abs()
+    return (shape.bounding_radius + grow + params.shell) * 1.02
+
+
+def depth_for_resolution(resolution: int, brick: int) -> int:
+    """Smallest depth whose finest level has at least ``resolution`` voxels per side."""
+    if resolution < 1:
+        raise GvInputError(f"resolution must be >= 1, got {resolution}")
+    depth = max(0, math.ceil(math.log2(resolution / brick)))
+    if depth > MAX_DEPTH:
+        raise GvInputError(f"resolution {resolution} needs depth {depth} > the format's maximum {MAX_DEPTH}")
+    return depth
+
+
+def depth_for_view(
+    camera: tuple[float, float, float], fov_degrees: float, width: int, half_side: float, radius: float, brick: int
+) -> int:
+    """Depth where a voxel gets smaller than a pixel's footprint at the object's nearest point.
+
+    Footprint of a pixel at distance z: 2 z tan(fov / 2) / width; the nearest point of the
+    object is at least |camera| - radius away. A camera inside that ball has no finite
+    answer: give the depth explicitly.
+    """
+    if not (all(math.isfinite(c) for c in camera) and 0 < fov_degrees < 180 and width >= 1):
+        raise GvInputError(f"bad view: camera {camera}, fov {fov_degrees}, width {width}")
+    nearest = math.sqrt(sum(c * c for c in camera)) - radius
+    if nearest <= 0:
+        raise GvInputError(
+            f"camera {camera} is within the object's bounding ball (radius {radius:.3g}): use --max-depth"
+        )
+    footprint = 2 * nearest * math.tan(math.radians(fov_degrees) / 2) / width
+    depth = max(0, math.ceil(math.log2(2 * half_side / (brick * footprint))))
+    if depth > MAX_DEPTH:
+        raise GvInputError(f"that view needs depth {depth} > the format's maximum {MAX_DEPTH}")
+    return depth
+
+
+# ---- the bake ---------------------------------------------------------------------------
+
+BATCH_BRICKS = 2048  # bricks per kernel launch: large enough to fill a GPU
+SUB = 4  # node bounds are taken over SUB^3 boxes per node
+CLASSIFY_BATCH = 16384  # nodes per node-bound launch
+
+
+@dataclass
+class LevelStats:
+    empty: int = 0
+    terminal: int = 0
+    brick: int = 0
+    empty_sampled: int = 0  # deepest-level bricks found void at every sample (stored empty)
+    terminal_sampled: int = 0  # ... found core at every sample (stored terminal)
+    octaves: int = 0  # octaves evaluated over this level's brick voxels
+    plain_octaves: int = 0  # what the unwindowed sum would have evaluated
+    voxels: int = 0
+
+
+@dataclass
+class BakeSummary:
+    path: str
+    depth: int
+    levels: list[LevelStats]
+    seconds: float = 0.0
+    bytes: int = 0
+    kernels: list = field(default_factory=list)  # (name, launches, device seconds)
+
+    @property
+    def bricks(self) -> int:
+        return sum(s.brick for s in self.levels)
+
+    def as_dict(self) -> dict:
+        voxels = sum(s.voxels for s in self.levels)
+        return {
+            "path": self.path,
+            "depth": self.depth,
+            "levels": [vars(s) for s in self.levels],  # empty/terminal exclude the sampled ones
+            "bricks": self.bricks,
+            "bytes": self.bytes,
+            "seconds": self.seconds,
+            "kernels": [{"name": n, "launches": k, "seconds": t} for n, k, t in self.kernels],
+            "voxels_per_second": voxels / self.seconds if self.seconds > 0 else 0.0,
+            "octaves": sum(s.octaves for s in self.levels),
+            "plain_octaves": sum(s.plain_octaves for s in self.levels),
+        }
+
+
+class HypertextureBaker:
+    """Evaluates one hypertexture on a device: node bounds and batched bricks."""
+
+    def __init__(self, ctx, params: HypertextureParams, shape: Shape | None = None, depth: int | None = None) -> None:
+        import pyopencl as cl
+
+        from gv.cl.programs import build
+        from gv.cl.timing import KernelTimer
+        from gv.tools.noise import NoiseEvaluator, noise_defines, pack
+
+        self._cl, self._pack, self._evaluator = cl, pack, NoiseEvaluator
+        self.ctx, self.params = ctx, params
+        self.shape = shape or params.base_shape()
+        self.depth = params.max_depth if depth is None else depth
+        if not 0 <= self.depth <= MAX_DEPTH:
+            raise GvInputError(f"depth {self.depth} is not in 0..{MAX_DEPTH} (the format's limit)")
+        self.half_side = extent(params, self.shape)
+        self.origin = np.full(3, -self.half_side)
+        self.size = 2.0 * self.half_side
+        self.brick = params.brick
+        self.timer = KernelTimer(ctx.queue)
+        program = build(ctx, "hypertexture.cl", noise_defines(ctx))
+        self._kernel = cl.Kernel(program, "gv_hypertexture_bricks")
+        # The deepest level's weights bound every level's field (weights grow with depth).
+        self.fine_weights = self.weights(self.depth)
+        self._fine_tails = pack(params.noise, self.fine_weights if len(self.fine_weights) else [0.0])[0]["tail"]
+        self._level_noise: dict[int, object] = {}
+
+    @property
+    def fine_weights_bound(self) -> float:
+        """The bound D_0 on |f| of every level's field (noise bound a * sum |w_i|, rounded up)."""
+        return float(self._fine_tails[0]) if len(self.fine_weights) else 0.0
+
+    def edge(self, level: int) -> float:
+        return self.size / (1 << level)
+
+    def voxel(self, level: int) -> float:
+        return self.edge(level) / self.brick
+
+    def weights(self, level: int) -> np.ndarray:
+        return octave_weights(self.params, self.voxel(level))
+
+    def _noise_buffer(self, level: int):
+        if level not in self._level_noise:
+            w = self.weights(level)
+            struct = self._pack(self.params.noise, w if len(w) else [0.0])
+            mf = self._cl.mem_flags
+            self._level_noise[level] = (
+                self._cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=struct),
+                len(w),
+            )
+        return self._level_noise[level]
+
+    # -- node bounds ------------------------------------------------------------------------
+    def classify(self, level: int, coords: np.ndarray, boxes: list | None = None) -> np.ndarray:
+        """EMPTY / TERMINAL / BRICK for nodes (n, 3) of a level, proven for every level below.
+
+        Each node is cut into SUB^3 boxes of half-edge r. Over a box around c: sdf is within
+        L * sqrt(3) * r of sdf(c); f_N is within G_n + D_n of f_n(c), with
+        G_n = sum_{i<n} |w_i| * 5 * (3 r F 2^i) from the noise's per-axis gradient bound (L1
+        radius 3 r in lattice units) and D_n the tail bound. n is the best trade-off among
+        octaves whose cells span >= 4 voxels of this level: their weight is 1 here and at
+        every deeper level, so f_n is the same for all of them. The node is empty (core)
+        when every box is provably void (core). ``boxes``, if given, receives per batch
+        (box centres, lower and upper bounds of s / shell, box half-edge) for inspection.
+        """
+        from gv.format.layout import BRICK, EMPTY, TERMINAL
+        from gv.tools.noise import NOISE_GRADIENT_BOUND, FractalParams, to_fixed
+
+        p = self.params
+        r = self.edge(level) / (2 * SUB)
+        w = np.abs(self.fine_weights.astype(np.float64))
+        n_whole = int(np.count_nonzero(self.weights(level) >= 1.0))
+        lattice_r = 3 * r * p.frequency * 2.0 ** np.arange(len(w))
+        grad = np.concatenate([[0.0], np.cumsum(w * NOISE_GRADIENT_BOUND * lattice_r)])
+        spread = grad + np.concatenate([self._fine_tails[: len(w)].astype(np.float64), [0.0]])
+        n = int(np.argmin(spread[: n_whole + 1])) if p.amplitude > 0 else 0
+        f_r = spread[n] + 1e-5  # + the float32 error of f_n(c), see tools/noise.tails
+        sdf_r = self.shape.bound_lipschitz * math.sqrt(3) * r
+        offsets = (np.stack(np.meshgrid(*[np.arange(SUB)] * 3, indexing="ij"), -1).reshape(-1, 3) + 0.5) / SUB
+        ev = None
+        if n > 0:
+            ev = self._evaluator(self.ctx, FractalParams(seed=p.noise.seed, octaves=n), weights=self.fine_weights[:n])
+        kinds = np.zeros(len(coords), dtype=np.int64)
+        for start in range(0, len(coords), CLASSIFY_BATCH):
+            c = coords[start : start + CLASSIFY_BATCH]
+            centres = self.origin + (c[:, None, :] + offsets[None]) * self.edge(level)
+            sdf = self.shape.distance(centres)
+            f_c = np.zeros(sdf.shape)
+            if ev is not None:
+                f_c = ev.points(to_fixed(centres.reshape(-1, 3) * p.frequency), 0).value.reshape(sdf.shape)
+            s_lo = sdf - sdf_r - p.amplitude * (f_c + f_r)
+            s_hi = sdf + sdf_r - p.amplitude * (f_c - f_r)
+            if boxes is not None:
+                boxes.append((centres, s_lo / p.shell, s_hi / p.shell, r))
+            empty, core = np.all(s_lo >= p.shell, axis=1), np.all(s_hi <= 0.0, axis=1)
+            kinds[start : start + len(c)] = np.where(empty, EMPTY, np.where(core, TERMINAL, BRICK))
+        if ev is not None:
+            stat = self.timer.stats["node_bounds"]
+            for _, launches, seconds in ev.timer.report():
+                stat.launches += launches
+                stat.seconds += seconds
+        return kinds
+
+    # -- bricks -----------------------------------------------------------------------------
+    def shell_coords(self, level: int, coords: np.ndarray, pad: int = 0) -> tuple[np.ndarray, int, int]:
+        """s / shell on each node's brick lattice grown by ``pad`` voxels: (n, S, S, S) [z, y, x],
+        plus the octaves evaluated and the octaves a plain sum would have taken."""
+        from gv.tools.noise import to_fixed
+
+        cl, p = self._cl, self.params
+        side = self.brick + 2 + 2 * pad
+        voxel = self.voxel(level)
+        first = self.origin + coords * self.edge(level) + (0.5 - 1 - pad) * voxel  # voxel (0,0,0)
+        noise_buf, n_oct = self._noise_buffer(level)
+        amplitude = p.amplitude if n_oct else 0.0
+        out = np.zeros((len(coords), side, side, side), dtype=np.float32)
+        octaves = 0
+        mf = cl.mem_flags
+        for start in range(0, len(coords), BATCH_BRICKS):
+            chunk = first[start : start + BATCH_BRICKS]
+            nb = len(chunk)
+            world = np.zeros((nb, 4), dtype=np.float32)
+            world[:, :3] = chunk
+            noise_origin = np.ascontiguousarray(to_fixed(chunk * p.frequency))
+            if self.shape.code < 0:
+                t = np.arange(side) * voxel
+                z, y, x = np.meshgrid(t, t, t, indexing="ij")
+                grid = np.stack([x, y, z], axis=-1)
+                sdf = self.shape.distance(chunk[:, None, None, None, :] + grid[None]).astype(np.float32)
+            else:
+                sdf = np.zeros(1, dtype=np.float32)
+            bufs = [
+                cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a)
+                for a in (world, noise_origin, np.ascontiguousarray(sdf))
+            ]
+            shell_out = cl.Buffer(self.ctx.context, mf.WRITE_ONLY, nb * side**3 * 4)
+            oct_out = cl.Buffer(self.ctx.context, mf.WRITE_ONLY, nb * side**3)
+            self.timer.launch(
+                f"hypertexture_bricks_{side}", self._kernel, (side**3, nb), None,
+                noise_buf, np.int32(self.shape.code), self.shape.device_dims(),
+                np.float32(amplitude), np.float32(p.shell), np.int32(p.noise.switches),
+                np.int32(side), np.float32(voxel), np.uint64(to_fixed(np.array([voxel * p.frequency]))[0]),
+                *bufs, shell_out, oct_out,
+            )  # fmt: skip
+            counts = np.zeros(nb * side**3, dtype=np.uint8)
+            cl.enqueue_copy(self.ctx.queue, out[start : start + nb], shell_out)
+            cl.enqueue_copy(self.ctx.queue, counts, oct_out)
+            self.ctx.queue.finish()
+            octaves += int(counts.sum(dtype=np.int64))
+        self.timer.collect()
+        return out, octaves, out.size * n_oct
+
+    def brick_channels(self, u: np.ndarray, pad: int) -> list[dict[str, np.ndarray]]:
+        """Channel arrays of each brick from shell coordinates grown by ``pad`` (1 with normals)."""
+        density = transfer(u)
+        inner = (slice(None),) + (slice(pad, u.shape[1] - pad),) * 3
+        rgba = colour(self.params, u[inner])
+        out = [{"density": density[inner][b], "color": rgba[b]} for b in range(len(u))]
+        if self.params.normals:
+            gz, gy, gx = np.gradient(density, axis=(1, 2, 3))
+            g = -np.stack([gx, gy, gz], axis=-1)[inner]
+            norm = np.linalg.norm(g, axis=-1, keepdims=True)
+            normal = np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0).astype(np.float32)
+            for b, channels in enumerate(out):
+                channels["normal"] = normal[b]
+        return out
+
+
+def bake(
+    ctx,
+    params: HypertextureParams,
+    path,
+    *,
+    shape: Shape | None = None,
+    depth: int | None = None,
+    codec: str = "zstd",
+    progress=None,
+) -> BakeSummary:
+    """Bake to ``path`` (atomic: nothing is left there on failure). ``progress(level,
+    done, total)`` is called as each level's bricks are computed."""
+    import os
+    import time
+
+    from gv.format.builder import OctreeBuilder
+    from gv.format.channels import COLOR, DENSITY, NORMAL, BrickLayout
+    from gv.format.layout import BRICK, EMPTY, TERMINAL
+    from gv.params import to_dict
+    from gv.tools.noise import NOISE_BOUND
+    from gv.version import __version__
+
+    t0 = time.perf_counter()
+    baker = HypertextureBaker(ctx, params, shape, depth)
+    channels = (DENSITY, COLOR, NORMAL) if params.normals else (DENSITY, COLOR)
+    layout = BrickLayout(params.brick, 1, channels)
+    pad = 1 if params.normals else 0
+    core = {"density": 1.0, "color": colour(params, np.zeros(()))}
+    summary = BakeSummary(str(path), baker.depth, [])
+    with OctreeBuilder(path, layout, origin=tuple(baker.origin), size=baker.size, codec=codec) as builder:
+        nodes = np.array([builder.root])
+        coords = np.zeros((1, 3), dtype=np.int64)
+        for level in range(baker.depth + 1):
+            stats = LevelStats()
+            summary.levels.append(stats)
+            kinds = baker.classify(level, coords) if len(coords) else np.zeros(0, dtype=np.int64)
+            for node in nodes[kinds == EMPTY]:
+                builder.set_empty(int(node))
+            for node in nodes[kinds == TERMINAL]:
+                builder.set_terminal(int(node), core)
+            stats.empty, stats.terminal = int((kinds == EMPTY).sum()), int((kinds == TERMINAL).sum())
+            shell = np.flatnonzero(kinds == BRICK)
+            next_nodes, next_coords = [], []
+            for start in range(0, len(shell), BATCH_BRICKS):
+                batch = shell[start : start + BATCH_BRICKS]
+                u, evaluated, plain = baker.shell_coords(level, coords[batch], pad)
+                stats.octaves += evaluated
+                stats.plain_octaves += plain
+                stats.voxels += u.size
+                last = level == baker.depth
+                for node, c, voxels in zip(nodes[batch], coords[batch], baker.brick_channels(u, pad), strict=True):
+                    # At the deepest level a constant brick (border included) interpolates to
+                    # that constant everywhere: storing it as empty/terminal loses nothing.
+                    if last and not voxels["density"].any():
+                        builder.set_empty(int(node))
+                        stats.empty_sampled += 1
+                        continue
+                    if last and np.all(voxels["density"] == 1.0) and np.all(voxels["color"] == core["color"]):
+                        builder.set_terminal(int(node), core)
+                        stats.terminal_sampled += 1
+                        continue
+                    builder.set_brick(int(node), voxels)
+                    stats.brick += 1
+                    if not last:
+                        next_nodes.extend(builder.subdivide(int(node)))
+                        next_coords.append(2 * c + CHILD_OFFSETS)
+                if progress:
+                    progress(level, start + len(batch), len(shell))
+            if progress and not len(shell):
+                progress(level, 0, 0)
+            nodes = np.array(next_nodes, dtype=np.int64)
+            coords = np.concatenate(next_coords) if next_coords else np.zeros((0, 3), dtype=np.int64)
+        provenance = {
+            "tool": "gv-bake hypertexture",
+            "gv_version": __version__,
+            "params": to_dict(params) if shape is None else {**to_dict(params), "shape": "python callable"},
+            "depth": baker.depth,
+            "noise_bound": NOISE_BOUND,
+            "codec": codec,
+        }
+        out = builder.finish(provenance=provenance)
+    summary.seconds = time.perf_counter() - t0
+    summary.kernels = baker.timer.report()
+    summary.bytes = os.path.getsize(out)
+    summary.path = str(out)
+    return summary
