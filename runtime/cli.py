@@ -1,13 +1,28 @@
-"""``gv-render``: render .gvo files by cone tracing on an OpenCL device."""
+"""``gv-render``: render .gvo files by cone tracing on an OpenCL device.
+
+    gv-render FILE.gvo -o out.exr [options]      (shorthand for `gv-render render FILE.gvo ...`)
+    gv-render devices                             list OpenCL devices
+
+A first argument that is not a command name is taken as the file of the ``render`` command.
+Cameras: ``--camera orbit:DIST,AZIMUTH,ELEVATION`` (degrees, around the volume's centre) or
+``--camera EX,EY,EZ:TX,TY,TZ`` (eye and target, model units); ``--fov`` or ``--ortho HEIGHT``.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+import sys
 from collections.abc import Sequence
 
-from gv.cl.device import choose_device, list_devices
+from gv.cl.device import choose_device, get_context, list_devices
 from gv.cli_common import make_parser, run
-from gv.errors import EXIT_OK
+from gv.errors import EXIT_OK, GvInputError
+from gv.runtime.camera import Camera
+from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
+from gv.runtime.settings import RenderSettings
+
+COMMANDS = ("render", "devices")
 
 
 def run_list_devices(args: argparse.Namespace) -> int:
@@ -18,16 +33,183 @@ def run_list_devices(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise GvInputError(f"{what} {text!r}: expected {n} comma-separated numbers") from None
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise GvInputError(f"{what} {text!r}: expected {n} finite comma-separated numbers")
+    return vals
+
+
+def parse_camera(spec: str, centre: tuple[float, ...], args: argparse.Namespace) -> Camera:
+    up = _floats(args.up, 3, "--up")
+    if spec.startswith("orbit:"):
+        vals = spec[len("orbit:") :].split(",")
+        if not 1 <= len(vals) <= 3:
+            raise GvInputError(f"--camera {spec!r}: expected orbit:DIST[,AZIMUTH[,ELEVATION]]")
+        dist, az, el = (*_floats(",".join(vals), len(vals), "--camera orbit"), 30.0, 20.0)[:3]
+        a, e = math.radians(az), math.radians(el)
+        offset = (math.cos(e) * math.sin(a), math.sin(e), math.cos(e) * math.cos(a))
+        eye = tuple(c + dist * o for c, o in zip(centre, offset, strict=True))
+        target = tuple(centre)
+    elif ":" in spec:
+        eye_s, target_s = spec.split(":", 1)
+        eye, target = _floats(eye_s, 3, "--camera eye"), _floats(target_s, 3, "--camera target")
+    else:
+        raise GvInputError(f"--camera {spec!r}: expected orbit:DIST,AZ,EL or EX,EY,EZ:TX,TY,TZ")
+    return Camera(eye, target, up, args.fov, args.ortho)  # type: ignore[arg-type]
+
+
+def settings_from(args: argparse.Namespace) -> RenderSettings:
+    return RenderSettings(
+        step_factor=args.step_factor,
+        lod_bias=args.lod_bias,
+        opacity_cutoff=args.opacity_cutoff,
+        density_scale=args.density_scale,
+        depth_threshold=args.depth_threshold,
+        light=_floats(args.light, 3, "--light") if args.light else None,  # type: ignore[arg-type]
+        max_level=args.max_level,
+        max_uploads=args.max_uploads,
+    )
+
+
+def stats_table(history: list[FrameStats]) -> str:
+    total = FrameStats(frame=len(history))
+    kernels: dict[str, list[float]] = {}
+    for s in history:
+        for name in ("requests", "uploads", "evictions", "bad_bricks", "hits", "misses", "bytes_read"):
+            setattr(total, name, getattr(total, name) + getattr(s, name))
+        for name, (n, sec) in s.kernels.items():
+            k = kernels.setdefault(name, [0, 0.0])
+            k[0] += n
+            k[1] += sec
+    last = history[-1]
+    rows = [
+        ("frames", f"{len(history)}"),
+        ("converged", "yes" if last.converged else f"no ({last.requests} requests unmet)"),
+        ("requests", f"{total.requests}"),
+        ("uploads", f"{total.uploads}"),
+        ("evictions", f"{total.evictions}"),
+        ("bad bricks", f"{total.bad_bricks}"),
+        ("hit rate (last frame)", f"{100 * last.hit_rate:.2f}%"),
+        ("bytes read", f"{total.bytes_read / 1e6:.3f} MB"),
+        ("render (last frame)", f"{1e3 * last.kernels.get('render', (0, 0.0))[1]:.3f} ms"),
+    ]
+    lines = ["", "stat                     value"] + [f"{k:<24} {v}" for k, v in rows]
+    lines += ["", "kernel / copy            launches   total ms"]
+    for name, (n, sec) in sorted(kernels.items(), key=lambda kv: -kv[1][1]):
+        lines.append(f"{name:<24} {int(n):8d} {1e3 * sec:10.3f}")
+    return "\n".join(lines)
+
+
+def print_trace(result: FrameResult, pixel: tuple[int, int]) -> None:
+    events = {0: "sample", 1: "empty", 2: "terminal"}
+    print(f"pixel {pixel[0]},{pixel[1]}: {0 if result.trace is None else len(result.trace)} steps")
+    print(
+        f"{'#':>5} {'event':<8} {'t':>10} {'lod':>6} {'level':>5} {'x':>9} {'y':>9} {'z':>9} "
+        f"{'sample':>9} {'dt':>9} {'opacity':>8}"
+    )
+    for i, r in enumerate(result.trace if result.trace is not None else []):
+        print(
+            f"{i:5d} {events.get(int(r['event']), '?'):<8} {r['t']:10.5f} {r['lod']:6.2f} {int(r['level']):5d} "
+            f"{r['x']:9.5f} {r['y']:9.5f} {r['z']:9.5f} {r['density']:9.5f} {r['dt']:9.6f} {r['opacity']:8.5f}"
+        )
+    rgba = tuple(round(float(v), 5) for v in result.rgba[pixel[1], pixel[0]])
+    print(f"rgba {rgba}  depth {result.depth[pixel[1], pixel[0]]}")
+
+
+def run_render(args: argparse.Namespace) -> int:
+    from gv.runtime.image_io import FORMATS, write_image
+
+    if args.output is not None and not args.output.lower().endswith(FORMATS):
+        raise GvInputError(f"-o {args.output}: the output must end in one of {FORMATS}")
+    if args.frames is not None and args.frames < 1:
+        raise GvInputError(f"--frames {args.frames}: must be at least 1")
+    pixel = None
+    if args.pixel:
+        px = _floats(args.pixel, 2, "--pixel")
+        pixel = (int(px[0]), int(px[1]))
+        if not (0 <= pixel[0] < args.width and 0 <= pixel[1] < args.height):
+            raise GvInputError(f"--pixel {args.pixel} is outside the {args.width}x{args.height} image")
+    check_image_size(args.width, args.height)
+    settings = settings_from(args)
+    ctx = get_context(args.device)
+    with Renderer(ctx, args.file, cache_mb=args.cache_mb, cache_bricks=args.cache_bricks, filter=args.filter) as r:
+        size = r.gvo.size
+        centre = tuple(o + size / 2 for o in r.gvo.origin)
+        camera = parse_camera(args.camera or f"orbit:{2.2 * size}", centre, args)
+
+        def progress(s: FrameStats) -> None:
+            if not args.quiet:
+                print(s.line(), file=sys.stderr)
+
+        if args.frames is not None:
+            history = []
+            for _ in range(args.frames):
+                result = r.render(camera, args.width, args.height, settings)
+                history.append(result.stats)
+                progress(result.stats)
+        else:
+            result = r.render_until_converged(
+                camera, args.width, args.height, settings, max_frames=args.max_frames, progress=progress
+            )
+            history = result.history
+        if pixel is not None:  # trace on the final cache state
+            traced = r.render(camera, args.width, args.height, settings, pixel=pixel)
+            print_trace(traced, pixel)
+        if args.output is not None:
+            write_image(args.output, result.rgba, result.depth)
+        if not args.quiet:
+            print(stats_table(history))
+    return EXIT_OK
+
+
+def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("render", parents=[parent], help="render a .gvo file (the default command)")
+    p.add_argument("file", help="the .gvo file")
+    p.add_argument("-o", "--output", help="image to write: .exr (R,G,B,A,Z float) or .png (8-bit sRGB)")
+    p.add_argument("--width", type=int, default=512, help=f"image width, 1..{MAX_SIDE}")
+    p.add_argument("--height", type=int, default=512, help=f"image height, 1..{MAX_SIDE} ({MAX_PIXELS} pixels at most)")
+    p.add_argument("--camera", help="orbit:DIST,AZ,EL or EX,EY,EZ:TX,TY,TZ (default: orbit at 2.2 × the volume size)")
+    p.add_argument("--up", default="0,1,0", help="camera up vector")
+    p.add_argument("--fov", type=float, default=40.0, help="vertical field of view, degrees")
+    p.add_argument("--ortho", type=float, default=None, metavar="HEIGHT", help="orthographic, image HEIGHT units tall")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--frames", type=int, default=None, help="render exactly N frames")
+    g.add_argument("--until-converged", action="store_true", help="render until nothing is missing (the default)")
+    p.add_argument("--max-frames", type=int, default=100, help="give up converging after this many frames")
+    d = RenderSettings()
+    p.add_argument("--step-factor", type=float, default=d.step_factor, help="step / voxel size of the level")
+    p.add_argument("--lod-bias", type=float, default=d.lod_bias, help="voxel size sought / cone diameter")
+    p.add_argument("--opacity-cutoff", type=float, default=d.opacity_cutoff, help="early ray termination")
+    p.add_argument("--density-scale", type=float, default=d.density_scale, help="extinction per unit density, 1/units")
+    p.add_argument("--depth-threshold", type=float, default=d.depth_threshold, help="opacity that defines depth")
+    p.add_argument("--light", default=None, help="direction towards a directional light, x,y,z (default: unlit)")
+    p.add_argument("--max-level", type=int, default=None, help="deepest level used")
+    p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")
+    p.add_argument("--filter", choices=("hw", "sw"), default="hw", help="3D-image trilinear filtering or software")
+    p.add_argument("--cache-mb", type=float, default=256.0, help="brick pool size in MB")
+    p.add_argument("--cache-bricks", type=int, default=None, help="brick pool size in bricks (overrides --cache-mb)")
+    p.add_argument("--pixel", default=None, metavar="X,Y", help="print the cone's steps for this pixel")
+    p.set_defaults(func=run_render)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser, parent = make_parser("gv-render", "Cone-trace .gvo brick octrees on an OpenCL device.")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND")
+    add_render_parser(sub, parent)
     p = sub.add_parser("devices", parents=[parent], help="list OpenCL devices (* = the one gv would use)")
     p.set_defaults(func=run_list_devices)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run("gv-render", build_parser(), argv)
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args and not args[0].startswith("-") and args[0] not in COMMANDS:
+        args.insert(0, "render")
+    return run("gv-render", build_parser(), args)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,102 @@
+"""Run every benchmark of the project on one device and print one table last.
+
+    python bench/run_all.py [--device pocl|nvidia|P:D] [--quick] [--json OUT.json] [--only NAME ...]
+
+Each benchmark is a script ``bench/bench_NAME.py`` taking ``--device`` and ``--json PATH``
+(and ``--quick`` for a reduced size); it prints its own detailed table and writes its rows
+as JSON. This runner collects them into one machine-readable file and a summary table:
+name, size, time, throughput, device.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+# (script, extra arguments for --quick); the order is the order of the table
+SUITE = [
+    ("noise", ["--size", "64", "--repeat", "1"]),
+    ("bake", ["--quick"]),
+    ("render", ["--quick"]),
+    ("instancing", ["--quick"]),
+    ("io_slots", ["--quick"]),
+    ("tradeoff", ["--quick"]),
+]
+
+
+def summarize(name: str, doc: dict) -> list[tuple[str, str, str, str]]:
+    """(name, size, time, throughput) lines for the final table from a bench's JSON."""
+    lines = []
+    for row in doc.get("rows", []):
+        label = name + ": " + " ".join(str(row[k]) for k in ("case", "mode", "scene", "setting") if k in row)
+        size = str(row.get("size", doc.get("size", "")))
+        seconds = row.get("seconds", row.get("time_s", row.get("frame_s")))
+        time_text = f"{seconds * 1e3:.3f} ms" if isinstance(seconds, (int, float)) else ""
+        if "evals_per_s" in row:
+            thr = f"{row['evals_per_s'] / 1e6:.1f} Meval/s"
+        elif "throughput" in row:
+            thr = f"{row['throughput']:.3g} {row.get('unit', '')}"
+        elif "fps" in row:
+            thr = f"{row['fps']:.1f} fps"
+        else:
+            thr = ""
+        lines.append((label.strip(), size, time_text, thr))
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--quick", action="store_true", help="reduced sizes (a smoke run)")
+    ap.add_argument("--json", default=None, help="write every benchmark's rows here")
+    ap.add_argument("--only", nargs="*", default=None, help="run only these benchmarks")
+    args = ap.parse_args(argv)
+    results, table, failed = {}, [], []
+    device_label = args.device or "default (PoCL)"
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, quick_args in SUITE:
+            script = HERE / f"bench_{name}.py"
+            if args.only is not None and name not in args.only:
+                continue
+            if not script.exists():
+                print(f"== {name}: no bench/bench_{name}.py", file=sys.stderr)
+                failed.append(name)
+                continue
+            out = Path(tmp) / f"{name}.json"
+            cmd = [sys.executable, str(script), "--json", str(out)]
+            if args.device:
+                cmd += ["--device", args.device]
+            if args.quick:
+                cmd += quick_args
+            print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd)
+            if proc.returncode != 0 or not out.exists():
+                print(f"== {name}: failed (exit {proc.returncode})", file=sys.stderr)
+                failed.append(name)
+                continue
+            doc = json.loads(out.read_text())
+            doc["wall_s"] = time.perf_counter() - t0
+            device_label = doc.get("device", device_label)
+            results[name] = doc
+            table += summarize(name, doc)
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1, sort_keys=True))
+    print(f"\nbenchmarks on {device_label}")
+    print(f"{'name':<52}{'size':>12}{'time':>14}{'throughput':>20}")
+    for name, size, t, thr in table:
+        print(f"{name[:52]:<52}{size:>12}{t:>14}{thr:>20}")
+    if failed:
+        print(f"failed or missing: {', '.join(failed)}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,343 @@
+/* Voxel cone tracing of a sparse brick octree (OpenCL C 1.2).
+ *
+ * One work item per pixel. Positions are in the volume's unit cube u = (x - origin) / size;
+ * distances t are in model units along a unit direction. At each step the cone diameter
+ * picks a continuous level lf: the level whose voxel (size / (res * 2^l)) matches the
+ * diameter times the LOD bias. The sample is trilinear in the brick of level floor(lf) and in
+ * that of the next level, blended linearly by the fraction (quadrilinear: no popping).
+ * Empty nodes are crossed in one step and terminal (constant) nodes in closed form. Missing
+ * bricks fall back to the deepest resident ancestor (else the node's mean) and are requested;
+ * every slot sampled gets this frame's timestamp, which drives the LRU replacement.
+ */
+#include "gv_common.h"
+#include "cache_types.h"
+#include "render_types.h"
+#include "render_sample.h"
+
+typedef struct {
+    uint region; /* an empty or terminal node covering u at a level <= la, else GV_NONE */
+    uint na, nb; /* nodes sampled at levels la and lb (nb == na where na is the finest data) */
+    uint ba, bb; /* deepest resident brick node at or above na / nb, or GV_NONE */
+    uint level_b; /* level of nb (of region when region is set) */
+} gv_path;
+
+/* Index 0..7 of the child of a level-`level` node that contains u (x fastest). */
+inline uint gv_child_index(float3 u, uint level)
+{
+    int n = 1 << (level + 1);
+    int3 c = clamp(convert_int3(floor(u * (float)n)), 0, n - 1);
+    return (uint)((c.x & 1) | ((c.y & 1) << 1) | ((c.z & 1) << 2));
+}
+
+inline gv_path gv_descend(__global const gv_rnode *nodes, float3 u, uint la, uint lb)
+{
+    gv_path p;
+    p.region = p.na = p.nb = p.ba = p.bb = GV_NONE;
+    uint node = 0u, best = GV_NONE;
+    for (uint level = 0u;; ++level) {
+        gv_rnode n = nodes[node];
+        p.level_b = level;
+        if (GV_NODE_KIND(n) != GV_BRICK) {
+            if (level <= la) {
+                p.region = node;
+            } else {
+                p.nb = node;
+                p.bb = best;
+            }
+            return p;
+        }
+        if (n.slot < GV_SLOT_BAD)
+            best = node;
+        if (level == la) {
+            p.na = node;
+            p.ba = best;
+        }
+        if (level == lb || n.child == GV_NONE) {
+            if (p.na == GV_NONE) {
+                p.na = node;
+                p.ba = best;
+            }
+            p.nb = node;
+            p.bb = best;
+            return p;
+        }
+        node = n.child + gv_child_index(u, level);
+    }
+}
+
+/* Position of u inside its level-`level` node's cube, in [0, 1]^3. */
+inline float3 gv_local(float3 u, uint level)
+{
+    float n = (float)(1u << level);
+    float3 c = clamp(floor(u * n), 0.0f, n - 1.0f);
+    return u * n - c;
+}
+
+/* Distance along the ray (model units) from u to the exit of its level-`level` node. */
+inline float gv_exit(float3 u, float3 inv_ud, uint level)
+{
+    float n = (float)(1u << level);
+    float3 lo = clamp(floor(u * n), 0.0f, n - 1.0f) / n;
+    float3 hi = lo + 1.0f / n;
+    float3 t = fmax((lo - u) * inv_ud, (hi - u) * inv_ud);
+    return fmax(fmin(fmin(t.x, t.y), t.z), 0.0f);
+}
+
+inline gv_samp gv_const(gv_rnode n)
+{
+    gv_samp s;
+    s.d = n.density;
+#if GV_COLOR_TYPE != 0
+    s.c = n.color.xyz;
+#else
+    s.c = (float3)(1.0f);
+#endif
+    return s;
+}
+
+/* The sample of `node` at u: its brick if resident, else the fallback (and a request). */
+inline gv_samp gv_node_sample(__global const gv_rnode *nodes, GV_POOL_PARAMS, uint node, uint best, float3 u,
+                              uint frame, __global uint *slot_time, __global uchar *requests, uint *hits,
+                              uint *misses, uint *used_slot)
+{
+    gv_rnode n = nodes[node];
+    *used_slot = GV_NONE;
+    if (GV_NODE_KIND(n) != GV_BRICK)
+        return gv_const(n);
+    if (n.slot < GV_SLOT_BAD) {
+        ++*hits;
+        slot_time[n.slot] = frame;
+        *used_slot = n.slot;
+        return gv_sample_brick(GV_POOL_ARGS, n.slot, gv_local(u, GV_NODE_LEVEL(n)));
+    }
+    ++*misses;
+    if (n.slot == GV_NONE)
+        requests[node] = (uchar)1;
+    if (best != GV_NONE) {
+        gv_rnode b = nodes[best];
+        slot_time[b.slot] = frame;
+        *used_slot = b.slot;
+        return gv_sample_brick(GV_POOL_ARGS, b.slot, gv_local(u, GV_NODE_LEVEL(b)));
+    }
+    return gv_const(n);
+}
+
+/* Lambert factor from the density gradient in one brick (central differences over one voxel,
+ * which stay inside the brick's border wherever lc is in the node). */
+inline float gv_shade(GV_POOL_PARAMS, uint slot, float3 lc, float3 light, float ambient)
+{
+    float h = 0.5f / (float)GV_RES;
+    float3 g;
+    g.x = gv_sample_brick(GV_POOL_ARGS, slot, lc + (float3)(h, 0, 0)).d -
+          gv_sample_brick(GV_POOL_ARGS, slot, lc - (float3)(h, 0, 0)).d;
+    g.y = gv_sample_brick(GV_POOL_ARGS, slot, lc + (float3)(0, h, 0)).d -
+          gv_sample_brick(GV_POOL_ARGS, slot, lc - (float3)(0, h, 0)).d;
+    g.z = gv_sample_brick(GV_POOL_ARGS, slot, lc + (float3)(0, 0, h)).d -
+          gv_sample_brick(GV_POOL_ARGS, slot, lc - (float3)(0, 0, h)).d;
+    /* a flat field has no normal: fade the lighting out below a density step of 0.02 per
+     * voxel, or rounding noise in near-constant regions would flip normals into speckle */
+    float len = length(g);
+    float lambert = len > 0.0f ? fmax(dot(-g / len, light), 0.0f) : 1.0f;
+    return mix(1.0f, ambient + (1.0f - ambient) * lambert, clamp(len / 0.02f, 0.0f, 1.0f));
+}
+
+typedef struct {
+    float T;      /* transmittance so far */
+    float3 C;     /* premultiplied colour so far */
+    float depth;  /* distance where 1 - T first reached the threshold, or +inf */
+} gv_accum;
+
+/* Composite a segment of constant extinction: exact for the segment, whatever its length. */
+inline void gv_composite(gv_accum *acc, float sigma, float ds, float3 c, float t_start, float thr)
+{
+    float alpha = 1.0f - exp(-sigma * ds);
+    if (isinf(acc->depth) && 1.0f - acc->T * (1.0f - alpha) >= thr) {
+        float x = sigma > 0.0f ? log(acc->T / (1.0f - thr)) / sigma : 0.0f;
+        acc->depth = t_start + clamp(x, 0.0f, ds);
+    }
+    acc->C += acc->T * alpha * c;
+    acc->T *= 1.0f - alpha;
+}
+
+inline void gv_trace(__global float *trace, uint *count, float ev, float t, float lf, uint level, float3 x,
+                     float d, float alpha, float ds)
+{
+    if (*count >= GV_TRACE_MAX)
+        return;
+    __global float *r = trace + 1 + (size_t)(*count) * GV_TRACE_FIELDS;
+    r[0] = ev;
+    r[1] = t;
+    r[2] = lf;
+    r[3] = (float)level;
+    r[4] = x.x;
+    r[5] = x.y;
+    r[6] = x.z;
+    r[7] = d;
+    r[8] = alpha;
+    r[9] = ds;
+    ++*count;
+}
+
+__kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
+                     GV_POOL_PARAMS, __global float4 *rgba, __global float *depth, __global uint *slot_time,
+                     __global uchar *requests, __global uint *counters, __global float *trace)
+{
+    /* Hit/miss counters: GPUs sum them per work group first (one global atomic per group);
+     * on CPUs (PoCL) a barrier costs more than the atomics it saves, twice the frame time. */
+#ifdef GV_LOCAL_COUNTERS
+    __local uint l_hits, l_misses;
+    if (get_local_id(0) == 0 && get_local_id(1) == 0) {
+        l_hits = 0u;
+        l_misses = 0u;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+#endif
+    uint x = get_global_id(0), y = get_global_id(1);
+    bool active = x < P->width && y < P->height;
+    uint hits = 0u, misses = 0u;
+
+    if (active) {
+        uint pixel = y * P->width + x;
+        bool tracing = pixel == P->debug_pixel;
+        uint n_trace = 0u;
+        float px = ((float)x + 0.5f) / (float)P->width * 2.0f - 1.0f;
+        float py = 1.0f - ((float)y + 0.5f) / (float)P->height * 2.0f;
+        float3 o, d;
+        if (P->ortho) {
+            o = P->cam_pos.xyz + px * P->cam_right.xyz + py * P->cam_up.xyz;
+            d = P->cam_fwd.xyz;
+        } else {
+            o = P->cam_pos.xyz;
+            d = normalize(P->cam_fwd.xyz + px * P->cam_right.xyz + py * P->cam_up.xyz);
+        }
+        float size = V->size;
+        float res = (float)V->brick_res;
+        float3 uo = (o - V->origin.xyz) / size;
+        float3 ud = d / size;
+        /* no zero components: 0 * inf would make the slab test NaN on a face */
+        ud = select(ud, copysign((float3)(1e-30f), ud), fabs(ud) < (float3)(1e-30f));
+        float3 inv_ud = 1.0f / ud;
+        float3 ta = (0.0f - uo) * inv_ud, tb = (1.0f - uo) * inv_ud;
+        float3 tmin = fmin(ta, tb), tmax = fmax(ta, tb);
+        float t0 = fmax(fmax(fmax(tmin.x, tmin.y), tmin.z), 0.0f);
+        float t1 = fmin(fmin(tmax.x, tmax.y), tmax.z);
+
+        gv_accum acc;
+        acc.T = 1.0f;
+        acc.C = (float3)(0.0f);
+        acc.depth = INFINITY;
+        if (t0 < t1) {
+            /* march from the entry point: keeps precision when the camera is far away */
+            float3 ub = uo + ud * t0;
+            float L = t1 - t0;
+            float s = 0.0f;
+            float thr = P->depth_threshold;
+            /* the last descent, reused while the ray stays in the same finest cell at the same
+             * levels: consecutive steps mostly do, and the path is a function of that cell */
+            gv_path path;
+            path.level_b = 0u;
+            uint path_la = GV_NONE, path_lb = GV_NONE;
+            int3 path_cell = (int3)(-1);
+            for (uint step = 0u; s < L && step < P->max_steps; ++step) {
+                float tcam = t0 + s;
+                float diam = P->diam0 + P->spread * tcam;
+                float lf = log2(size / (res * P->lod_bias * diam));
+                lf = clamp(isnan(lf) ? (float)P->lod_max : lf, (float)P->lod_min, (float)P->lod_max);
+                uint la = (uint)lf;
+                float frac = lf - (float)la;
+                uint lb = (frac > 0.0f && la < P->lod_max) ? la + 1u : la;
+                if (lb == la)
+                    frac = 0.0f;
+                /* nodes are looked up a hair ahead of s, so that a segment ending exactly on a
+                 * face finds the next node while segments still start and end exactly on faces */
+                float eps = fmax(1e-4f * size / (float)(1u << lb), 2.4e-7f * (s + size));
+                float3 u = ub + ud * (s + eps);
+                int nb_cells = 1 << path.level_b;
+                int3 cell = clamp(convert_int3(floor(u * (float)nb_cells)), 0, nb_cells - 1);
+                if (la != path_la || lb != path_lb || any(cell != path_cell)) {
+                    path = gv_descend(nodes, u, la, lb);
+                    path_la = la;
+                    path_lb = lb;
+                    nb_cells = 1 << path.level_b;
+                    path_cell = clamp(convert_int3(floor(u * (float)nb_cells)), 0, nb_cells - 1);
+                }
+
+                if (path.region != GV_NONE) {
+                    gv_rnode n = nodes[path.region];
+                    float ds = fmin(eps + gv_exit(u, inv_ud, path.level_b), L - s);
+                    float dens = 0.0f;
+                    if (GV_NODE_KIND(n) == GV_TERMINAL) {
+                        gv_samp c = gv_const(n);
+                        dens = c.d;
+                        gv_composite(&acc, fmax(c.d, 0.0f) * P->density_scale, ds, c.c, tcam, thr);
+                    }
+                    if (tracing)
+                        gv_trace(trace, &n_trace, GV_NODE_KIND(n) == GV_TERMINAL ? GV_EV_TERMINAL : GV_EV_EMPTY,
+                                 tcam, lf, path.level_b, V->origin.xyz + (ub + ud * s) * size, dens, 1.0f - acc.T, ds);
+                    s += ds;
+                } else {
+                    /* step from the voxel size of the finest level actually sampled */
+                    float lev = fmin(lf, (float)path.level_b);
+                    float ds = P->step_factor * size / (res * exp2(lev));
+                    /* a step ends at the latest on the face of the finest node sampled */
+                    ds = fmin(fmin(ds, eps + gv_exit(u, inv_ud, path.level_b)), L - s);
+                    float3 um = ub + ud * (s + 0.5f * ds);
+                    uint slot_a, slot_b;
+                    gv_samp sa = gv_node_sample(nodes, GV_POOL_ARGS, path.na, path.ba, um, P->frame, slot_time,
+                                                requests, &hits, &misses, &slot_a);
+                    gv_samp sm = sa;
+                    if (frac > 0.0f && path.nb != path.na) {
+                        gv_samp sb = gv_node_sample(nodes, GV_POOL_ARGS, path.nb, path.bb, um, P->frame,
+                                                    slot_time, requests, &hits, &misses, &slot_b);
+                        sm.d = mix(sa.d, sb.d, frac);
+                        sm.c = mix(sa.c, sb.c, frac);
+                    }
+                    float sigma = fmax(sm.d, 0.0f) * P->density_scale;
+                    float3 c = sm.c;
+                    if (P->light_dir.w > 0.0f && slot_a != GV_NONE && sigma > 0.0f) {
+                        uint lvl = GV_NODE_LEVEL(nodes[nodes[path.na].slot == slot_a ? path.na : path.ba]);
+                        c *= gv_shade(GV_POOL_ARGS, slot_a, gv_local(um, lvl), P->light_dir.xyz, P->ambient);
+                    }
+                    gv_composite(&acc, sigma, ds, c, tcam, thr);
+                    if (tracing)
+                        gv_trace(trace, &n_trace, GV_EV_SAMPLE, tcam + 0.5f * ds, lf, path.level_b,
+                                 V->origin.xyz + um * size, sm.d, 1.0f - acc.T, ds);
+                    s += ds;
+                }
+                if (1.0f - acc.T >= P->opacity_cutoff)
+                    break;
+            }
+        }
+        if (tracing)
+            trace[0] = (float)n_trace;
+        rgba[pixel] = (float4)(acc.C, 1.0f - acc.T);
+        depth[pixel] = acc.depth;
+    }
+
+#ifdef GV_LOCAL_COUNTERS
+    if (hits)
+        atomic_add(&l_hits, hits);
+    if (misses)
+        atomic_add(&l_misses, misses);
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (get_local_id(0) == 0 && get_local_id(1) == 0) {
+        if (l_hits)
+            atomic_add(&counters[0], l_hits);
+        if (l_misses)
+            atomic_add(&counters[1], l_misses);
+    }
+#else
+    if (hits)
+        atomic_add(&counters[0], hits);
+    if (misses)
+        atomic_add(&counters[1], misses);
+#endif
+}
+
+/* After uploads and evictions: point nodes at their new slots (GV_NONE when evicted). */
+__kernel void set_slots(__global gv_rnode *nodes, __global const uint *node_ids, __global const uint *slots, uint n)
+{
+    uint i = get_global_id(0);
+    if (i < n)
+        nodes[node_ids[i]].slot = slots[i];
+}

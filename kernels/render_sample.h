@@ -1,0 +1,98 @@
+/* Trilinear sampling of one resident brick (OpenCL C 1.2).
+ *
+ * Compile-time defines (from gv.runtime.cache.BrickPool.defines()):
+ *   GV_RES          interior voxels per brick side;  GV_SIDE = GV_RES + 2 (1-voxel border)
+ *   GV_FILTER_SW    software trilinear over a byte buffer; otherwise 3D images + CLK_FILTER_LINEAR
+ *   GV_POOL_GX/GY   slots per pool row / layer (image pools)
+ *   GV_SLOT_STRIDE  bytes per slot (buffer pools); GV_COLOR_OFFSET: start of the colour block
+ *   GV_DENSITY_TYPE, GV_COLOR_TYPE  channel storage: 1 u8, 2 s8, 3 f16, 4 f32 (colour 0: none)
+ *
+ * `lc` is the position inside the node's cube, [0, 1]^3 (up to half a voxel beyond, for gradients). Voxel v of the brick has its
+ * centre at lc (v + 1/2) / GV_RES and the border voxels v = -1 and v = GV_RES continue the
+ * neighbour's lattice, so reading only this brick is seamless across brick faces.
+ */
+#ifndef GV_RENDER_SAMPLE_H
+#define GV_RENDER_SAMPLE_H
+
+typedef struct {
+    float d;  /* density */
+    float3 c; /* emission colour (linear RGB) */
+} gv_samp;
+
+#ifdef GV_FILTER_SW
+
+#define GV_POOL_PARAMS __global const uchar *pool
+#define GV_POOL_ARGS pool
+
+#if GV_DENSITY_TYPE == 1
+#define GV_LOAD_D(b, i) ((float)(b)[i] * (1.0f / 255.0f))
+#elif GV_DENSITY_TYPE == 2
+#define GV_LOAD_D(b, i) fmax((float)((__global const char *)(b))[i] * (1.0f / 127.0f), -1.0f)
+#elif GV_DENSITY_TYPE == 3
+#define GV_LOAD_D(b, i) vload_half((i), (__global const half *)(b))
+#else
+#define GV_LOAD_D(b, i) (((__global const float *)(b))[i])
+#endif
+
+#if GV_COLOR_TYPE == 1
+#define GV_LOAD_C(b, i) (convert_float3(vload3(0, (b) + GV_COLOR_OFFSET + 4 * (i))) * (1.0f / 255.0f))
+#elif GV_COLOR_TYPE == 2
+#define GV_LOAD_C(b, i) \
+    fmax(convert_float3(vload3(0, (__global const char *)(b) + GV_COLOR_OFFSET + 4 * (i))) * (1.0f / 127.0f), -1.0f)
+#elif GV_COLOR_TYPE == 3
+#define GV_LOAD_C(b, i) vload_half4((i), (__global const half *)((b) + GV_COLOR_OFFSET)).xyz
+#elif GV_COLOR_TYPE == 4
+#define GV_LOAD_C(b, i) vload4((i), (__global const float *)((b) + GV_COLOR_OFFSET)).xyz
+#else
+#define GV_LOAD_C(b, i) ((float3)(1.0f))
+#endif
+
+inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
+{
+    __global const uchar *b = pool + (size_t)slot * GV_SLOT_STRIDE;
+    /* index space: voxel index i (border included) has its centre at q = i */
+    float3 q = clamp(lc, -0.5f / GV_RES, 1.0f + 0.5f / GV_RES) * (float)GV_RES + 0.5f;
+    int3 i0 = clamp(convert_int3(floor(q)), 0, GV_SIDE - 2);
+    float3 f = q - convert_float3(i0);
+    float d = 0.0f;
+    float3 c = (float3)(0.0f);
+    for (int k = 0; k < 8; ++k) {
+        int3 o = (int3)(k & 1, (k >> 1) & 1, (k >> 2) & 1);
+        float w = (o.x ? f.x : 1.0f - f.x) * (o.y ? f.y : 1.0f - f.y) * (o.z ? f.z : 1.0f - f.z);
+        int idx = ((i0.z + o.z) * GV_SIDE + (i0.y + o.y)) * GV_SIDE + (i0.x + o.x);
+        d += w * GV_LOAD_D(b, idx);
+        c += w * GV_LOAD_C(b, idx);
+    }
+    gv_samp s;
+    s.d = d;
+    s.c = c;
+    return s;
+}
+
+#else /* hardware trilinear filtering of 3D images */
+
+#define GV_POOL_PARAMS __read_only image3d_t dens_img, __read_only image3d_t color_img
+#define GV_POOL_ARGS dens_img, color_img
+
+__constant sampler_t gv_linear = CLK_NORMALIZED_COORDS_FALSE | CLK_ADDRESS_CLAMP_TO_EDGE | CLK_FILTER_LINEAR;
+
+inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
+{
+    float3 base = (float3)((float)(slot % GV_POOL_GX), (float)((slot / GV_POOL_GX) % GV_POOL_GY),
+                           (float)(slot / (GV_POOL_GX * GV_POOL_GY))) * (float)GV_SIDE;
+    /* texel i holds voxel i - 1 and has its centre at i + 1/2 */
+    float3 p = base + clamp(lc, -0.5f / GV_RES, 1.0f + 0.5f / GV_RES) * (float)GV_RES + 1.0f;
+    float4 coord = (float4)(p, 0.0f);
+    gv_samp s;
+    s.d = read_imagef(dens_img, gv_linear, coord).x;
+#if GV_COLOR_TYPE != 0
+    s.c = read_imagef(color_img, gv_linear, coord).xyz;
+#else
+    s.c = (float3)(1.0f);
+#endif
+    return s;
+}
+
+#endif
+
+#endif

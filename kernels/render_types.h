@@ -1,0 +1,37 @@
+/* Per-frame parameters of the cone tracer (OpenCL C 1.2).
+ * Host twin: gv.runtime.structs.PARAMS_DTYPE (checked on the device by the tests). */
+#ifndef GV_RENDER_TYPES_H
+#define GV_RENDER_TYPES_H
+
+typedef struct {
+    float4 cam_pos;   /* perspective: the eye; orthographic: the centre of the image plane */
+    float4 cam_fwd;   /* unit view direction */
+    float4 cam_right; /* scaled so that pixel x in [-1, 1] maps onto the image extent */
+    float4 cam_up;    /* likewise for y */
+    float4 light_dir; /* xyz: unit direction towards the light; w > 0: lighting on */
+    float spread;     /* cone diameter growth per unit distance (0 for orthographic) */
+    float diam0;      /* cone diameter at distance 0 (orthographic: the pixel size) */
+    uint ortho;
+    uint width;
+    uint height;
+    float step_factor;
+    float lod_bias;
+    float opacity_cutoff;
+    float density_scale; /* extinction = density * density_scale, in 1 / world units */
+    float depth_threshold;
+    float ambient;
+    uint frame;       /* written into the slot timestamps; starts at 1 (0 = never used) */
+    uint debug_pixel; /* y * width + x of the traced pixel, or GV_NONE */
+    uint max_steps;
+    uint lod_min;     /* levels used are clamped to [lod_min, lod_max] */
+    uint lod_max;
+} gv_render_params;
+
+/* --pixel trace: one record of GV_TRACE_FIELDS floats per event, the count in element 0. */
+#define GV_TRACE_FIELDS 10
+#define GV_TRACE_MAX 4096
+#define GV_EV_SAMPLE 0.0f
+#define GV_EV_EMPTY 1.0f
+#define GV_EV_TERMINAL 2.0f
+
+#endif

@@ -1,0 +1,340 @@
+"""The device side of the cache: node table, brick pool, slot timestamps and LRU replacement.
+
+What lives on the device:
+- the whole node table as compact ``gv_rnode`` records (32 bytes per node), each with the
+  pool slot of its brick or NONE. Node tiles are not streamed: at 32 bytes a node, ten
+  million nodes take 320 MB, and files of that size are beyond what one object needs;
+- the brick pool, ``capacity`` slots of S³ voxels: either two 3D images (density R and colour
+  RGBA in the channels' own storage formats, so the hardware filters trilinearly and the
+  1-voxel borders make that seamless) or, with ``filter="sw"``, one byte buffer of raw bricks
+  the kernel filters itself (exact weights; no image support needed);
+- one timestamp per slot (the last frame that sampled it) and one request flag per node.
+
+Replacement: after a frame, the requested nodes (compacted on the device, ascending node id
+= coarse levels first) go into free slots, then into the least recently used ones. A slot
+sampled in the frame just drawn is never evicted, so a pool smaller than one frame's working
+set settles (requests stay unmet, evictions stop) instead of thrashing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyopencl as cl
+
+from gv.cl.device import GvContext
+from gv.cl.programs import build, build_source
+from gv.cl.timing import KernelTimer
+from gv.errors import GvInputError
+from gv.format.layout import BRICK, NONE, TERMINAL
+from gv.format.reader import GvoFile
+from gv.runtime.producer import Producer
+from gv.runtime.structs import RNODE_DTYPE, SLOT_BAD
+
+FILTERS = ("hw", "sw")
+TYPE_CODES = {"u8": 1, "s8": 2, "f16": 3, "f32": 4}
+_IMAGE_TYPES = {
+    "u8": cl.channel_type.UNORM_INT8,
+    "s8": cl.channel_type.SNORM_INT8,
+    "f16": cl.channel_type.HALF_FLOAT,
+    "f32": cl.channel_type.FLOAT,
+}
+UPLOAD_BATCH_BYTES = 16 << 20  # staging buffer: one host-to-device copy per batch
+
+
+_PROBE = """
+__constant sampler_t gv_probe_s = CLK_NORMALIZED_COORDS_FALSE | CLK_ADDRESS_CLAMP_TO_EDGE | CLK_FILTER_LINEAR;
+__kernel void probe(__read_only image3d_t im, __global float *out)
+{
+    out[0] = read_imagef(im, gv_probe_s, (float4)(1.0f, 0.5f, 0.5f, 0.0f)).x;
+}
+"""
+_filter_ok: dict[tuple[int, int], bool] = {}
+
+
+def image_filters_correctly(ctx: GvContext, channel_type: int) -> bool:
+    """Whether a 1-channel 3D image of this type filters right (PoCL 6 returns garbage for R HALF_FLOAT)."""
+    key = (id(ctx.context), int(channel_type))
+    if key not in _filter_ok:
+        dtypes: dict[int, type[np.generic]] = {
+            cl.channel_type.HALF_FLOAT: np.float16,
+            cl.channel_type.FLOAT: np.float32,
+        }
+        dtype = dtypes.get(int(channel_type), np.uint8)
+        host = np.zeros((1, 1, 2), dtype=dtype)
+        host[0, 0, 1] = 1
+        fmt = cl.ImageFormat(cl.channel_order.R, channel_type)
+        mf = cl.mem_flags
+        image = cl.create_image(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, fmt, shape=(2, 1, 1), hostbuf=host)
+        out = np.zeros(1, dtype=np.float32)
+        buf = cl.Buffer(ctx.context, mf.WRITE_ONLY, 4)
+        prog = build_source(ctx, _PROBE, "image-filter-probe")
+        cl.Kernel(prog, "probe")(ctx.queue, (1,), None, image, buf)
+        cl.enqueue_copy(ctx.queue, out, buf)
+        scale = 1.0 if dtype != np.uint8 else 1 / 255
+        _filter_ok[key] = abs(float(out[0]) - 0.5 * scale) < 1e-3
+    return _filter_ok[key]
+
+
+def node_records(gvo: GvoFile) -> np.ndarray:
+    """The file's node table as gv_rnode records, every slot NONE."""
+    nodes = gvo.nodes
+    out = np.zeros(len(nodes), dtype=RNODE_DTYPE)
+    sl = gvo.layout.component_slices()
+    out["density"] = nodes["value"][:, sl["density"].start]
+    if "color" in sl and sl["color"].stop - sl["color"].start == 4:
+        out["color"] = nodes["value"][:, sl["color"]]
+    else:
+        out["color"] = 1.0
+    kinds = nodes["kind"].astype(np.uint32)
+    out["kind_level"] = kinds | (nodes["level"].astype(np.uint32) << 8)
+    out["child"] = nodes["child"]
+    out["slot"] = NONE
+    # an empty node's value is zero by the format's rules; terminal and brick values are used as is
+    assert np.all((kinds == BRICK) | (kinds == TERMINAL) | (out["density"] == 0))
+    return out
+
+
+class BrickCache:
+    def __init__(
+        self,
+        ctx: GvContext,
+        gvo: GvoFile,
+        timer: KernelTimer,
+        *,
+        cache_mb: float | None = 256.0,
+        cache_bricks: int | None = None,
+        filter: str = "hw",
+    ) -> None:
+        if filter not in FILTERS:
+            raise GvInputError(f"filter {filter!r} is not one of {FILTERS}")
+        if filter == "hw" and not ctx.supports_images:
+            raise GvInputError(f"{ctx.info.name} has no image support: use filter 'sw'")
+        layout = gvo.layout
+        names = [c.name for c in layout.channels]
+        if "density" not in names:
+            raise GvInputError(f"{gvo.path}: no 'density' channel (channels: {names})")
+        self.ctx, self.gvo, self.timer, self.filter = ctx, gvo, timer, filter
+        self.side = layout.side
+        self.density = layout.channel("density")
+        self.color = layout.channel("color") if "color" in names and layout.channel("color").components == 4 else None
+        offsets, start = {}, 0
+        for c in layout.channels:
+            offsets[c.name] = start
+            start += layout.channel_bytes(c)
+        self.density_offset = offsets["density"]
+        self.color_offset = offsets.get("color", 0)
+        self.raw_size = layout.raw_size
+        # Image pools hold density as stored, unless the device filters that type wrongly:
+        # then as float, converted when staged.
+        self.density_image_type = _IMAGE_TYPES[self.density.type]
+        if filter == "hw" and not image_filters_correctly(ctx, self.density_image_type):
+            self.density_image_type = cl.channel_type.FLOAT
+        self.convert_density = filter == "hw" and self.density_image_type != _IMAGE_TYPES[self.density.type]
+        self.staged_size = self.raw_size
+        if self.convert_density:
+            texels = self.side**3
+            self.staged_size = texels * 4 + self.raw_size - layout.channel_bytes(self.density)
+            self.color_offset += texels * (4 - self.density.ctype.dtype.itemsize)
+        self.stride = -(-self.staged_size // 16) * 16
+        self.capacity = self._capacity(cache_mb, cache_bricks)
+        self.n_nodes = len(gvo.nodes)
+        mf = cl.mem_flags
+        context = ctx.context
+        self.host_nodes = node_records(gvo)
+        self.nodes = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=self.host_nodes)
+        zeros = np.zeros(self.n_nodes, np.uint8)
+        self.requests = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros)
+        zeros = np.zeros(self.capacity, np.uint32)
+        self.slot_time = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros)
+        self.slot_owner = np.full(self.capacity, -1, dtype=np.int64)  # node held by each slot
+        self.slot_loaded = np.zeros(self.capacity, dtype=np.int64)  # frame each slot was filled
+        self.resident: dict[int, int] = {}  # node -> slot
+        self._make_pool()
+        self._batch = max(1, min(self.capacity, UPLOAD_BATCH_BYTES // self.stride))
+        self._staging_host = np.zeros(self._batch * self.stride, dtype=np.uint8)
+        self._staging = cl.Buffer(context, mf.READ_ONLY, self._staging_host.nbytes)
+        self.set_slots_kernel = cl.Kernel(build(ctx, "render.cl", self.defines()), "set_slots")
+
+    # -- sizing -------------------------------------------------------------------------------
+    def brick_device_bytes(self) -> int:
+        if self.filter == "sw":
+            return self.stride
+        texels = self.side**3
+        dens = 4 if self.convert_density else self.density.ctype.dtype.itemsize
+        return texels * (dens + (4 * self.color.ctype.dtype.itemsize if self.color else 0))
+
+    def _capacity(self, cache_mb: float | None, cache_bricks: int | None) -> int:
+        if cache_bricks is not None:
+            cap = int(cache_bricks)
+        elif cache_mb is not None:
+            if not (math.isfinite(cache_mb) and cache_mb > 0):
+                raise GvInputError(f"cache size {cache_mb} MB must be positive")
+            cap = int(cache_mb * (1 << 20) // self.brick_device_bytes())
+        else:
+            raise GvInputError("give a cache size in MB or in bricks")
+        if cap < 1:
+            raise GvInputError(f"a cache of {cache_mb} MB holds no brick of {self.brick_device_bytes()} bytes")
+        # never more slots than bricks in the file (one spare avoids a zero-sized pool)
+        cap = min(cap, max(1, len(self.gvo.bricks)))
+        limit = self.ctx.device.max_mem_alloc_size // self.brick_device_bytes()
+        if cap > limit:
+            raise GvInputError(f"a cache of {cap} bricks exceeds the device's largest allocation ({limit} bricks)")
+        return cap
+
+    def _make_pool(self) -> None:
+        c, mf = self.ctx.context, cl.mem_flags
+        if self.filter == "sw":
+            self.pool = cl.Buffer(c, mf.READ_ONLY, self.capacity * self.stride)
+            self.gx = self.gy = self.gz = 0
+            return
+        dev = self.ctx.device
+        per = [int(dev.image3d_max_width) // self.side, int(dev.image3d_max_height) // self.side]
+        per.append(int(dev.image3d_max_depth) // self.side)
+        g = max(1, math.ceil(self.capacity ** (1 / 3)))
+        gx = min(g, per[0], self.capacity)
+        gy = min(max(1, math.ceil(self.capacity / gx)), per[1], g)
+        gz = math.ceil(self.capacity / (gx * gy))
+        if gz > per[2]:
+            raise GvInputError(f"a cache of {self.capacity} bricks does not fit in this device's 3D images")
+        self.gx, self.gy, self.gz = gx, gy, gz
+        shape = (gx * self.side, gy * self.side, gz * self.side)
+        fmt_d = cl.ImageFormat(cl.channel_order.R, self.density_image_type)
+        self.density_image = cl.create_image(c, mf.READ_ONLY, fmt_d, shape=shape)
+        if self.color is not None:
+            fmt_c = cl.ImageFormat(cl.channel_order.RGBA, _IMAGE_TYPES[self.color.type])
+            self.color_image = cl.create_image(c, mf.READ_ONLY, fmt_c, shape=shape)
+        else:
+            self.color_image = self.density_image  # never read (GV_COLOR_TYPE 0)
+
+    def defines(self) -> dict[str, object]:
+        d: dict[str, object] = {
+            "GV_RES": self.gvo.layout.brick_res,
+            "GV_SIDE": self.side,
+            "GV_DENSITY_TYPE": TYPE_CODES[self.density.type],
+            "GV_COLOR_TYPE": TYPE_CODES[self.color.type] if self.color else 0,
+        }
+        if self.ctx.info.kind == "gpu":
+            d["GV_LOCAL_COUNTERS"] = 1
+        if self.filter == "sw":
+            d.update(GV_FILTER_SW=1, GV_SLOT_STRIDE=self.stride, GV_COLOR_OFFSET=self.color_offset)
+        else:
+            d.update(GV_POOL_GX=self.gx, GV_POOL_GY=self.gy)
+        # the kernel reads density at offset 0 of a brick: true of every file gv writes
+        if self.density_offset != 0:
+            raise GvInputError(f"{self.gvo.path}: 'density' must be the first channel")
+        return d
+
+    def pool_args(self) -> tuple[cl.MemoryObject, ...]:
+        return (self.pool,) if self.filter == "sw" else (self.density_image, self.color_image)
+
+    # -- replacement ----------------------------------------------------------------------------
+    def _victims(self, k: int, frame: int) -> np.ndarray:
+        """Up to k slots to fill: free ones first, then least recently used, never one used in ``frame``."""
+        times = np.zeros(self.capacity, dtype=np.uint32)
+        self.timer.record("read_slot_times", cl.enqueue_copy(self.ctx.queue, times, self.slot_time))
+        last = np.maximum(times.astype(np.int64), self.slot_loaded)
+        free = self.slot_owner < 0
+        key = np.where(free, -1, last)
+        candidates = np.flatnonzero(free | (last < frame))
+        order = candidates[np.lexsort((candidates, key[candidates]))]
+        return order[:k]
+
+    def update(
+        self, requested: np.ndarray, frame: int, producer: Producer, max_uploads: int | None
+    ) -> tuple[int, int, int, int]:
+        """Serve a frame's requests: (uploads, evictions, bytes read, newly bad bricks)."""
+        if not len(requested):
+            return 0, 0, 0, 0
+        want = [int(n) for n in requested if int(n) not in self.resident]
+        if max_uploads is not None:
+            want = want[:max_uploads]
+        slots = self._victims(len(want), frame)
+        want = want[: len(slots)]
+        batch = producer.read(np.asarray(want, dtype=np.int64))
+        slots = slots[: len(batch.nodes)]
+        changed_nodes: list[int] = []
+        changed_slots: list[int] = []
+        evictions = 0
+        for node, slot in zip(batch.nodes, slots, strict=True):
+            owner = int(self.slot_owner[slot])
+            if owner >= 0:
+                del self.resident[owner]
+                changed_nodes.append(owner)
+                changed_slots.append(NONE)
+                evictions += 1
+            self.slot_owner[slot] = node
+            self.slot_loaded[slot] = frame
+            self.resident[node] = int(slot)
+            changed_nodes.append(node)
+            changed_slots.append(int(slot))
+        for node in batch.bad:
+            changed_nodes.append(node)
+            changed_slots.append(SLOT_BAD)
+        self._upload(batch.raw, slots)
+        self._set_slots(changed_nodes, changed_slots)
+        return len(batch.nodes), evictions, batch.bytes_read, len(batch.bad)
+
+    # -- transfers --------------------------------------------------------------------------
+    def _upload(self, raws: list[bytes], slots: np.ndarray) -> None:
+        q, S = self.ctx.queue, self.side
+        for start in range(0, len(raws), self._batch):
+            chunk = raws[start : start + self._batch]
+            for i, raw in enumerate(chunk):
+                self._stage(i * self.stride, raw)
+            n_bytes = len(chunk) * self.stride
+            ev = cl.enqueue_copy(q, self._staging, self._staging_host[:n_bytes], is_blocking=True)
+            self.timer.record("upload_bricks", ev)
+            for i, slot in enumerate(slots[start : start + len(chunk)]):
+                slot = int(slot)
+                src = i * self.stride
+                if self.filter == "sw":
+                    ev = cl.enqueue_copy(
+                        q,
+                        self.pool,
+                        self._staging,
+                        byte_count=self.raw_size,
+                        src_offset=src,
+                        dst_offset=slot * self.stride,
+                    )
+                    self.timer.record("pool_copy", ev)
+                    continue
+                origin = (slot % self.gx * S, slot // self.gx % self.gy * S, slot // (self.gx * self.gy) * S)
+                # buffer-to-image copies take a source offset (pyopencl's stubs omit it)
+                ev = cl.enqueue_copy(  # type: ignore[call-overload]
+                    q, self.density_image, self._staging, offset=src, origin=origin, region=(S, S, S)
+                )
+                self.timer.record("pool_copy", ev)
+                if self.color is not None:
+                    ev = cl.enqueue_copy(  # type: ignore[call-overload]
+                        q,
+                        self.color_image,
+                        self._staging,
+                        offset=src + self.color_offset,
+                        origin=origin,
+                        region=(S, S, S),
+                    )
+                    self.timer.record("pool_copy", ev)
+
+    def _stage(self, at: int, raw: bytes) -> None:
+        data = np.frombuffer(raw, np.uint8)
+        if not self.convert_density:
+            self._staging_host[at : at + self.raw_size] = data
+            return
+        n = self.gvo.layout.channel_bytes(self.density)
+        dens = self.density.dequantize(data[:n].view(self.density.ctype.dtype)).astype(np.float32)
+        self._staging_host[at : at + dens.nbytes] = dens.view(np.uint8)
+        self._staging_host[at + dens.nbytes : at + dens.nbytes + len(data) - n] = data[n:]
+
+    def _set_slots(self, nodes: list[int], slots: list[int]) -> None:
+        if not nodes:
+            return
+        self.host_nodes["slot"][nodes] = slots
+        c, mf = self.ctx.context, cl.mem_flags
+        ids = cl.Buffer(c, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.asarray(nodes, dtype=np.uint32))
+        vals = cl.Buffer(c, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.asarray(slots, dtype=np.uint32))
+        n = len(nodes)
+        self.timer.launch(
+            "set_slots", self.set_slots_kernel, (-(-n // 64) * 64,), (64,), self.nodes, ids, vals, np.uint32(n)
+        )

@@ -1,0 +1,283 @@
+"""The renderer: one ``.gvo`` file, its device cache, and frames that refine as bricks arrive.
+
+    ctx = get_context()
+    r = Renderer(ctx, "sphere.gvo", cache_mb=64, filter="hw")
+    result = r.render_until_converged(orbit(3.0), 256, 256, RenderSettings(density_scale=20))
+    write_image("sphere.exr", result.rgba, result.depth)
+
+Each ``render`` call draws one frame with what is resident, then serves that frame's brick
+requests (compacted on the device, read by the producer, uploaded into LRU slots), so the
+next frame is finer. ``rgba`` is premultiplied linear RGBA (H, W, 4) float32; ``depth`` is the
+ray distance (model units) where opacity first reached ``depth_threshold``, +inf if never.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyopencl as cl
+
+from gv.cl.device import GvContext, get_context
+from gv.cl.programs import build
+from gv.cl.timing import KernelTimer
+from gv.cl.volume import VOLUME_DTYPE, volume_record
+from gv.errors import GvInputError
+from gv.format.layout import NONE
+from gv.format.reader import GvoFile
+from gv.runtime.cache import BrickCache
+from gv.runtime.camera import Camera
+from gv.runtime.compact import Compactor
+from gv.runtime.producer import Producer
+from gv.runtime.settings import RenderSettings
+from gv.runtime.structs import PARAMS_DTYPE, TRACE_FIELDS, TRACE_MAX
+
+MAX_SIDE = 16384  # pixels per image side
+MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
+LOCAL = (8, 8)
+
+TRACE_DTYPE = np.dtype(
+    [
+        ("event", np.float32),  # 0 sample, 1 empty node skipped, 2 terminal node integrated
+        ("t", np.float32),  # ray distance of the sample (of the segment start for nodes)
+        ("lod", np.float32),  # continuous level from the cone diameter
+        ("level", np.float32),  # finest node level reached there
+        ("x", np.float32),
+        ("y", np.float32),
+        ("z", np.float32),
+        ("density", np.float32),  # the (quadrilinear) sample, or the terminal's constant
+        ("opacity", np.float32),  # accumulated after this event
+        ("dt", np.float32),  # segment length
+    ]
+)
+assert TRACE_DTYPE.itemsize == 4 * TRACE_FIELDS
+
+
+@dataclass
+class FrameStats:
+    frame: int
+    requests: int = 0  # distinct nodes whose brick was wanted but not resident
+    uploads: int = 0
+    evictions: int = 0
+    bad_bricks: int = 0  # newly found unreadable bricks
+    hits: int = 0  # brick lookups served by the wanted brick
+    misses: int = 0  # lookups that fell back to a coarser brick or a node mean
+    bytes_read: int = 0  # stored bytes read from the file
+    bytes_uploaded: int = 0  # raw brick bytes sent to the device
+    wall_s: float = 0.0
+    kernels: dict[str, tuple[int, float]] = field(default_factory=dict)  # name -> (launches, seconds)
+
+    @property
+    def hit_rate(self) -> float:
+        total = self.hits + self.misses
+        return self.hits / total if total else 1.0
+
+    @property
+    def converged(self) -> bool:
+        return self.requests == 0
+
+    def line(self) -> str:
+        ms = self.kernels.get("render", (0, 0.0))[1] * 1e3
+        return (
+            f"frame {self.frame:3d}: {self.requests:6d} requests {self.uploads:6d} uploads "
+            f"{self.evictions:6d} evictions  hit rate {100 * self.hit_rate:6.2f}%  "
+            f"read {self.bytes_read / 1e6:8.3f} MB  render {ms:8.2f} ms  wall {1e3 * self.wall_s:8.1f} ms"
+        )
+
+
+@dataclass
+class FrameResult:
+    rgba: np.ndarray
+    depth: np.ndarray
+    stats: FrameStats
+    trace: np.ndarray | None = None  # TRACE_DTYPE records of the --pixel ray
+    history: list[FrameStats] = field(default_factory=list)  # render_until_converged: every frame
+
+
+def check_image_size(width: int, height: int) -> None:
+    if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE):
+        raise GvInputError(f"image size {width}x{height}: each side must be in 1..{MAX_SIDE}")
+    if width * height > MAX_PIXELS:
+        raise GvInputError(f"image size {width}x{height} exceeds {MAX_PIXELS} pixels")
+
+
+class Renderer:
+    def __init__(
+        self,
+        ctx: GvContext | None,
+        path: str | os.PathLike[str],
+        *,
+        cache_mb: float | None = 256.0,
+        cache_bricks: int | None = None,
+        filter: str = "hw",
+    ) -> None:
+        self.ctx = ctx or get_context()
+        self.gvo = GvoFile(path)
+        self.timer = KernelTimer(self.ctx.queue)
+        try:
+            self.cache = BrickCache(
+                self.ctx, self.gvo, self.timer, cache_mb=cache_mb, cache_bricks=cache_bricks, filter=filter
+            )
+        except BaseException:
+            self.gvo.close()
+            raise
+        self.producer = Producer(self.gvo)
+        self.compactor = Compactor(self.ctx, self.cache.n_nodes, self.timer)
+        self.program = build(self.ctx, "render.cl", self.cache.defines())
+        self.kernel = cl.Kernel(self.program, "render")
+        c, mf = self.ctx.context, cl.mem_flags
+        layout = self.gvo.layout
+        ox, oy, oz = self.gvo.origin
+        vol = volume_record((ox, oy, oz), self.gvo.size, layout.brick_res, layout.border, self.gvo.max_depth)
+        self._volume = cl.Buffer(c, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.asarray(vol, dtype=VOLUME_DTYPE))
+        self._params = cl.Buffer(c, mf.READ_ONLY, PARAMS_DTYPE.itemsize)
+        self._counters = cl.Buffer(c, mf.READ_WRITE, 8)
+        self._trace = cl.Buffer(c, mf.READ_WRITE, 4 * (1 + TRACE_MAX * TRACE_FIELDS))
+        self._size = (0, 0)
+        self.frame = 0
+
+    # -- frame -----------------------------------------------------------------------------
+    def _params_record(self, camera: Camera, width: int, height: int, s: RenderSettings, pixel: int) -> np.ndarray:
+        p = np.zeros((), dtype=PARAMS_DTYPE)
+        pos, fwd, right, up = camera.basis(width, height)
+        diam0, spread = camera.cone(height)
+        p["cam_pos"][:3], p["cam_fwd"][:3], p["cam_right"][:3], p["cam_up"][:3] = pos, fwd, right, up
+        if s.light is not None:
+            p["light_dir"] = (*s.light, 1.0)
+        p["spread"], p["diam0"], p["ortho"] = spread, diam0, int(camera.orthographic)
+        p["width"], p["height"] = width, height
+        for name in ("step_factor", "lod_bias", "opacity_cutoff", "density_scale", "depth_threshold", "ambient"):
+            p[name] = getattr(s, name)
+        p["frame"], p["debug_pixel"], p["max_steps"] = self.frame, pixel, s.max_steps
+        depth = self.gvo.max_depth
+        p["lod_min"] = 0
+        p["lod_max"] = depth if s.max_level is None else min(depth, s.max_level)
+        return p
+
+    def _buffers(self, width: int, height: int) -> None:
+        if self._size != (width, height):
+            c, mf = self.ctx.context, cl.mem_flags
+            self._rgba = cl.Buffer(c, mf.WRITE_ONLY, 16 * width * height)
+            self._depth = cl.Buffer(c, mf.WRITE_ONLY, 4 * width * height)
+            self._size = (width, height)
+
+    def render(
+        self,
+        camera: Camera,
+        width: int,
+        height: int,
+        settings: RenderSettings | None = None,
+        *,
+        pixel: tuple[int, int] | None = None,
+        download: bool = True,
+    ) -> FrameResult:
+        """Draw one frame with what is resident, then fetch what it asked for.
+
+        ``download=False`` leaves the image on the device (``device_images()``); the result's
+        arrays are then empty.
+        """
+        settings = settings or RenderSettings()
+        check_image_size(width, height)
+        if pixel is not None and not (0 <= pixel[0] < width and 0 <= pixel[1] < height):
+            raise GvInputError(f"pixel {pixel[0]},{pixel[1]} is outside the {width}x{height} image")
+        start = time.perf_counter()
+        self.frame += 1
+        self.timer.reset()
+        self._buffers(width, height)
+        q = self.ctx.queue
+        debug = NONE if pixel is None else pixel[1] * width + pixel[0]
+        params = self._params_record(camera, width, height, settings, debug)
+        self.timer.record("write_params", cl.enqueue_copy(q, self._params, params.tobytes()))
+        self.timer.record("clear_counters", cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 8))
+        gsize = (-(-width // LOCAL[0]) * LOCAL[0], -(-height // LOCAL[1]) * LOCAL[1])
+        cache = self.cache
+        self.timer.launch(
+            "render",
+            self.kernel,
+            gsize,
+            LOCAL,
+            self._params,
+            self._volume,
+            cache.nodes,
+            *cache.pool_args(),
+            self._rgba,
+            self._depth,
+            cache.slot_time,
+            cache.requests,
+            self._counters,
+            self._trace,
+        )
+        requested = self.compactor.run(cache.requests)
+        shape = (height, width) if download else (0, 0)
+        rgba = np.zeros((*shape, 4), dtype=np.float32)
+        depth = np.zeros(shape, dtype=np.float32)
+        counters = np.zeros(2, dtype=np.uint32)
+        if download:
+            self.timer.record("read_rgba", cl.enqueue_copy(q, rgba, self._rgba))
+            self.timer.record("read_depth", cl.enqueue_copy(q, depth, self._depth))
+        self.timer.record("read_counters", cl.enqueue_copy(q, counters, self._counters))
+        trace = None
+        if pixel is not None:
+            raw = np.zeros(1 + TRACE_MAX * TRACE_FIELDS, dtype=np.float32)
+            cl.enqueue_copy(q, raw, self._trace)
+            n = int(raw[0])
+            trace = raw[1 : 1 + n * TRACE_FIELDS].copy().view(TRACE_DTYPE)
+        uploads, evictions, bytes_read, bad = cache.update(requested, self.frame, self.producer, settings.max_uploads)
+        q.finish()
+        stats = FrameStats(
+            frame=self.frame,
+            requests=len(requested),
+            uploads=uploads,
+            evictions=evictions,
+            bad_bricks=bad,
+            hits=int(counters[0]),
+            misses=int(counters[1]),
+            bytes_read=bytes_read,
+            bytes_uploaded=uploads * cache.raw_size,
+            kernels={name: (n, sec) for name, n, sec in self.timer.report()},
+        )
+        stats.wall_s = time.perf_counter() - start
+        return FrameResult(rgba, depth, stats, trace)
+
+    def device_images(self) -> tuple[cl.Buffer, cl.Buffer]:
+        """The last frame's (RGBA float4, depth float) buffers on the device, row-major."""
+        return self._rgba, self._depth
+
+    def render_until_converged(
+        self,
+        camera: Camera,
+        width: int,
+        height: int,
+        settings: RenderSettings | None = None,
+        *,
+        max_frames: int = 100,
+        progress=None,
+        download: bool = True,
+    ) -> FrameResult:
+        """Render until a frame requests nothing, the cache can take nothing more, or ``max_frames``.
+
+        The result's ``stats.converged`` says which: False with requests left means the pool is
+        too small for this view at full detail (the image is then stable at a coarser level).
+        """
+        history: list[FrameStats] = []
+        while True:
+            result = self.render(camera, width, height, settings, download=download)
+            history.append(result.stats)
+            if progress is not None:
+                progress(result.stats)
+            s = result.stats
+            stalled = s.uploads == 0 and s.bad_bricks == 0
+            if s.converged or stalled or len(history) >= max_frames:
+                result.history = history
+                return result
+
+    def close(self) -> None:
+        self.gvo.close()
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,56 @@
+"""Render settings: every speed-for-accuracy knob of the cone tracer, named and checked.
+
+| setting | meaning |
+|---|---|
+| step_factor | step length as a fraction of the voxel size of the level sampled (smaller: slower, more exact) |
+| lod_bias | voxel size sought = cone diameter × lod_bias (> 1: coarser levels, faster, blurrier) |
+| opacity_cutoff | stop a ray once its opacity reaches this (1: never stop early) |
+| density_scale | extinction σ = density × density_scale, in 1 / model units |
+| depth_threshold | depth = first distance where the opacity reaches this |
+| light | unit direction towards a directional light, or None (emission only) |
+| ambient | unlit fraction of the emission when lit |
+| max_level | deepest level used (None: the file's deepest) |
+| max_steps | bound on the steps of one ray |
+| max_uploads | bricks uploaded per frame at most (None: as many as there are free slots) |
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from gv.errors import GvInputError
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    step_factor: float = 0.5
+    lod_bias: float = 1.0
+    opacity_cutoff: float = 0.995
+    density_scale: float = 10.0
+    depth_threshold: float = 0.5
+    light: tuple[float, float, float] | None = None
+    ambient: float = 0.3
+    max_level: int | None = None
+    max_steps: int = 1 << 16
+    max_uploads: int | None = None
+
+    def __post_init__(self) -> None:
+        def check(name: str, ok: bool, why: str) -> None:
+            if not ok:
+                raise GvInputError(f"{name.replace('_', '-')} {getattr(self, name)}: {why}")
+
+        finite = math.isfinite
+        check("step_factor", finite(self.step_factor) and 1e-4 <= self.step_factor <= 64, "must be in [1e-4, 64]")
+        check("lod_bias", finite(self.lod_bias) and 1e-6 <= self.lod_bias <= 1e6, "must be in [1e-6, 1e6]")
+        check("opacity_cutoff", 0 < self.opacity_cutoff <= 1, "must be in (0, 1]")
+        check("density_scale", finite(self.density_scale) and self.density_scale >= 0, "must be finite, >= 0")
+        check("depth_threshold", 0 < self.depth_threshold < 1, "must be in (0, 1)")
+        check("ambient", 0 <= self.ambient <= 1, "must be in [0, 1]")
+        check("max_steps", 1 <= self.max_steps <= 1 << 24, "must be in 1..2^24")
+        check("max_level", self.max_level is None or 0 <= self.max_level <= 16, "must be in 0..16")
+        check("max_uploads", self.max_uploads is None or self.max_uploads >= 1, "must be >= 1")
+        if self.light is not None:
+            n = math.sqrt(sum(float(c) ** 2 for c in self.light))
+            check("light", finite(n) and n > 0, "must be a non-zero finite direction")
+            object.__setattr__(self, "light", tuple(float(c) / n for c in self.light))

@@ -1,0 +1,50 @@
+"""Host twins of the renderer's device structs (``kernels/cache_types.h``, ``render_types.h``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gv.cl.structs import DeviceStruct
+
+RNODE_DTYPE = np.dtype(
+    [
+        ("color", np.float32, (4,)),
+        ("density", np.float32),
+        ("child", np.uint32),
+        ("slot", np.uint32),
+        ("kind_level", np.uint32),
+    ]
+)
+RNODE = DeviceStruct("gv_rnode", "cache_types.h", RNODE_DTYPE)
+
+_VEC = (np.float32, (4,))
+PARAMS_DTYPE = np.dtype(
+    [
+        ("cam_pos", *_VEC),
+        ("cam_fwd", *_VEC),
+        ("cam_right", *_VEC),
+        ("cam_up", *_VEC),
+        ("light_dir", *_VEC),
+        ("spread", np.float32),
+        ("diam0", np.float32),
+        ("ortho", np.uint32),
+        ("width", np.uint32),
+        ("height", np.uint32),
+        ("step_factor", np.float32),
+        ("lod_bias", np.float32),
+        ("opacity_cutoff", np.float32),
+        ("density_scale", np.float32),
+        ("depth_threshold", np.float32),
+        ("ambient", np.float32),
+        ("frame", np.uint32),
+        ("debug_pixel", np.uint32),
+        ("max_steps", np.uint32),
+        ("lod_min", np.uint32),
+        ("lod_max", np.uint32),
+    ]
+)
+PARAMS = DeviceStruct("gv_render_params", "render_types.h", PARAMS_DTYPE)
+
+SLOT_BAD = 0xFFFFFFFE  # GV_SLOT_BAD: a brick that failed its checksum
+TRACE_FIELDS = 10  # GV_TRACE_FIELDS
+TRACE_MAX = 4096  # GV_TRACE_MAX

@@ -1,0 +1,149 @@
+"""The brick cache under pressure, determinism, stats, and damaged bricks."""
+
+from __future__ import annotations
+
+import logging
+import shutil
+
+import numpy as np
+import pytest
+
+from gv.format.reader import GvoFile
+from gv.runtime.camera import orbit
+from gv.runtime.renderer import Renderer
+from gv.runtime.settings import RenderSettings
+from gv.tools.sample import bake_sphere
+
+SETTINGS = RenderSettings(density_scale=20.0, light=(1.0, 1.0, 1.0))
+W = H = 48
+VIEWS = [orbit(3.0, az, 20.0) for az in (0.0, 90.0, 200.0)]
+
+
+def close(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal up to float rounding: an image pool's filter coordinates depend on the slot a
+    brick landed in, so the same bricks in other slots may differ in the last bits."""
+    finite = np.isfinite(b)
+    return bool(np.array_equal(finite, np.isfinite(a)) and np.abs(a[finite] - b[finite]).max(initial=0) < 1e-5)
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory):
+    return bake_sphere(tmp_path_factory.mktemp("cache") / "s.gvo", depth=3)
+
+
+@pytest.fixture(scope="module")
+def reference_images(ctx, sphere):
+    """Each view converged with a pool that holds the whole file."""
+    with Renderer(ctx, sphere, cache_mb=64) as r:
+        assert r.cache.capacity == len(r.gvo.bricks)
+        return [r.render_until_converged(v, W, H, SETTINGS) for v in VIEWS]
+
+
+def test_pool_smaller_than_the_file_converges_to_the_same_images(ctx, sphere, reference_images) -> None:
+    # bricks each view needs at full detail (all it uploaded from a cold cache)
+    need = [sum(s.uploads for s in ref.history) for ref in reference_images]
+    with GvoFile(sphere) as f:
+        assert max(need) + 8 < len(f.bricks)
+    with Renderer(ctx, sphere, cache_bricks=max(need) + 8) as r:
+        evictions = 0
+        for view, ref in zip(VIEWS, reference_images, strict=True):
+            res = r.render_until_converged(view, W, H, SETTINGS)
+            evictions += sum(s.evictions for s in res.history)
+            assert res.stats.converged
+            assert close(res.rgba, ref.rgba) and close(res.depth, ref.depth)
+    assert evictions > 0, "the views together must not fit: the test is about replacement"
+
+
+def test_few_uploads_per_frame_converge_over_more_frames(ctx, sphere, reference_images) -> None:
+    with Renderer(ctx, sphere, cache_mb=64) as r:
+        res = r.render_until_converged(VIEWS[0], W, H, RenderSettings(**{**SETTINGS.__dict__, "max_uploads": 40}))
+    assert res.stats.converged and len(res.history) > len(reference_images[0].history)
+    assert close(res.rgba, reference_images[0].rgba)
+
+
+def test_pool_far_smaller_than_a_frame_settles_instead_of_thrashing(ctx, sphere, reference_images) -> None:
+    ref = reference_images[0]
+    need = ref.history[0].requests
+    with Renderer(ctx, sphere, cache_bricks=need // 4) as r:
+        history, images = [], []
+        for _ in range(40):
+            res = r.render(VIEWS[0], W, H, SETTINGS)
+            history.append(res.stats)
+            images.append(res.rgba)
+    assert history[-1].requests > 0, "the pool must really be too small"
+    assert all(s.evictions == 0 and s.uploads == 0 for s in history[-5:]), [s.evictions for s in history]
+    assert np.array_equal(images[-1], images[-2])
+    # every frame is a whole image: where the full-detail image is opaque, so is this one
+    opaque = ref.rgba[..., 3] > 0.9
+    assert np.all(images[-1][..., 3][opaque] > 0.5)
+    assert np.abs(images[-1][..., 3] - ref.rgba[..., 3]).mean() < 0.2
+
+
+def test_first_frame_draws_a_whole_image_from_fallbacks(ctx, sphere, reference_images) -> None:
+    with Renderer(ctx, sphere) as r:
+        first = r.render(VIEWS[0], W, H, SETTINGS)
+    assert first.stats.hit_rate == 0.0 and first.stats.requests > 0
+    # nothing was resident: the node means alone give a blocky but whole silhouette
+    ref = reference_images[0].rgba[..., 3]
+    assert np.all(first.rgba[..., 3][ref > 0.9] > 0.5)
+    assert np.abs(first.rgba[..., 3] - ref).mean() < 0.35
+    last = reference_images[0].stats
+    assert last.hit_rate == 1.0 and last.requests == 0 and last.uploads == 0
+
+
+def test_stats_count_what_was_read(ctx, sphere, reference_images) -> None:
+    with GvoFile(sphere) as f:
+        stored = f.bricks["stored_size"].astype(np.int64)
+        brick_of = f.nodes["brick"].astype(np.int64)
+    with Renderer(ctx, sphere) as r:
+        res = r.render_until_converged(VIEWS[0], W, H, SETTINGS)
+        resident = np.array(sorted(r.cache.resident), dtype=np.int64)
+        assert sum(s.uploads for s in res.history) == len(resident)
+        assert sum(s.bytes_read for s in res.history) == int(stored[brick_of[resident]].sum())
+        assert res.history[0].bytes_uploaded == res.history[0].uploads * r.cache.raw_size
+        assert {"render", "compact_count", "compact_write", "upload_bricks"} <= set(res.history[0].kernels)
+
+
+def test_rendering_is_deterministic(ctx, sphere, reference_images) -> None:
+    with Renderer(ctx, sphere, cache_mb=64) as r:
+        again = r.render_until_converged(VIEWS[0], W, H, SETTINGS)
+    assert np.array_equal(again.rgba, reference_images[0].rgba)
+    assert np.array_equal(again.depth, reference_images[0].depth)
+    assert [s.requests for s in again.history] == [s.requests for s in reference_images[0].history]
+
+
+def test_software_filter_agrees_with_images_on_pocl(ctx, sphere, reference_images) -> None:
+    if ctx.info.platform != "Portable Computing Language":
+        pytest.skip("hardware filter weights differ by design on GPUs")
+    with Renderer(ctx, sphere, filter="sw") as r:
+        sw = r.render_until_converged(VIEWS[0], W, H, SETTINGS)
+    assert np.abs(sw.rgba - reference_images[0].rgba).max() < 1e-4
+
+
+def test_corrupt_brick_is_reported_once_and_rendered_as_missing(ctx, sphere, reference_images, tmp_path, caplog):
+    ref = reference_images[0]
+    with Renderer(ctx, sphere) as r:
+        r.render_until_converged(VIEWS[0], W, H, SETTINGS)
+        # a deep brick the view uses, so the damage is visible but local
+        with GvoFile(sphere) as f:
+            levels = f.nodes["level"]
+            node = max(r.cache.resident, key=lambda n: (int(levels[n]), n))
+            brick = int(f.nodes["brick"][node])
+            offset = int(f.bricks["offset"][brick])
+    bad = tmp_path / "bad.gvo"
+    shutil.copy(sphere, bad)
+    with open(bad, "r+b") as fh:
+        fh.seek(offset + 3)
+        byte = fh.read(1)
+        fh.seek(offset + 3)
+        fh.write(bytes([byte[0] ^ 0x5A]))
+    caplog.set_level(logging.WARNING, logger="gv.runtime")
+    with Renderer(ctx, bad) as r:
+        res = r.render_until_converged(VIEWS[0], W, H, SETTINGS)
+        again = r.render(VIEWS[0], W, H, SETTINGS)
+    warnings = [rec for rec in caplog.records if "unreadable" in rec.getMessage()]
+    assert len(warnings) == 1 and f"brick {brick}" in warnings[0].getMessage()
+    assert sum(s.bad_bricks for s in res.history) == 1 and again.stats.requests == 0
+    assert res.stats.converged
+    diff = np.abs(res.rgba - ref.rgba).max(axis=-1)
+    assert 0 < np.count_nonzero(diff > 1e-4) < 0.1 * W * H
