@@ -196,6 +196,30 @@ def test_level_set_becomes_density(tmp_path: Path) -> None:
     assert acc.getValue(tuple(int(c) for c in far)) == 0.0
 
 
+def test_surface_export_is_a_level_set_of_the_same_sphere(tmp_path: Path) -> None:
+    g = vdb.createLevelSetSphere(radius=1.0, center=(0.0, 0.0, 0.0), voxelSize=0.04)
+    g.name = "surface"
+    vdb.write(str(tmp_path / "ls.vdb"), [g])
+    assert gv_bake("vdb", str(tmp_path / "ls.vdb"), "-o", str(tmp_path / "ls.gvo")).returncode == 0
+    res = gv_bake("export-vdb", str(tmp_path / "ls.gvo"), "--surface", "-o", str(tmp_path / "s.vdb"))
+    assert res.returncode == 0, res.stderr
+    surface = vdb.read(str(tmp_path / "s.vdb"), "surface")
+    assert surface.gridClass == vdb.GridClass.LEVEL_SET
+    h = surface.transform.voxelSize()[0]
+    acc = surface.getConstAccessor()
+    # along the axes and diagonals, φ changes sign within one voxel of radius 1 and is
+    # negative deep inside (a terminal tile), positive far outside (the background)
+    for direction in ((1, 0, 0), (0, -1, 0), (0.6, 0.8, 0.0), (0.577, 0.577, -0.577)):
+        d = np.asarray(direction) / np.linalg.norm(direction)
+        inside = acc.getValue(tuple(int(c) for c in np.rint(surface.transform.worldToIndex(tuple(d * (1 - 2 * h))))))
+        outside = acc.getValue(tuple(int(c) for c in np.rint(surface.transform.worldToIndex(tuple(d * (1 + 2 * h))))))
+        assert inside < 0 < outside
+    assert acc.getValue(tuple(int(c) for c in np.rint(surface.transform.worldToIndex((0.0, 0.0, 0.0))))) < 0
+    assert acc.getValue(tuple(int(c) for c in np.rint(surface.transform.worldToIndex((1.5, 0.0, 0.0))))) > 0
+    printed = subprocess.run(["vdb_print", "-l", str(tmp_path / "s.vdb")], capture_output=True, text=True)
+    assert "level set" in printed.stdout and "surface" in printed.stdout
+
+
 def test_refusals_exit_2_and_leave_nothing(fog, tmp_path: Path) -> None:
     out = tmp_path / "x.gvo"
     res = gv_bake("vdb", str(fog["vdb"]), "--grid", "nope", "-o", str(out))

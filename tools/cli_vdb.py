@@ -37,6 +37,7 @@ def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser)
     )
     p.add_argument("input", help=".gvo file")
     p.add_argument("--level", type=int, default=None, help="level to export (default: the deepest)")
+    p.add_argument("--surface", action="store_true", help="also write a `surface` level set (for surfaces)")
     p.add_argument("-o", "--output", required=True, help="output .vdb file")
     p.set_defaults(func=run_export)
 
@@ -61,7 +62,7 @@ def run_export(args: argparse.Namespace) -> int:
     from gv.tools.vdb_export import export_level
 
     t0 = time.perf_counter()
-    s = export_level(args.input, args.output, args.level)
+    s = export_level(args.input, args.output, args.level, surface=args.surface)
     if not args.quiet:
         print(
             f"wrote {s['output']}: level {s['level']}, voxel size {s['voxel_size']:g}, "

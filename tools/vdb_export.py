@@ -7,6 +7,12 @@ level L are copied as stored; terminal nodes above L are filled with their const
 active tiles, not voxel by voxel); a brick with no children above L (the finest data
 there) is upsampled to level L by trilinear interpolation inside the brick, which is what
 a renderer would sample. Empty nodes stay inactive.
+
+With ``surface=True`` a second grid, ``surface``, of class ``level set`` comes along, as
+Houdini and Blender expect for surfaces: φ = (½ − density)·h inverts the transfer density =
+clamp(½ − φ/h, 0, 1) of the mesh and level-set bakers, exact where 0 < density < 1; voxels
+beyond the transition are clamped to the band ±BAND·h, the background is BAND·h, and
+terminal (dense) regions are inactive inside tiles of value −BAND·h.
 """
 
 from __future__ import annotations
@@ -22,6 +28,8 @@ from gv.format.layout import BRICK, NONE, TERMINAL
 from gv.format.reader import GvoFile
 from gv.tools.vdb_io import linear_transform, write_grids_atomic
 from gv.version import __version__
+
+BAND = 3  # half-width of the exported level set's narrow band, in voxels
 
 
 def _upsample(brick: np.ndarray, brick_res: int, factor: int) -> np.ndarray:
@@ -42,7 +50,21 @@ def _upsample(brick: np.ndarray, brick_res: int, factor: int) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def export_level(path_in: str | os.PathLike[str], path_out: str | os.PathLike[str], level: int | None = None) -> dict:
+def _surface_grid(h: float, transform) -> vdb.FloatGrid:
+    grid = vdb.FloatGrid(background=BAND * h)
+    grid.name = "surface"
+    grid.gridClass = vdb.GridClass.LEVEL_SET
+    grid.transform = transform
+    return grid
+
+
+def export_level(
+    path_in: str | os.PathLike[str],
+    path_out: str | os.PathLike[str],
+    level: int | None = None,
+    *,
+    surface: bool = False,
+) -> dict:
     """Write the level (default: the deepest) to ``path_out``; returns a summary."""
     with GvoFile(path_in) as f:
         if "density" not in [c.name for c in f.layout.channels]:
@@ -57,6 +79,7 @@ def export_level(path_in: str | os.PathLike[str], path_out: str | os.PathLike[st
         grid.name = "density"
         grid.gridClass = vdb.GridClass.FOG_VOLUME
         grid.transform = linear_transform(h, np.asarray(f.origin) + h / 2)
+        level_set = _surface_grid(h, linear_transform(h, np.asarray(f.origin) + h / 2)) if surface else None
         nodes = f.nodes
         stack = [(0, np.zeros(3, dtype=np.int64))]
         bricks_copied = 0
@@ -70,6 +93,9 @@ def export_level(path_in: str | os.PathLike[str], path_out: str | os.PathLike[st
                 value = float(rec["value"][sl][0])
                 if value != 0.0:
                     grid.fill(tuple(int(c) for c in lo), tuple(int(c) for c in lo + span - 1), value, True)
+                if level_set is not None and value >= 0.5:
+                    corner, far = tuple(int(c) for c in lo), tuple(int(c) for c in lo + span - 1)
+                    level_set.fill(corner, far, -BAND * h, False)
             elif rec["kind"] == BRICK:
                 if d < level and rec["child"] != NONE:
                     first = int(rec["child"])
@@ -81,10 +107,13 @@ def export_level(path_in: str | os.PathLike[str], path_out: str | os.PathLike[st
                 else:
                     block = _upsample(dens, b, 1 << (level - d))
                 grid.copyFromArray(np.ascontiguousarray(block.transpose(2, 1, 0)), ijk=tuple(int(c) for c in lo))
+                if level_set is not None:
+                    phi = np.clip((0.5 - block) * h, -BAND * h, BAND * h).astype(np.float32)
+                    level_set.copyFromArray(np.ascontiguousarray(phi.transpose(2, 1, 0)), ijk=tuple(int(c) for c in lo))
                 bricks_copied += 1
         origin, size = f.origin, f.size
     meta = {"creator": f"gv-bake export-vdb {__version__}", "gv_level": level}
-    write_grids_atomic(path_out, [grid], meta)
+    write_grids_atomic(path_out, [grid] + ([level_set] if level_set is not None else []), meta)
     return {
         "output": str(path_out),
         "level": level,
