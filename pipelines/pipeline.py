@@ -1,0 +1,113 @@
+"""The pipeline: one object that owns the device, the cache, the producer and the renderer.
+
+    from gv.pipelines import Pipeline, orbit
+
+    with Pipeline.open("torus.gvo") as gv:
+        gv.render(orbit(3.0), 512, 512).save("torus.png")
+
+Units and conventions: positions are in the model space of the ``.gvo`` file (the units of
+its ``origin``/``size``); cameras look from ``position`` to ``target`` with a vertical field of
+view in degrees; images are premultiplied linear RGBA float32 (H, W, 4), row 0 at the top;
+depth is the distance along each pixel's unit ray (model units) where the accumulated
+opacity first reached ``RenderSettings.depth_threshold``, +inf where it never did.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gv.cl.device import GvContext, get_context
+from gv.runtime.camera import Camera
+from gv.runtime.image_io import write_image
+from gv.runtime.renderer import FrameStats, Renderer
+from gv.runtime.settings import RenderSettings
+
+
+@dataclass
+class Image:
+    """A rendered frame: ``rgba`` (H, W, 4) premultiplied linear, ``depth`` (H, W) ray distance."""
+
+    rgba: np.ndarray
+    depth: np.ndarray
+    stats: FrameStats
+    history: list[FrameStats] = field(default_factory=list)
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write with OpenImageIO: ``.exr`` gets R,G,B,A,Z (float), ``.png`` 8-bit sRGB straight alpha."""
+        path = Path(path)
+        if path.parent and not path.parent.exists():
+            path.parent.mkdir(parents=True, exist_ok=True)
+        return write_image(path, self.rgba, self.depth if path.suffix.lower() == ".exr" else None)
+
+    @property
+    def converged(self) -> bool:
+        """True when the last frame asked for no brick: the image is final at this view."""
+        return self.stats.converged
+
+
+class Pipeline:
+    """Cache + producer + renderer for one ``.gvo`` file on one OpenCL device.
+
+    ``device``: as ``--device`` (``pocl``, ``nvidia``, ``P:D`` ...; default ``$GV_DEVICE`` or PoCL).
+    ``cache_mb``: device memory for bricks, in MB. ``filter``: ``"hw"`` samples bricks through a
+    3D image with the device's trilinear filter (fast; 8-bit weights on NVIDIA), ``"sw"``
+    interpolates in software (exact). ``settings``: the default RenderSettings.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        device: str | GvContext | None = None,
+        cache_mb: float = 256.0,
+        filter: str = "hw",
+        settings: RenderSettings | None = None,
+    ) -> None:
+        self.ctx = device if isinstance(device, GvContext) else get_context(device)
+        self.renderer = Renderer(self.ctx, path, cache_mb=cache_mb, filter=filter)
+        self.settings = settings or RenderSettings()
+
+    @classmethod
+    def open(cls, path: str | os.PathLike[str], **kwargs) -> Pipeline:
+        """Open ``path`` (a ``.gvo`` file); keyword arguments as for the constructor."""
+        return cls(path, **kwargs)
+
+    def render(
+        self,
+        camera: Camera,
+        width: int,
+        height: int,
+        *,
+        settings: RenderSettings | None = None,
+        frames: int | None = None,
+        max_frames: int = 100,
+    ) -> Image:
+        """Render ``width`` × ``height`` pixels.
+
+        By default frames are rendered until the image stops asking for bricks (converged)
+        or ``max_frames``; ``frames=N`` renders exactly N frames (a streaming preview: each
+        frame is complete, coarser where bricks have not arrived yet).
+        """
+        settings = settings or self.settings
+        if frames is None:
+            result = self.renderer.render_until_converged(camera, width, height, settings, max_frames=max_frames)
+            return Image(result.rgba, result.depth, result.stats, result.history)
+        history = []
+        for _ in range(max(1, frames)):
+            result = self.renderer.render(camera, width, height, settings)
+            history.append(result.stats)
+        return Image(result.rgba, result.depth, result.stats, history)
+
+    def close(self) -> None:
+        """Release the device cache and the file mapping."""
+        self.renderer.close()
+
+    def __enter__(self) -> Pipeline:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
