@@ -1,0 +1,94 @@
+"""Scene files: schema, errors with file/key/line, -D overrides, transforms."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gv.errors import GvInputError
+from gv.pipelines.scene import Transform, load_scene
+
+SCENE = """\
+[camera]
+position = [0.0, 1.0, 4.0]
+fov = 35.0
+
+[render]
+width = 64
+height = 48
+
+[settings]
+density_scale = 30.0
+
+[[mesh]]
+primitive = "cube"
+size = [4.0, 0.1, 4.0]
+
+[[volume]]
+file = "torus.gvo"
+[[volume.instance]]
+transform = { translate = [-1.0, 0.0, 0.0], scale = 0.5 }
+[[volume.instance]]
+color = [1.0, 0.5, 0.2]
+shading = "lit"
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "scene.toml"
+    p.write_text(text)
+    return p
+
+
+def test_file_and_dict_give_the_same_scene(tmp_path: Path) -> None:
+    import tomllib
+
+    from_file, base = load_scene(write(tmp_path, SCENE))
+    from_dict, _ = load_scene(tomllib.loads(SCENE))
+    assert from_file == from_dict
+    assert base == tmp_path
+    assert from_file.render.width == 64 and from_file.settings.density_scale == 30.0
+    assert len(from_file.volume[0].instance) == 2 and from_file.volume[0].instance[1].shading == "lit"
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (("width = 64", "widht = 64"), r"scene\.toml:6: unknown key 'render\.widht'"),
+        (("fov = 35.0", 'fov = "wide"'), r"scene\.toml:3: 'camera\.fov' must be a number"),
+        (("density_scale = 30.0", "density_scale = -1.0"), r"density-scale"),
+        (('shading = "lit"', 'shading = "toon"'), r"shading 'toon'"),
+        (('primitive = "cube"', 'primitive = "teapot"'), r"primitive 'teapot'"),
+        (("scale = 0.5", "scale = [1.0, 2.0, 1.0]"), r"non-uniform scale"),
+    ],
+)
+def test_errors_name_file_key_and_line(tmp_path: Path, edit: tuple[str, str], message: str) -> None:
+    with pytest.raises(GvInputError, match=message):
+        load_scene(write(tmp_path, SCENE.replace(*edit)))
+
+
+def test_overrides(tmp_path: Path) -> None:
+    p = write(tmp_path, SCENE)
+    scene, _ = load_scene(p, ["render.width=32", "output.png=out/x.png", "volume.0.instance.1.opacity=0.5"])
+    assert scene.render.width == 32 and scene.output.png == "out/x.png"
+    assert scene.volume[0].instance[1].opacity == 0.5
+    with pytest.raises(GvInputError, match="unknown key 'render.colour'"):
+        load_scene(p, ["render.colour=3"])
+    with pytest.raises(GvInputError, match="expected key=value"):
+        load_scene(p, ["render.width"])
+    with pytest.raises(GvInputError, match="no element 5"):
+        load_scene(p, ["volume.5.file=x"])
+
+
+def test_uniform_scale_as_three_equal_numbers() -> None:
+    t = Transform(scale=(2.0, 2.0, 2.0), rotate=(0.0, 90.0, 0.0), translate=(1.0, 2.0, 3.0))
+    m = t.matrix()
+    np.testing.assert_allclose(m @ [1.0, 0.0, 0.0, 1.0], [1.0, 2.0, 1.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(m[:3, :3]), 8.0)
+
+
+def test_missing_scene_file() -> None:
+    with pytest.raises(GvInputError, match="no such scene file"):
+        load_scene("/nonexistent/scene.toml")
