@@ -1,0 +1,120 @@
+"""``gv-render tradeoff CONFIG.toml``: measure the speed/accuracy trade (runtime/tradeoff.py).
+
+Writes into ``--out`` (default: next to the config): ``tradeoff.csv`` (one row per measured
+configuration and view), ``tradeoff.json`` (the rows, the references' own convergence, the
+bakes, the grid's configurations with the Pareto front, the presets and the goals) and
+``tradeoff.png`` (error against frame time, Pareto front and presets marked).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+from gv.errors import EXIT_OK
+
+
+def add_tradeoff_parser(sub, parent: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("tradeoff", parents=[parent], help="sweep the speed/accuracy knobs against a reference")
+    p.add_argument("config", help="sweep configuration (TOML: [sweep] and [scenes.NAME] tables)")
+    p.add_argument("--out", default=None, help="output folder (default: the config's folder)")
+    p.set_defaults(func=run_tradeoff)
+
+
+def run_tradeoff(args: argparse.Namespace) -> int:
+    from gv.cl.device import get_context
+    from gv.runtime.tradeoff import Sweep, load_config
+
+    cfg, scenes = load_config(args.config)
+    out = Path(args.out) if args.out else Path(args.config).resolve().parent
+    out.mkdir(parents=True, exist_ok=True)
+    log = None if args.quiet else (lambda text: print(text, file=sys.stderr))
+    with tempfile.TemporaryDirectory(prefix="gv-tradeoff-") as tmp:
+        result = Sweep(cfg, scenes, Path(tmp), ctx=get_context(args.device), log=log).run()
+    result["device"] = get_context(args.device).info.label
+    write_outputs(result, out)
+    if not args.quiet:
+        print(preset_table(result))
+    return EXIT_OK
+
+
+def write_outputs(result: dict, out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "tradeoff.json").write_text(json.dumps(result, indent=1, default=_json_value) + "\n", encoding="utf-8")
+    rows = result["rows"]
+    names = list(dict.fromkeys(k for r in rows for k in r))
+    with open(out / "tradeoff.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=names)
+        w.writeheader()
+        w.writerows(rows)
+    plot(result, out / "tradeoff.png")
+
+
+def _json_value(v):
+    return float(v) if hasattr(v, "__float__") else str(v)
+
+
+def plot(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
+
+    from gv.runtime.tradeoff import pareto_front
+
+    scenes = list(dict.fromkeys(r["scene"] for r in result["rows"]))
+    fig, axes = plt.subplots(1, len(scenes), figsize=(6 * len(scenes), 4.5), squeeze=False)
+    for ax, scene in zip(axes[0], scenes, strict=True):
+        groups: dict[tuple, list[dict]] = {}
+        for r in result["rows"]:
+            if r["group"] == "grid" and r["scene"] == scene:
+                groups.setdefault((r["step_factor"], r["lod_bias"], r["opacity_cutoff"]), []).append(r)
+        pts = [(1e3 * sum(r["seconds"] for r in g), max(r["rmse"] for r in g)) for g in groups.values()]
+        ax.scatter(*zip(*pts, strict=True), s=14, c="0.6", label="grid (worst view)")
+        front = sorted(pareto_front(pts), key=lambda i: pts[i][0])
+        ax.plot([pts[i][0] for i in front], [pts[i][1] for i in front], "r.-", label="Pareto front")
+        for name, p in result["presets"].items():
+            key = tuple(p["settings"][k] for k in ("step_factor", "lod_bias", "opacity_cutoff"))
+            g = groups.get(key)
+            if g:
+                x, y = 1e3 * sum(r["seconds"] for r in g), max(r["rmse"] for r in g)
+                ax.scatter([x], [y], s=60, marker="*", zorder=3)
+                ax.annotate(name, (x, y), textcoords="offset points", xytext=(5, 5))
+        ax.set(xscale="log", yscale="log", xlabel="frame time, sum over views (ms)", ylabel="RMSE vs reference")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        for db in (30.0, 45.0):
+            ax.axhline(10 ** (-db / 20), ls=":", c="k", lw=0.8)
+            ax.text(0.01, 10 ** (-db / 20), f"{db:.0f} dB", transform=ax.get_yaxis_transform(), va="bottom", fontsize=8)
+        ax.set_title(
+            f"{scene} on {result.get('device', '')}\npresets: chosen on the worst view of all scenes", fontsize=9
+        )
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def preset_table(result: dict) -> str:
+    lines = [f"{'preset':<9} {'step':>6} {'lod':>6} {'cutoff':>7} {'filter':>6} {'ms':>9} {'worst dB':>9}"]
+    for name, p in result["presets"].items():
+        s = p["settings"]
+        lines.append(
+            f"{name:<9} {s['step_factor']:6.3g} {s['lod_bias']:6.3g} {s['opacity_cutoff']:7.4g} {s['filter']:>6} "
+            f"{1e3 * p['seconds']:9.2f} {p['worst_psnr']:9.2f}"
+        )
+    lines.append("")
+    for scene, g in result["goals"].items():
+        sp = g["speedup_fast_vs_accurate"]
+        acc, fast = g["accurate"]["worst_psnr"], g["fast"]["worst_psnr"]
+        lines.append(
+            f"{scene}: accurate {acc:.2f} dB ({'met' if g['accurate_45db'] else 'NOT met'} 45 dB), fast "
+            f"{fast:.2f} dB ({'met' if g['fast_30db'] else 'NOT met'} 30 dB), {sp:.2f}x quicker "
+            f"({'met' if g['fast_5x'] else 'NOT met'} 5x)" + ("" if math.isfinite(sp) else " (no timing)")
+        )
+    return "\n".join(lines)

@@ -1,0 +1,49 @@
+"""Named render presets: ``gv-render --preset fast|balanced|accurate``.
+
+Chosen by measurement, not by guess: ``bench/bench_tradeoff.py`` (the sweep of
+runtime/tradeoff.py) on PoCL, 2-core AMD EPYC, 2026-12-13: torus and nebula hypertextures
+baked at depth 6 with 8^3 bricks, three 64x64 views each, a grid of 50 (step factor, LOD
+bias, opacity cutoff) with the software filter, error against the analytic reference. Each
+preset is the fastest configuration of the grid whose worst PSNR over both scenes and all
+views reaches its target (fast 31 dB, balanced 38 dB, accurate 45 dB); what the sweep
+measured for it (render kernel time summed over the 6 views, worst PSNR) is quoted on its
+line. The accuracy needs a bake deep enough for the view: at depth 5 the accurate preset
+gave 44.0 dB on the torus.
+
+A preset sets the step factor, LOD bias, opacity cutoff and filter; options given on the
+command line before or after ``--preset`` keep their value (an option explicitly set to its
+default cannot be told apart from an unset one, and takes the preset's value).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from gv.errors import GvInputError
+
+PRESETS: dict[str, dict[str, object]] = {
+    # 115.8 ms, 31.92 dB (torus 31.92, nebula 37.03)
+    "fast": {"step_factor": 8.0, "lod_bias": 0.35, "opacity_cutoff": 0.98, "filter": "sw"},
+    # 178.8 ms, 39.28 dB (torus 39.28, nebula 39.94)
+    "balanced": {"step_factor": 4.0, "lod_bias": 0.25, "opacity_cutoff": 0.98, "filter": "sw"},
+    # 267.0 ms, 45.51 dB (torus 45.51, nebula 50.23): 2.3x the time of fast, not the 5x hoped for
+    "accurate": {"step_factor": 2.0, "lod_bias": 0.25, "opacity_cutoff": 0.995, "filter": "sw"},
+}
+
+
+def preset(name: str) -> dict[str, object]:
+    if name not in PRESETS:
+        raise GvInputError(f"unknown preset {name!r} (one of {', '.join(PRESETS)})")
+    return dict(PRESETS[name])
+
+
+class PresetAction(argparse.Action):
+    """``--preset NAME``: the preset's values for the options still at their defaults."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        setattr(namespace, self.dest, values)
+        for key, value in preset(str(values)).items():
+            if getattr(namespace, key, None) == parser.get_default(key):
+                setattr(namespace, key, value)
+        # options that come later on the command line are parsed after this and overwrite it;
+        # options that came earlier differ from their defaults and were kept above

@@ -1,0 +1,350 @@
+"""The speed/accuracy trade, measured: every knob against a reference, and presets drawn from it.
+
+Configuration (TOML, ``[sweep]`` as SweepConfig below, one ``[scenes.NAME]`` table per scene in
+the schema of tools/hypertexture.py; without scenes: the torus and nebula scenes of SCENES):
+
+    [sweep]
+    width = 64                    # image size of every view
+    views = [[3.0, 30.0, 35.0]]   # orbit: distance (model units), azimuth, elevation (degrees)
+    step_factor = [0.25, 0.5, 1.0, 2.0]
+    lod_bias = [0.25, 0.5, 1.0]
+    opacity_cutoff = [0.98, 0.999]
+    filter = ["sw", "hw"]         # the first is the one the grid uses
+    cache_mb = [256.0, 2.0]       # the first is the one the grid uses
+    brick = [8, 16]               # bake knobs; the first value of each is the grid's bake
+    max_depth = [5, 4]
+    early_termination = [true, false]
+
+Method. Each scene is baked once per bake variant (brick, max depth, octave early termination).
+The grid is every (step factor, LOD bias, opacity cutoff) on the grid's bake, filter and
+cache; the Pareto front and the presets come from it. Then each preset is measured again on
+every other value of the other knobs (one knob changed at a time; a brick size is compared at
+the same finest voxel size, its depth shifted), so each knob's effect is visible at three
+points of the trade. A measurement is one fresh renderer converged from cold
+(bytes streamed = bytes read from the file on the way), then ``frames`` warm frames: the frame
+time is the best device time of the render kernel. Error is against the analytic reference
+(runtime/reference.py, step ``reference_dt`` or a quarter of the finest voxel), whose own
+step-halving change is reported next to it: a measured error below that would be noise.
+
+Presets: on the grid, for each configuration, its worst PSNR over scenes and views and its
+total frame time; ``accurate`` is the fastest reaching ``accurate_db`` (else the most
+accurate), ``fast`` the fastest reaching ``fast_db``, ``balanced`` the fastest reaching
+``balanced_db``. Each is on the Pareto front by construction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gv.errors import GvInputError
+from gv.runtime.camera import Camera, orbit
+from gv.runtime.reference import ReferenceImage, image_errors, reference_hypertexture
+from gv.runtime.settings import RenderSettings
+
+RENDER_KNOBS = ("step_factor", "lod_bias", "opacity_cutoff")
+OTHER_KNOBS = ("filter", "cache_mb", "brick", "max_depth", "early_termination")
+BAKE_KNOBS = ("brick", "max_depth", "early_termination")
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    width: int = 64
+    height: int = 64
+    density_scale: float = 10.0
+    views: tuple[tuple[float, float, float], ...] = ((3.0, 30.0, 35.0), (2.4, 150.0, 5.0), (4.5, 260.0, 70.0))
+    step_factor: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0)
+    lod_bias: tuple[float, ...] = (0.25, 0.5, 1.0)
+    opacity_cutoff: tuple[float, ...] = (0.98, 0.999)
+    filter: tuple[str, ...] = ("sw", "hw")
+    cache_mb: tuple[float, ...] = (256.0, 2.0)
+    brick: tuple[int, ...] = (8, 16)
+    max_depth: tuple[int, ...] = (5, 4)
+    early_termination: tuple[bool, ...] = (True, False)
+    frames: int = 3
+    reference_dt: float | None = None
+    accurate_db: float = 45.0
+    balanced_db: float = 38.0
+    fast_db: float = 31.0  # 1 dB above the 30 dB goal: a margin for views not in the sweep
+
+    def __post_init__(self) -> None:
+        if not (8 <= self.width <= 1024 and 8 <= self.height <= 1024):
+            raise GvInputError(f"sweep image {self.width}x{self.height}: each side must be in 8..1024")
+        for name in (*RENDER_KNOBS, *OTHER_KNOBS, "views"):
+            if not getattr(self, name):
+                raise GvInputError(f"sweep.{name} needs at least one value")
+        if any(f not in ("hw", "sw") for f in self.filter):
+            raise GvInputError(f"sweep.filter: each must be 'hw' or 'sw', got {self.filter}")
+        if any(b not in (8, 16) for b in self.brick):
+            raise GvInputError(f"sweep.brick: each must be 8 or 16, got {self.brick}")
+        if self.frames < 1:
+            raise GvInputError("sweep.frames must be >= 1")
+
+    def grid_knobs(self) -> dict[str, Any]:
+        return {k: getattr(self, k)[0] for k in OTHER_KNOBS}
+
+
+def default_scenes() -> dict:
+    """The torus (tools/hypertexture.py defaults) and the seed's nebula sphere (bench_noise)."""
+    from gv.tools.hypertexture import HypertextureParams, ShapeParams
+    from gv.tools.noise import FractalParams
+
+    nebula = HypertextureParams(
+        shape=ShapeParams("sphere", (0.6,)),
+        noise=FractalParams(seed=1, octaves=12, persistence=0.5),
+        amplitude=0.15,
+        frequency=2.0,
+        shell=0.1,
+        colormap="nebula",
+    )
+    return {"torus": HypertextureParams(), "nebula": nebula}
+
+
+def load_config(path: str | Path) -> tuple[SweepConfig, dict]:
+    import tomllib
+
+    from gv.params import from_dict
+    from gv.tools.hypertexture import HypertextureParams
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise GvInputError(f"{path}: no such configuration file") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise GvInputError(f"{path}: cannot read: {exc}") from None
+    unknown = sorted(set(data) - {"sweep", "scenes"})
+    if unknown:
+        raise GvInputError(f"{path}: unknown table '{unknown[0]}' (known: scenes, sweep)")
+    cfg = from_dict(SweepConfig, data.get("sweep", {}), source=str(path), prefix="sweep.")
+    tables = data.get("scenes")
+    if tables is None:
+        return cfg, default_scenes()
+    if not isinstance(tables, dict) or not tables:
+        raise GvInputError(f"{path}: [scenes] must hold at least one [scenes.NAME] table")
+    scenes = {n: from_dict(HypertextureParams, t, source=str(path), prefix=f"scenes.{n}.") for n, t in tables.items()}
+    return cfg, scenes
+
+
+def pareto_front(points: list[tuple[float, float]]) -> list[int]:
+    """Indices of the points (time, error) that no other point beats in both, by time."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+    front, best = [], math.inf
+    for i in order:
+        if points[i][1] < best:
+            front.append(i)
+            best = points[i][1]
+    return front
+
+
+@dataclass
+class Sweep:
+    cfg: SweepConfig
+    scenes: dict
+    workdir: Path
+    ctx: object = None
+    log: Callable[[str], None] | None = None
+    rows: list[dict] = field(default_factory=list)
+    bakes: list[dict] = field(default_factory=list)
+    references: list[dict] = field(default_factory=list)
+    _files: dict = field(default_factory=dict)
+    _refs: dict = field(default_factory=dict)
+
+    def _say(self, text: str) -> None:
+        if self.log is not None:
+            self.log(text)
+
+    def cameras(self) -> list[Camera]:
+        return [orbit(d, az, el) for d, az, el in self.cfg.views]
+
+    def bake(self, scene: str, brick: int, max_depth: int, early: bool) -> Path:
+        from gv.tools.hypertexture import bake
+
+        key = (scene, brick, max_depth, early)
+        if key not in self._files:
+            p = self.scenes[scene]
+            noise = dataclasses.replace(p.noise, check_outside=early, check_inside=early)
+            params = dataclasses.replace(p, brick=brick, max_depth=max_depth, noise=noise)
+            path = self.workdir / f"{scene}_b{brick}_d{max_depth}_{'et' if early else 'plain'}.gvo"
+            summary = bake(self.ctx, params, path)
+            d = summary.as_dict()
+            self.bakes.append(
+                {"scene": scene, "brick": brick, "max_depth": max_depth, "early_termination": early}
+                | {k: d[k] for k in ("seconds", "bytes", "bricks", "octaves", "plain_octaves")}
+            )
+            self._say(f"baked {path.name}: {summary.bricks} bricks in {summary.seconds:.1f} s")
+            self._files[key] = path
+        return self._files[key]
+
+    def reference(self, scene: str, view: int) -> ReferenceImage:
+        key = (scene, view)
+        if key not in self._refs:
+            cfg, p = self.cfg, self.scenes[scene]
+            # the finest voxel of any bake (a brick-16 variant keeps the grid's finest voxel)
+            deepest = dataclasses.replace(p, max_depth=max(cfg.max_depth), brick=cfg.brick[0])
+            cam = self.cameras()[view]
+            t = time.perf_counter()
+            kw = {"density_scale": cfg.density_scale, "dt": cfg.reference_dt}
+            ref = reference_hypertexture(deepest, cam, cfg.width, cfg.height, **kw)  # type: ignore[arg-type]
+            seconds = time.perf_counter() - t
+            kw["dt"] = ref.dt / 2
+            half = reference_hypertexture(deepest, cam, cfg.width, cfg.height, **kw)  # type: ignore[arg-type]
+            conv = image_errors(ref.rgba, half.rgba)
+            # the truth is the dt / 2 image; conv is how much it moved from the dt image
+            self.references.append({"scene": scene, "view": view, "dt": ref.dt, "dt_used": half.dt} | conv)
+            self.references[-1]["seconds"] = seconds
+            self._say(f"reference {scene} view {view}: dt {ref.dt:.3g}, halving changes it by {conv['psnr']:.1f} dB")
+            self._refs[key] = half  # the finer of the two is the truth
+        return self._refs[key]
+
+    def measure(self, scene: str, knobs: dict, settings: dict) -> list[dict]:
+        """One row per view for a configuration: time, error and bytes."""
+        from gv.runtime.renderer import Renderer
+
+        cfg = self.cfg
+        path = self.bake(scene, knobs["brick"], knobs["max_depth"], knobs["early_termination"])
+        s = RenderSettings(density_scale=cfg.density_scale, **settings)
+        out = []
+        for view, cam in enumerate(self.cameras()):
+            ref = self.reference(scene, view)
+            with Renderer(self.ctx, path, cache_mb=knobs["cache_mb"], filter=knobs["filter"]) as r:
+                cold = r.render_until_converged(cam, cfg.width, cfg.height, s, max_frames=64)
+                best, last = math.inf, cold
+                for _ in range(cfg.frames):
+                    last = r.render(cam, cfg.width, cfg.height, s)
+                    best = min(best, last.stats.kernels["render"][1])
+                v = view_report(r, cold.history)
+            out.append(
+                {"scene": scene, "view": view} | knobs | settings
+                | {"seconds": best, "frames_to_converge": len(cold.history), "converged": cold.stats.converged}
+                | {"bytes_streamed": v["bytes_read"], "file_bytes": v["file_bytes"]}
+                | {k: v[k] for k in ("bricks_resident", "bricks_in_file", "deepest_level_resident")}
+                | image_errors(last.rgba, ref.rgba)
+                | {"nan_pixels": int(np.count_nonzero(~np.isfinite(last.rgba).all(axis=-1)))}
+            )  # fmt: skip
+        return out
+
+    def run(self) -> dict:
+        cfg = self.cfg
+        grid_knobs = cfg.grid_knobs()
+        combos = [
+            dict(zip(RENDER_KNOBS, v, strict=True)) for v in itertools.product(*(getattr(cfg, k) for k in RENDER_KNOBS))
+        ]
+        for scene in self.scenes:
+            for i, settings in enumerate(combos):
+                rows = self.measure(scene, grid_knobs, settings)
+                for row in rows:
+                    row["group"] = "grid"
+                self.rows += rows
+                self._say(f"{scene} grid {i + 1}/{len(combos)} {settings}: {_summary(rows)}")
+        presets, configs = choose_presets(self.rows, cfg)
+        for knob in OTHER_KNOBS:
+            for value in getattr(cfg, knob)[1:]:
+                knobs = grid_knobs | {knob: value}
+                if knob == "brick":  # compare brick sizes at the same finest voxel size
+                    shift = int(round(math.log2(value / grid_knobs["brick"])))
+                    knobs["max_depth"] = max(0, grid_knobs["max_depth"] - shift)
+                for name, preset in presets.items():
+                    for scene in self.scenes:
+                        settings = {k: preset["settings"][k] for k in RENDER_KNOBS}
+                        rows = self.measure(scene, knobs, settings)
+                        for row in rows:
+                            row["group"], row["preset"], row["varied"] = "variant", name, knob
+                        self.rows += rows
+                        self._say(f"{scene} {name} with {knob}={value}: {_summary(rows)}")
+        return {
+            "config": dataclasses.asdict(cfg),
+            "grid_knobs": grid_knobs,
+            "references": self.references,
+            "bakes": self.bakes,
+            "rows": self.rows,
+            "configurations": configs,
+            "presets": presets,
+            "goals": goals(self.rows, presets, list(self.scenes)),
+        }
+
+
+def view_report(renderer, history) -> dict:
+    """What one view made the runtime load: bytes read against the file, bricks resident
+    against the file's, and the resident bricks per level (a distant view holds coarse ones)."""
+    gvo, owner = renderer.gvo, renderer.cache.slot_owner
+    levels = gvo.nodes["level"][owner[owner >= 0]].astype(int)
+    return {
+        "bytes_read": sum(h.bytes_read for h in history),
+        "file_bytes": gvo.file_size,
+        "bricks_resident": int(len(levels)),
+        "bricks_in_file": len(gvo.bricks),
+        "resident_per_level": {int(lv): int(c) for lv, c in zip(*np.unique(levels, return_counts=True), strict=True)},
+        "bricks_in_file_per_level": {
+            int(lv): int(c) for lv, c in zip(*np.unique(gvo.bricks["level"], return_counts=True), strict=True)
+        },
+        "deepest_level_resident": int(levels.max()) if len(levels) else -1,
+    }
+
+
+def _summary(rows: list[dict]) -> str:
+    return f"{1e3 * sum(r['seconds'] for r in rows):.1f} ms, worst {min(r['psnr'] for r in rows):.2f} dB"
+
+
+def _settings_key(row: dict) -> tuple:
+    return tuple(row[k] for k in RENDER_KNOBS)
+
+
+def choose_presets(rows: list[dict], cfg: SweepConfig) -> tuple[dict, list[dict]]:
+    """The grid's configurations (worst PSNR, total time, Pareto flag) and the three presets."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if r["group"] == "grid":
+            groups.setdefault(_settings_key(r), []).append(r)
+    configs = [
+        {"settings": dict(zip(RENDER_KNOBS, key, strict=True)), "seconds": sum(r["seconds"] for r in g)}
+        | {"worst_psnr": min(r["psnr"] for r in g), "worst_rmse": max(r["rmse"] for r in g)}
+        | {"max_error": max(r["max_error"] for r in g), "bytes_streamed": sum(r["bytes_streamed"] for r in g)}
+        for key, g in groups.items()
+    ]  # fmt: skip
+    for i in pareto_front([(c["seconds"], c["worst_rmse"]) for c in configs]):
+        configs[i]["pareto"] = True
+
+    def fastest_reaching(db: float) -> dict:
+        ok = [c for c in configs if c["worst_psnr"] >= db]
+        if ok:
+            return min(ok, key=lambda c: c["seconds"]) | {"target_db": db, "target_met": True}
+        return max(configs, key=lambda c: c["worst_psnr"]) | {"target_db": db, "target_met": False}
+
+    presets = {
+        "fast": fastest_reaching(cfg.fast_db),
+        "balanced": fastest_reaching(cfg.balanced_db),
+        "accurate": fastest_reaching(cfg.accurate_db),
+    }
+    knobs = cfg.grid_knobs()
+    for p in presets.values():
+        p["settings"] = p["settings"] | {"filter": knobs["filter"]}
+        p["requires_bake"] = {k: knobs[k] for k in BAKE_KNOBS}
+    return presets, configs
+
+
+def goals(rows: list[dict], presets: dict, scenes: list[str]) -> dict:
+    """The issue's goals per scene: accurate >= 45 dB, fast >= 30 dB and >= 5x quicker."""
+    out = {}
+    for scene in scenes:
+        per = {}
+        for name, p in presets.items():
+            key = tuple(p["settings"][k] for k in RENDER_KNOBS)
+            g = [r for r in rows if r["group"] == "grid" and r["scene"] == scene and _settings_key(r) == key]
+            per[name] = {"seconds": sum(r["seconds"] for r in g), "worst_psnr": min(r["psnr"] for r in g)}
+        speedup = per["accurate"]["seconds"] / per["fast"]["seconds"]
+        out[scene] = per | {
+            "speedup_fast_vs_accurate": speedup,
+            "accurate_45db": per["accurate"]["worst_psnr"] >= 45.0,
+            "fast_30db": per["fast"]["worst_psnr"] > 30.0,
+            "fast_5x": speedup >= 5.0,
+        }
+    return out

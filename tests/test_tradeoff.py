@@ -1,0 +1,172 @@
+"""The speed/accuracy trade: the reference renderer (its known answers and its own
+convergence), the Pareto front and presets, ``gv-render tradeoff`` end to end, ``--preset``.
+
+The smallest error a reference judges: the accurate goal, 45 dB (RMSE 5.6e-3) for the
+analytic reference, and 2e-3 in opacity for the dense reference of a file (tests of the
+renderer at its finest level). Halving the reference's step must change its image by
+less than a tenth of that.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from test_render_scenes import build_full_tree
+
+from gv.errors import GvInputError
+from gv.runtime.camera import Camera, orbit
+from gv.runtime.cli import build_parser, main
+from gv.runtime.presets import PRESETS
+from gv.runtime.reference import image_errors, march, reference_gvo, reference_hypertexture
+from gv.runtime.renderer import Renderer
+from gv.runtime.settings import RenderSettings
+from gv.runtime.tradeoff import SweepConfig, choose_presets, default_scenes, load_config, pareto_front
+
+RMSE_45DB = 10 ** (-45 / 20)
+
+
+def test_march_matches_beer_lambert() -> None:
+    """A constant medium: opacity 1 - exp(-sigma L), colour c times it, depth in closed form."""
+    rgb = np.array([0.2, 0.5, 0.9])
+
+    def field(p):
+        return np.full(len(p), 0.7), np.broadcast_to(rgb, (len(p), 3))
+
+    cam = Camera((0.5, 0.5, 3.0), (0.5, 0.5, 0.0), ortho_height=0.5)
+    ref = march(cam, 4, 4, field, (np.zeros(3), 1.0), density_scale=3.0, dt=0.013)
+    alpha = 1 - math.exp(-0.7 * 3.0)
+    assert np.abs(ref.rgba[..., 3] - alpha).max() < 1e-12
+    assert np.abs(ref.rgba[..., :3] - alpha * rgb).max() < 1e-12
+    assert np.abs(ref.depth - (2.0 + math.log(2) / 2.1)).max() < 1e-12
+
+
+@pytest.mark.parametrize("scene", ["torus", "nebula"])
+def test_analytic_reference_converges(scene) -> None:
+    p = default_scenes()[scene]
+    cam = orbit(3.0, 30, 35)
+    a = reference_hypertexture(p, cam, 32, 32, density_scale=10.0, dt=0.004)
+    b = reference_hypertexture(p, cam, 32, 32, density_scale=10.0, dt=0.002)
+    assert b.rgba[..., 3].max() > 0.5
+    assert image_errors(a.rgba, b.rgba)["rmse"] < 0.1 * RMSE_45DB
+
+
+def test_dense_reference_converges(tmp_path) -> None:
+    def blob(p):
+        return np.exp(-np.sum((p - 0.5) ** 2, axis=-1) / 0.05) * (1 + 0.3 * np.sin(11 * p[..., 0]))
+
+    path = build_full_tree(tmp_path / "b.gvo", blob, depth=2, res=4)
+    cam = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=45)
+    a = reference_gvo(path, cam, 24, 24, density_scale=4.0, dt=1 / 256)
+    b = reference_gvo(path, cam, 24, 24, density_scale=4.0, dt=1 / 512)
+    assert image_errors(a.rgba, b.rgba)["max_error"] < 0.1 * 2e-3
+
+
+def test_reference_agrees_with_the_renderer_at_its_finest(ctx, tmp_path) -> None:
+    """Independent paths, one answer: the cone tracer forced to the finest level, fine steps,
+    against the dense march of the same file (catches a reference that drifted)."""
+    from gv.tools.hypertexture import HypertextureParams, bake
+
+    bake(ctx, HypertextureParams(max_depth=3), tmp_path / "t.gvo")
+    cam = orbit(3.0, 30, 35)
+    s = RenderSettings(density_scale=10.0, step_factor=0.25, lod_bias=1e-3, opacity_cutoff=1.0)
+    with Renderer(ctx, tmp_path / "t.gvo", filter="sw") as r:
+        res = r.render_until_converged(cam, 32, 32, s)
+    ref = reference_gvo(tmp_path / "t.gvo", cam, 32, 32, density_scale=10.0)
+    assert image_errors(res.rgba, ref.rgba)["psnr"] > 45.0
+
+
+def test_pareto_front() -> None:
+    pts = [(1.0, 0.5), (2.0, 0.2), (1.5, 0.6), (3.0, 0.2), (4.0, 0.05), (0.5, 0.9)]
+    assert pareto_front(pts) == [5, 0, 1, 4]
+
+
+def test_presets_are_the_fastest_reaching_each_target() -> None:
+    cfg = SweepConfig(fast_db=30.0, balanced_db=38.0, accurate_db=45.0)
+    rows = []
+    for i, (sec, psnr) in enumerate([(1.0, 31.0), (0.5, 29.0), (2.0, 40.0), (3.0, 46.0), (5.0, 47.0), (2.5, 39.0)]):
+        for view in range(2):  # the worst view decides: view 1 is 1 dB worse
+            rmse = 10 ** (-(psnr - view) / 20)
+            rows.append({"group": "grid", "step_factor": float(i), "lod_bias": 1.0, "opacity_cutoff": 0.99}
+                        | {"seconds": sec / 2, "psnr": psnr - view, "rmse": rmse, "max_error": rmse}
+                        | {"bytes_streamed": 0})  # fmt: skip
+    presets, configs = choose_presets(rows, cfg)
+    assert [presets[n]["settings"]["step_factor"] for n in ("fast", "balanced", "accurate")] == [0.0, 2.0, 3.0]
+    assert all(p["target_met"] for p in presets.values())
+    assert sum(1 for c in configs if c.get("pareto")) == 5  # all but the 2.5 s one (38 dB, beaten by 2 s, 39 dB)
+
+
+def test_tradeoff_command_end_to_end(tmp_path) -> None:
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text(
+        "[sweep]\nwidth = 24\nheight = 24\nviews = [[3.0, 30.0, 35.0]]\nstep_factor = [0.5, 2.0]\n"
+        "lod_bias = [0.3, 1.0]\nopacity_cutoff = [0.99]\nfilter = ['sw', 'hw']\ncache_mb = [256.0]\n"
+        "brick = [8]\nmax_depth = [3]\nearly_termination = [true]\nframes = 1\nreference_dt = 0.005\n"
+        "[scenes.torus]\nmax_depth = 3\n"
+    )
+    assert main(["tradeoff", str(cfg), "--out", str(tmp_path / "out"), "-q"]) == 0
+    doc = json.loads((tmp_path / "out" / "tradeoff.json").read_text())
+    assert (tmp_path / "out" / "tradeoff.png").stat().st_size > 1000
+    lines = (tmp_path / "out" / "tradeoff.csv").read_text().splitlines()
+    assert len(lines) == 1 + len(doc["rows"]) == 1 + 4 + 3  # the grid, then each preset with hw
+    for row in doc["rows"]:
+        assert row["nan_pixels"] == 0 and math.isfinite(row["psnr"]) and row["seconds"] > 0
+        assert 0 < row["bytes_streamed"] <= row["file_bytes"]
+        # a measured error must stand above the reference's own step-halving change
+        assert row["rmse"] > 3 * doc["references"][0]["rmse"]
+    fine = [r for r in doc["rows"] if r["group"] == "grid" and r["lod_bias"] == 0.3]
+    coarse = [r for r in doc["rows"] if r["group"] == "grid" and r["lod_bias"] == 1.0]
+    assert min(r["psnr"] for r in fine) > max(r["psnr"] for r in coarse)  # finer levels, less error
+    presets = doc["presets"]
+    assert presets["accurate"]["worst_psnr"] >= presets["fast"]["worst_psnr"]
+    assert all(p.get("pareto") for p in presets.values())
+
+
+def test_config_errors_name_the_key_and_file(tmp_path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sweep]\nstep_factors = [1.0]\n")
+    with pytest.raises(GvInputError, match=r"bad.toml.*sweep.step_factors"):
+        load_config(bad)
+    bad.write_text("[sweep]\nfilter = ['linear']\n")
+    with pytest.raises(GvInputError, match="filter"):
+        load_config(bad)
+    bad.write_text("[scenes.torus]\namplitudes = 1.0\n")
+    with pytest.raises(GvInputError, match=r"scenes.torus.amplitudes"):
+        load_config(bad)
+
+
+def test_preset_option() -> None:
+    parse = build_parser().parse_args
+    fast = PRESETS["fast"]
+    a = parse(["render", "f.gvo", "--preset", "fast"])
+    assert (a.step_factor, a.lod_bias, a.opacity_cutoff, a.filter) == tuple(
+        fast[k] for k in ("step_factor", "lod_bias", "opacity_cutoff", "filter")
+    )
+    b = parse(["render", "f.gvo", "--step-factor", "0.3", "--preset", "accurate", "--lod-bias", "3"])
+    assert (b.step_factor, b.lod_bias) == (0.3, 3.0)
+    assert b.opacity_cutoff == PRESETS["accurate"]["opacity_cutoff"]
+    with pytest.raises(SystemExit):
+        parse(["render", "f.gvo", "--preset", "fastest"])
+
+
+def test_presets_order_accuracy(ctx, tmp_path) -> None:
+    """On a bake the presets were not chosen on (depth 4, 48x48, another view), accuracy
+    still comes in the presets' order."""
+    from gv.tools.hypertexture import bake
+
+    p = default_scenes()["torus"]
+    import dataclasses
+
+    p = dataclasses.replace(p, max_depth=4)
+    bake(ctx, p, tmp_path / "t.gvo")
+    cam = orbit(3.2, 80, 20)
+    ref = reference_hypertexture(p, cam, 48, 48, density_scale=10.0, dt=0.005)
+    psnr = {}
+    for name, values in PRESETS.items():
+        s = RenderSettings(density_scale=10.0, **{k: v for k, v in values.items() if k != "filter"})
+        with Renderer(ctx, tmp_path / "t.gvo", filter=str(values["filter"])) as r:
+            psnr[name] = image_errors(r.render_until_converged(cam, 48, 48, s).rgba, ref.rgba)["psnr"]
+    assert psnr["fast"] < psnr["balanced"] < psnr["accurate"]
+    assert psnr["fast"] > 25.0
