@@ -16,6 +16,8 @@ SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 # sample script -> images it must write into --out
 EXPECTED = {
     "hello_world.py": ["torus.png", "torus.exr"],
+    "nebula.py": ["nebula.png", "nebula.exr"],
+    "hypertextured_mesh.py": ["bunny_hypertexture.png"],
 }
 
 
