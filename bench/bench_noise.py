@@ -4,9 +4,10 @@
 
 Regular grid of size^3 points, kernel time from OpenCL profiling events (best of --repeat).
 Modes: "plain" = unwindowed sum (no checks), "check1" = stop when the range misses every
-interval, "check1+2" = also finish without checks once inside one. The "nebula" rows mimic
-the seed's Fig. 10 set-up: 12 octaves, p = 0.5, one thin interval where the colour ramp
-lives; the seed reports a 5x speed-up there.
+interval, "check1+2" = also finish without checks once inside one. The "window 12 oct" rows
+use one fixed thin interval (12 octaves, p = 0.5); the "nebula sphere" rows are the seed's
+Fig. 10 set-up proper: a sphere hypertexture on a full regular grid, whose interval of
+interest follows the distance to the sphere voxel by voxel. The seed reports 5x there.
 """
 
 from __future__ import annotations
@@ -29,8 +30,40 @@ def cases() -> list[tuple[str, FractalParams]]:
         for width in (0.05, 0.3, 1.0):
             interval = ((0.1, 0.1 + width),)
             out.append((f"p={p:+.1f} w={width}", FractalParams(seed=1, octaves=16, persistence=p, intervals=interval)))
-    out.append(("nebula", FractalParams(seed=1, octaves=12, persistence=0.5, intervals=((0.05, 0.25),))))
+    window = FractalParams(seed=1, octaves=12, persistence=0.5, intervals=((0.05, 0.25),))
+    out.append(("window 12 oct", window))
     return out
+
+
+def nebula(ctx, level: int, repeat: int) -> list[dict]:
+    """The seed's Fig. 10 set-up: a sphere hypertexture, 12 octaves at p = 0.5 evaluated on
+    the full regular grid of one level (every node, border voxels included) with the
+    interval of interest derived per voxel from the sphere's distance (kernels/hypertexture.cl)."""
+    from gv.tools.hypertexture import HypertextureBaker, HypertextureParams, ShapeParams
+
+    rows, times = [], {}
+    n = 1 << level
+    coords = np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    for mode, flags in MODES.items():
+        noise = FractalParams(seed=1, octaves=12, persistence=0.5, check_outside=bool(flags & CHECK_OUTSIDE),
+                              check_inside=bool(flags & CHECK_INSIDE))  # fmt: skip
+        params = HypertextureParams(shape=ShapeParams("sphere", (0.6,)), noise=noise, amplitude=0.15,
+                                    frequency=2.0, shell=0.1)  # fmt: skip
+        baker = HypertextureBaker(ctx, params, depth=level)
+        weights = noise.weights()
+        baker.shell_coords(level, coords[:8], weights=weights)  # build and warm up
+        best, octaves, voxels = np.inf, 0, 0
+        for _ in range(repeat):
+            baker.timer.reset()
+            u, octaves, _ = baker.shell_coords(level, coords, weights=weights)
+            best = min(best, sum(s for _, _, s in baker.timer.report()))
+            voxels = u.size
+        times[mode] = best
+        rows.append({"case": "nebula sphere", "mode": mode, "octaves": 12, "seconds": best,
+                     "evals_per_s": voxels / best, "mean_octaves": octaves / voxels})  # fmt: skip
+    rows[-1]["speedup"] = times["plain"] / times["check1+2"]
+    rows[-2]["speedup"] = times["plain"] / times["check1"]
+    return rows
 
 
 def measure(ev: NoiseEvaluator, size: int, flags: int, repeat: int) -> tuple[float, float]:
@@ -51,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default=None)
     ap.add_argument("--size", type=int, default=128)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--nebula-level", type=int, default=4, help="level of the nebula grid (8 * 2^L voxels a side)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     ctx = get_context(args.device)
@@ -75,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         rows[-1]["speedup"] = times["plain"] / times["check1+2"]
         rows[-2]["speedup"] = times["plain"] / times["check1"]
+    rows += nebula(ctx, args.nebula_level, args.repeat)
     print(f"device: {ctx.info.label}, grid {args.size}^3")
     print(f"{'case':<18}{'mode':<10}{'Meval/s':>10}{'octaves':>9}{'speed-up':>10}")
     for r in rows:

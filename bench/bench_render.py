@@ -57,7 +57,8 @@ def parse_sizes(text: str) -> list[tuple[int, int]]:
 
 
 def bench_size(ctx, path: Path, w: int, h: int, args, filter: str) -> dict:
-    settings = RenderSettings(density_scale=args.density_scale, light=(0.5, 0.8, 0.3))
+    light = None if args.light == "none" else tuple(float(v) for v in args.light.split(","))
+    settings = RenderSettings(density_scale=args.density_scale, light=light)  # type: ignore[arg-type]
     with Renderer(ctx, path, cache_mb=args.cache_mb, filter=filter) as r:
         cam = orbit(args.distance * r.gvo.size / 2, 30.0, 25.0)
         t0 = time.perf_counter()
@@ -65,7 +66,9 @@ def bench_size(ctx, path: Path, w: int, h: int, args, filter: str) -> dict:
         cold_s = time.perf_counter() - t0
         up_bytes = sum(s.bytes_uploaded for s in cold.history)
         up_s = sum(sec for s in cold.history for name, (_, sec) in s.kernels.items() if name in UPLOAD_KERNELS)
-        render_ms, wall_ms, kernels = [], [], {}
+        render_ms: list[float] = []
+        wall_ms: list[float] = []
+        kernels: dict[str, list[float]] = {}
         for _ in range(args.frames):
             t = time.perf_counter()
             res = r.render(cam, w, h, settings, download=False)
@@ -78,7 +81,7 @@ def bench_size(ctx, path: Path, w: int, h: int, args, filter: str) -> dict:
         readback_ms = 1e3 * (time.perf_counter() - t) - statistics.median(wall_ms)
         coverage = float(full.rgba[..., 3].mean())
         return {
-            "case": f"warm {filter}",
+            "case": f"warm {filter}" + ("" if light else " unlit"),
             "size": f"{w}x{h}",
             "frame_s": statistics.median(render_ms) / 1e3,
             "fps": 1e3 / statistics.median(render_ms),
@@ -156,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--density-scale", type=float, default=40.0)
     ap.add_argument("--cache-mb", type=float, default=1024.0)
     ap.add_argument("--filters", default="hw,sw")
+    ap.add_argument("--light", default="0.5,0.8,0.3", help="direction towards the light, or none (emission only)")
     ap.add_argument("--vdb-render", action="store_true", help="time OpenVDB's vdb_render on the same view")
     args = ap.parse_args(argv)
     if args.quick:

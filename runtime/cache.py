@@ -153,8 +153,16 @@ class BrickCache:
         self.resident: dict[int, int] = {}  # node -> slot
         self._make_pool()
         self._batch = max(1, min(self.capacity, UPLOAD_BATCH_BYTES // self.stride))
-        self._staging_host = np.zeros(self._batch * self.stride, dtype=np.uint8)
-        self._staging = cl.Buffer(context, mf.READ_ONLY, self._staging_host.nbytes)
+        # Staging in pinned (page-locked) host memory: NVIDIA's copies from pageable memory
+        # run at a fraction of the bus speed. Mapped once, written in place per batch.
+        n_staging = self._batch * self.stride
+        self._pinned = cl.Buffer(context, mf.READ_ONLY | mf.ALLOC_HOST_PTR, n_staging)
+        mapped, _ = cl.enqueue_map_buffer(
+            ctx.queue, self._pinned, cl.map_flags.WRITE, 0, (n_staging,), np.dtype(np.uint8)
+        )
+        self._staging_host = mapped
+        self._staging_host[:] = 0
+        self._staging = cl.Buffer(context, mf.READ_ONLY, n_staging)
         self.set_slots_kernel = cl.Kernel(build(ctx, "render.cl", self.defines()), "set_slots")
 
     # -- sizing -------------------------------------------------------------------------------

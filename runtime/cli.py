@@ -19,10 +19,12 @@ from gv.cl.device import choose_device, get_context, list_devices
 from gv.cli_common import make_parser, run
 from gv.errors import EXIT_OK, GvInputError
 from gv.runtime.camera import Camera
+from gv.runtime.cli_tradeoff import add_tradeoff_parser
+from gv.runtime.presets import PRESETS, PresetAction
 from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
 from gv.runtime.settings import RenderSettings
 
-COMMANDS = ("render", "devices")
+COMMANDS = ("render", "devices", "tradeoff")
 
 
 def run_list_devices(args: argparse.Namespace) -> int:
@@ -193,6 +195,9 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     p.add_argument("--cache-mb", type=float, default=256.0, help="brick pool size in MB")
     p.add_argument("--cache-bricks", type=int, default=None, help="brick pool size in bricks (overrides --cache-mb)")
     p.add_argument("--pixel", default=None, metavar="X,Y", help="print the cone's steps for this pixel")
+    p.add_argument(
+        "--preset", action=PresetAction, choices=sorted(PRESETS), help="measured settings (runtime/presets.py)"
+    )
     p.set_defaults(func=run_render)
 
 
@@ -200,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser, parent = make_parser("gv-render", "Cone-trace .gvo brick octrees on an OpenCL device.")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND")
     add_render_parser(sub, parent)
+    add_tradeoff_parser(sub, parent)
     p = sub.add_parser("devices", parents=[parent], help="list OpenCL devices (* = the one gv would use)")
     p.set_defaults(func=run_list_devices)
     return parser

@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gv.cl.device import get_context
 from gv.errors import GvInputError
 from gv.tools import noise as N
 
@@ -34,11 +33,6 @@ CONFIGS = [
     N.FractalParams(seed=3, octaves=12, persistence=0.9, intervals=((-math.inf, -2.0), (0.0, 0.5), (3.0, math.inf))),
     N.FractalParams(seed=4, octaves=32, persistence=0.3, intervals=((0.2, 0.25), (0.3, 0.35), (0.4, 0.45), (0.5, 0.9))),
 ]
-
-
-@pytest.fixture(scope="module")
-def ctx():
-    return get_context()
 
 
 def random_points(n: int, scale: float, seed: int) -> np.ndarray:

@@ -137,6 +137,8 @@ def format_summary(summary: dict) -> str:
         f"{summary['voxels_per_second'] / 1e6:.2f} Mvoxel/s, octaves evaluated {summary['octaves']} "
         f"vs plain sum {plain} ({summary['octaves'] / plain if plain else 0:.1%})"
     )
+    for k in summary.get("kernels", []):
+        lines.append(f"  device time {k['name']}: {k['launches']} launches, {k['seconds']:.2f} s")
     return "\n".join(lines)
 
 

@@ -127,12 +127,16 @@ def octave_weights(params: HypertextureParams, voxel: float) -> np.ndarray:
     level down brings the next octave in gradually instead of popping. Trailing zero
     weights are trimmed; the result may be empty (a level too coarse for any octave).
     """
-    i = np.arange(params.noise.octaves)
-    cells = 1.0 / (params.frequency * 2.0**i * voxel)
-    fade = np.clip(np.log2(cells) - 1.0, 0.0, 1.0)
+    fade = octave_fades(params, voxel)
     w = params.noise.weights().astype(np.float64) * fade
     keep = int(np.count_nonzero(fade))
     return w[:keep].astype(np.float32)
+
+
+def octave_fades(params: HypertextureParams, voxel: float) -> np.ndarray:
+    """The fade factor of each octave at voxel size ``voxel`` (see octave_weights)."""
+    cells = 1.0 / (params.frequency * 2.0 ** np.arange(params.noise.octaves) * voxel)
+    return np.clip(np.log2(cells) - 1.0, 0.0, 1.0)
 
 
 def extent(params: HypertextureParams, shape: Shape) -> float:
@@ -222,6 +226,25 @@ class BakeSummary:
         }
 
 
+@dataclass
+class PendingBricks:
+    """A launched batch of bricks; ``result()`` waits for it."""
+
+    baker: HypertextureBaker
+    out: np.ndarray
+    counts: np.ndarray
+    events: list
+    plain: int
+    keep_alive: tuple  # device buffers must outlive the copies
+
+    def result(self) -> tuple[np.ndarray, int, int]:
+        """(s / shell per voxel, octaves evaluated, octaves of the plain sum)."""
+        for e in self.events:
+            e.wait()
+        self.baker.timer.collect()
+        return self.out, int(self.counts.sum(dtype=np.int64)), self.plain
+
+
 class HypertextureBaker:
     """Evaluates one hypertexture on a device: node bounds and batched bricks."""
 
@@ -264,16 +287,17 @@ class HypertextureBaker:
     def weights(self, level: int) -> np.ndarray:
         return octave_weights(self.params, self.voxel(level))
 
-    def _noise_buffer(self, level: int):
-        if level not in self._level_noise:
-            w = self.weights(level)
+    def _noise_buffer(self, level: int, weights: np.ndarray | None = None):
+        key = level if weights is None else tuple(np.asarray(weights, dtype=np.float32).tolist())
+        if key not in self._level_noise:
+            w = self.weights(level) if weights is None else np.asarray(weights, dtype=np.float32)
             struct = self._pack(self.params.noise, w if len(w) else [0.0])
             mf = self._cl.mem_flags
-            self._level_noise[level] = (
+            self._level_noise[key] = (
                 self._cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=struct),
                 len(w),
             )
-        return self._level_noise[level]
+        return self._level_noise[key]
 
     # -- node bounds ------------------------------------------------------------------------
     def classify(self, level: int, coords: np.ndarray, boxes: list | None = None) -> np.ndarray:
@@ -294,7 +318,7 @@ class HypertextureBaker:
         p = self.params
         r = self.edge(level) / (2 * SUB)
         w = np.abs(self.fine_weights.astype(np.float64))
-        n_whole = int(np.count_nonzero(self.weights(level) >= 1.0))
+        n_whole = int(np.count_nonzero(octave_fades(p, self.voxel(level)) >= 1.0))
         lattice_r = 3 * r * p.frequency * 2.0 ** np.arange(len(w))
         grad = np.concatenate([[0.0], np.cumsum(w * NOISE_GRADIENT_BOUND * lattice_r)])
         spread = grad + np.concatenate([self._fine_tails[: len(w)].astype(np.float64), [0.0]])
@@ -327,39 +351,56 @@ class HypertextureBaker:
         return kinds
 
     # -- bricks -----------------------------------------------------------------------------
-    def shell_coords(self, level: int, coords: np.ndarray, pad: int = 0) -> tuple[np.ndarray, int, int]:
+    def shell_coords(
+        self, level: int, coords: np.ndarray, pad: int = 0, weights: np.ndarray | None = None
+    ) -> tuple[np.ndarray, int, int]:
         """s / shell on each node's brick lattice grown by ``pad`` voxels: (n, S, S, S) [z, y, x],
-        plus the octaves evaluated and the octaves a plain sum would have taken."""
+        plus the octaves evaluated and the octaves a plain sum would have taken.
+        ``weights`` replaces the level's band-limited octave weights (benchmarks)."""
+        parts = [
+            self.launch_bricks(level, coords[start : start + BATCH_BRICKS], pad, weights).result()
+            for start in range(0, len(coords), BATCH_BRICKS)
+        ]
+        if not parts:
+            side = self.brick + 2 + 2 * pad
+            return np.zeros((0, side, side, side), dtype=np.float32), 0, 0
+        return np.concatenate([u for u, _, _ in parts]), sum(o for _, o, _ in parts), sum(n for _, _, n in parts)
+
+    def launch_bricks(
+        self, level: int, coords: np.ndarray, pad: int = 0, weights: np.ndarray | None = None
+    ) -> PendingBricks:
+        """Enqueue one batch (all of ``coords`` in one launch) and return without waiting, so
+        the host can store the previous batch while the device computes this one."""
         from gv.tools.noise import to_fixed
 
         cl, p = self._cl, self.params
         side = self.brick + 2 + 2 * pad
         voxel = self.voxel(level)
         first = self.origin + coords * self.edge(level) + (0.5 - 1 - pad) * voxel  # voxel (0,0,0)
-        noise_buf, n_oct = self._noise_buffer(level)
+        noise_buf, n_oct = self._noise_buffer(level, weights)
         amplitude = p.amplitude if n_oct else 0.0
-        out = np.zeros((len(coords), side, side, side), dtype=np.float32)
-        octaves = 0
+        nb = len(coords)
+        world = np.zeros((nb, 4), dtype=np.float32)
+        world[:, :3] = first
+        noise_origin = np.ascontiguousarray(to_fixed(first * p.frequency))
+        if self.shape.code < 0:
+            t = np.arange(side) * voxel
+            z, y, x = np.meshgrid(t, t, t, indexing="ij")
+            grid = np.stack([x, y, z], axis=-1)
+            sdf = self.shape.distance(first[:, None, None, None, :] + grid[None]).astype(np.float32)
+        else:
+            sdf = np.zeros(1, dtype=np.float32)
         mf = cl.mem_flags
-        for start in range(0, len(coords), BATCH_BRICKS):
-            chunk = first[start : start + BATCH_BRICKS]
-            nb = len(chunk)
-            world = np.zeros((nb, 4), dtype=np.float32)
-            world[:, :3] = chunk
-            noise_origin = np.ascontiguousarray(to_fixed(chunk * p.frequency))
-            if self.shape.code < 0:
-                t = np.arange(side) * voxel
-                z, y, x = np.meshgrid(t, t, t, indexing="ij")
-                grid = np.stack([x, y, z], axis=-1)
-                sdf = self.shape.distance(chunk[:, None, None, None, :] + grid[None]).astype(np.float32)
-            else:
-                sdf = np.zeros(1, dtype=np.float32)
-            bufs = [
-                cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a)
-                for a in (world, noise_origin, np.ascontiguousarray(sdf))
-            ]
-            shell_out = cl.Buffer(self.ctx.context, mf.WRITE_ONLY, nb * side**3 * 4)
-            oct_out = cl.Buffer(self.ctx.context, mf.WRITE_ONLY, nb * side**3)
+        bufs = [
+            cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a)
+            for a in (world, noise_origin, np.ascontiguousarray(sdf))
+        ]
+        shell_out = cl.Buffer(self.ctx.context, mf.WRITE_ONLY, max(nb, 1) * side**3 * 4)
+        oct_out = cl.Buffer(self.ctx.context, mf.WRITE_ONLY, max(nb, 1) * side**3)
+        out = np.zeros((nb, side, side, side), dtype=np.float32)
+        counts = np.zeros(nb * side**3, dtype=np.uint8)
+        events = []
+        if nb:
             self.timer.launch(
                 f"hypertexture_bricks_{side}", self._kernel, (side**3, nb), None,
                 noise_buf, np.int32(self.shape.code), self.shape.device_dims(),
@@ -367,13 +408,11 @@ class HypertextureBaker:
                 np.int32(side), np.float32(voxel), np.uint64(to_fixed(np.array([voxel * p.frequency]))[0]),
                 *bufs, shell_out, oct_out,
             )  # fmt: skip
-            counts = np.zeros(nb * side**3, dtype=np.uint8)
-            cl.enqueue_copy(self.ctx.queue, out[start : start + nb], shell_out)
-            cl.enqueue_copy(self.ctx.queue, counts, oct_out)
-            self.ctx.queue.finish()
-            octaves += int(counts.sum(dtype=np.int64))
-        self.timer.collect()
-        return out, octaves, out.size * n_oct
+            events = [
+                cl.enqueue_copy(self.ctx.queue, out, shell_out, is_blocking=False),
+                cl.enqueue_copy(self.ctx.queue, counts, oct_out, is_blocking=False),
+            ]
+        return PendingBricks(self, out, counts, events, out.size * n_oct, (bufs, shell_out, oct_out))
 
     def brick_channels(self, u: np.ndarray, pad: int) -> list[dict[str, np.ndarray]]:
         """Channel arrays of each brick from shell coordinates grown by ``pad`` (1 with normals)."""
@@ -434,29 +473,38 @@ def bake(
             stats.empty, stats.terminal = int((kinds == EMPTY).sum()), int((kinds == TERMINAL).sum())
             shell = np.flatnonzero(kinds == BRICK)
             next_nodes, next_coords = [], []
-            for start in range(0, len(shell), BATCH_BRICKS):
-                batch = shell[start : start + BATCH_BRICKS]
-                u, evaluated, plain = baker.shell_coords(level, coords[batch], pad)
+            batches = [shell[s : s + BATCH_BRICKS] for s in range(0, len(shell), BATCH_BRICKS)]
+            pending = baker.launch_bricks(level, coords[batches[0]], pad) if batches else None
+            for k, batch in enumerate(batches):
+                # Keep the device busy on the next batch while this one is stored.
+                current = pending
+                if k + 1 < len(batches):
+                    pending = baker.launch_bricks(level, coords[batches[k + 1]], pad)
+                u, evaluated, plain = current.result()
+                start = k * BATCH_BRICKS
                 stats.octaves += evaluated
                 stats.plain_octaves += plain
                 stats.voxels += u.size
                 last = level == baker.depth
-                for node, c, voxels in zip(nodes[batch], coords[batch], baker.brick_channels(u, pad), strict=True):
-                    # At the deepest level a constant brick (border included) interpolates to
-                    # that constant everywhere: storing it as empty/terminal loses nothing.
-                    if last and not voxels["density"].any():
+                # At the deepest level a constant brick (border included) interpolates to
+                # that constant everywhere: storing it as empty/terminal loses nothing.
+                inner = u[:, pad : u.shape[1] - pad, pad : u.shape[2] - pad, pad : u.shape[3] - pad]
+                void = np.all(inner >= 1.0, axis=(1, 2, 3)) & last
+                solid = np.all(inner <= 0.0, axis=(1, 2, 3)) & last & ~void
+                channels = iter(baker.brick_channels(u[~(void | solid)], pad))
+                for node, c, is_void, is_solid in zip(nodes[batch], coords[batch], void, solid, strict=True):
+                    if is_void:
                         builder.set_empty(int(node))
                         stats.empty_sampled += 1
-                        continue
-                    if last and np.all(voxels["density"] == 1.0) and np.all(voxels["color"] == core["color"]):
+                    elif is_solid:
                         builder.set_terminal(int(node), core)
                         stats.terminal_sampled += 1
-                        continue
-                    builder.set_brick(int(node), voxels)
-                    stats.brick += 1
-                    if not last:
-                        next_nodes.extend(builder.subdivide(int(node)))
-                        next_coords.append(2 * c + CHILD_OFFSETS)
+                    else:
+                        builder.set_brick(int(node), next(channels))
+                        stats.brick += 1
+                        if not last:
+                            next_nodes.extend(builder.subdivide(int(node)))
+                            next_coords.append(2 * c + CHILD_OFFSETS)
                 if progress:
                     progress(level, start + len(batch), len(shell))
             if progress and not len(shell):
