@@ -13,6 +13,7 @@ from gv.cli_common import make_parser, run
 SUBCOMMANDS = (
     "gv.tools.cli_inspect",  # info, verify
     "gv.tools.cli_sample",  # sample
+    "gv.tools.cli_hypertexture",  # hypertexture
     "gv.tools.cli_mesh",  # mesh, csg
     "gv.tools.cli_vdb",  # vdb, export-vdb
     "gv.tools.cli_batch",  # batch

@@ -20,7 +20,10 @@ Parameters (one frozen dataclass, TOML or dict with the same schema, see gv.para
 Bake (HypertextureBaker): level by level from the root, each node's density is bounded
 from the distance's Lipschitz bound and the noise bound D (tools/noise.py): void -> empty,
 core -> terminal, else a brick, subdivided until the deepest level. Bricks of a level are
-evaluated in batches, many per kernel launch.
+evaluated in batches, many per kernel launch, the next batch computing on the device while
+the host stores the previous one. At the deepest level a computed brick whose every sample
+is void (core) is stored as empty (terminal): trilinear filtering of a constant is that
+constant, so nothing is lost, and the summary counts those as "sampled".
 """
 
 from __future__ import annotations
