@@ -47,7 +47,7 @@ def from_dict(cls: type[T], data: dict[str, Any], source: str = "<dict>", prefix
     """Build ``cls`` from ``data``; errors name ``source`` and the dotted key."""
     if not isinstance(data, dict):
         raise GvInputError(f"{source}: {prefix.rstrip('.') or 'parameters'} must be a table")
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
     hints = typing.get_type_hints(cls)
     unknown = sorted(set(data) - set(fields))
     if unknown:
@@ -94,7 +94,7 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
                 errors.append(str(exc))
         raise GvInputError(errors[0] if len(errors) == 1 else f"{source}: '{key}' has an unsupported value {value!r}")
     if dataclasses.is_dataclass(tp):
-        return from_dict(tp, value, source, key + ".")
+        return from_dict(tp, value, source, key + ".")  # type: ignore[arg-type]
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, list | tuple):

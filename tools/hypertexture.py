@@ -274,7 +274,7 @@ class HypertextureBaker:
         # The deepest level's weights bound every level's field (weights grow with depth).
         self.fine_weights = self.weights(self.depth)
         self._fine_tails = pack(params.noise, self.fine_weights if len(self.fine_weights) else [0.0])[0]["tail"]
-        self._level_noise: dict[int, object] = {}
+        self._level_noise: dict[object, object] = {}
 
     @property
     def fine_weights_bound(self) -> float:
@@ -291,7 +291,7 @@ class HypertextureBaker:
         return octave_weights(self.params, self.voxel(level))
 
     def _noise_buffer(self, level: int, weights: np.ndarray | None = None):
-        key = level if weights is None else tuple(np.asarray(weights, dtype=np.float32).tolist())
+        key: object = level if weights is None else tuple(np.asarray(weights, dtype=np.float32).tolist())
         if key not in self._level_noise:
             w = self.weights(level) if weights is None else np.asarray(weights, dtype=np.float32)
             struct = self._pack(self.params.noise, w if len(w) else [0.0])
@@ -483,6 +483,7 @@ def bake(
                 current = pending
                 if k + 1 < len(batches):
                     pending = baker.launch_bricks(level, coords[batches[k + 1]], pad)
+                assert current is not None
                 u, evaluated, plain = current.result()
                 start = k * BATCH_BRICKS
                 stats.octaves += evaluated
@@ -494,7 +495,7 @@ def bake(
                 inner = u[:, pad : u.shape[1] - pad, pad : u.shape[2] - pad, pad : u.shape[3] - pad]
                 void = np.all(inner >= 1.0, axis=(1, 2, 3)) & last
                 solid = np.all(inner <= 0.0, axis=(1, 2, 3)) & last & ~void
-                channels = iter(baker.brick_channels(u[~(void | solid)], pad))
+                brick_voxels = iter(baker.brick_channels(u[~(void | solid)], pad))
                 for node, c, is_void, is_solid in zip(nodes[batch], coords[batch], void, solid, strict=True):
                     if is_void:
                         builder.set_empty(int(node))
@@ -503,7 +504,7 @@ def bake(
                         builder.set_terminal(int(node), core)
                         stats.terminal_sampled += 1
                     else:
-                        builder.set_brick(int(node), next(channels))
+                        builder.set_brick(int(node), next(brick_voxels))
                         stats.brick += 1
                         if not last:
                             next_nodes.extend(builder.subdivide(int(node)))

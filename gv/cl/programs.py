@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import importlib.resources
 import threading
+from collections.abc import Mapping
 from pathlib import Path
 
 import pyopencl as cl
@@ -44,14 +45,14 @@ def kernel_source(name: str) -> str:
     return path.read_text(encoding="utf-8")
 
 
-def _options(defines: dict[str, object]) -> list[str]:
+def _options(defines: Mapping[str, object]) -> list[str]:
     opts = [CL_STD, "-I", str(kernel_dir())]
     for key, value in sorted(defines.items()):
         opts.append(f"-D{key}={value}")
     return opts
 
 
-def build(ctx: GvContext, name: str, defines: dict[str, object] | None = None) -> cl.Program:
+def build(ctx: GvContext, name: str, defines: Mapping[str, object] | None = None) -> cl.Program:
     """The built program for ``kernels/<name>`` with ``-D`` defines, cached per context."""
     defines = defines or {}
     key = (id(ctx.context), name, tuple(sorted((k, str(v)) for k, v in defines.items())))
