@@ -13,6 +13,7 @@
 #include "cache_types.h"
 #include "render_types.h"
 #include "render_sample.h"
+#include "instance_types.h"
 
 typedef struct {
     uint region; /* an empty or terminal node covering u at a level <= la, else GV_NONE */
@@ -178,9 +179,162 @@ inline void gv_trace(__global float *trace, uint *count, float ev, float t, floa
     ++*count;
 }
 
+/* Everything one ray carries from instance to instance. */
+typedef struct {
+    gv_accum acc;
+    uint hits, misses, n_trace;
+    bool tracing;
+} gv_ray_state;
+
+/* The ray (o, d) (camera-relative world space, d unit) in instance I's unit cube:
+ * uo + ud·t for t in model units; returns the model-space span [t0, t1] (empty if t0 >= t1). */
+inline float2 gv_instance_ray(__constant gv_volume *V, __global const gv_instance *I, float3 o, float3 d,
+                              float3 *uo, float3 *ud)
+{
+    float sc = I->translate.w;
+    float3 rel = o - I->translate.xyz;
+    float3 om = (float3)(dot(I->inv_rot0.xyz, rel), dot(I->inv_rot1.xyz, rel), dot(I->inv_rot2.xyz, rel)) / sc;
+    float3 dm = (float3)(dot(I->inv_rot0.xyz, d), dot(I->inv_rot1.xyz, d), dot(I->inv_rot2.xyz, d));
+    *uo = om / V->size; /* the host folded the file's origin into the translation, in float64 */
+    float3 u_d = dm / V->size;
+    /* no zero components: 0 * inf would make the slab test NaN on a face */
+    *ud = select(u_d, copysign((float3)(1e-30f), u_d), fabs(u_d) < (float3)(1e-30f));
+    float3 inv_ud = 1.0f / *ud;
+    float3 ta = (0.0f - *uo) * inv_ud, tb = (1.0f - *uo) * inv_ud;
+    float3 tmin = fmin(ta, tb), tmax = fmax(ta, tb);
+    return (float2)(fmax(fmax(fmax(tmin.x, tmin.y), tmin.z), 0.0f), fmin(fmin(tmax.x, tmax.y), tmax.z));
+}
+
+/* World-space entry distance of the ray into instance I, +inf if it misses or starts beyond tlim. */
+inline float gv_instance_entry(__constant gv_volume *V, __global const gv_instance *I, float3 o, float3 d, float tlim)
+{
+    float3 uo, ud;
+    float2 span = gv_instance_ray(V, I, o, d, &uo, &ud) * I->translate.w;
+    return (span.x < span.y && span.x < tlim) ? span.x : INFINITY;
+}
+
+/* March one instance front to back, compositing into R->acc, up to world distance tlim. */
+inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
+                     GV_POOL_PARAMS, __global const gv_instance *I, float3 o, float3 d, float tlim,
+                     __global uint *slot_time, __global uchar *requests, __global float *trace, gv_ray_state *R)
+{
+    float3 uo, ud;
+    float2 span = gv_instance_ray(V, I, o, d, &uo, &ud);
+    float sc = I->translate.w; /* world units per model unit */
+    float t0 = span.x, t1 = fmin(span.y, tlim / sc);
+    if (!(t0 < t1))
+        return;
+    float3 inv_ud = 1.0f / ud;
+    float size = V->size;
+    float res = (float)V->brick_res;
+    float ext = P->density_scale * I->color.w * sc; /* extinction per model unit per unit density */
+    float3 tint = I->color.xyz;
+    bool lit = P->light_dir.w > 0.0f && I->shading == 1u;
+    float3 light = (float3)(dot(I->inv_rot0.xyz, P->light_dir.xyz), dot(I->inv_rot1.xyz, P->light_dir.xyz),
+                            dot(I->inv_rot2.xyz, P->light_dir.xyz));
+    /* march from the entry point: keeps precision when the camera is far away */
+    float3 ub = uo + ud * t0;
+    float L = t1 - t0;
+    float s = 0.0f;
+    float thr = P->depth_threshold;
+    /* the last descent, reused while the ray stays in the same finest cell at the same
+     * levels: consecutive steps mostly do, and the path is a function of that cell */
+    gv_path path;
+    path.level_b = 0u;
+    uint path_la = GV_NONE, path_lb = GV_NONE;
+    int3 path_cell = (int3)(-1);
+    for (uint step = 0u; s < L && step < P->max_steps; ++step) {
+        float tcam = t0 + s;
+        /* the cone's diameter is a world length; in model units it shrinks with the scale */
+        float diam = (P->diam0 + P->spread * tcam * sc) / sc;
+        float lf = log2(size / (res * P->lod_bias * diam));
+        lf = clamp(isnan(lf) ? (float)P->lod_max : lf, (float)P->lod_min, (float)P->lod_max);
+        uint la = (uint)lf;
+        float frac = lf - (float)la;
+        uint lb = (frac > 0.0f && la < P->lod_max) ? la + 1u : la;
+        if (lb == la)
+            frac = 0.0f;
+        /* nodes are looked up a hair ahead of s, so that a segment ending exactly on a
+         * face finds the next node while segments still start and end exactly on faces */
+        float eps = fmax(1e-4f * size / (float)(1u << lb), 2.4e-7f * (s + size));
+        float3 u = ub + ud * (s + eps);
+        int nb_cells = 1 << path.level_b;
+        int3 cell = clamp(convert_int3(floor(u * (float)nb_cells)), 0, nb_cells - 1);
+        if (la != path_la || lb != path_lb || any(cell != path_cell)) {
+            path = gv_descend(nodes, u, la, lb);
+            path_la = la;
+            path_lb = lb;
+            nb_cells = 1 << path.level_b;
+            path_cell = clamp(convert_int3(floor(u * (float)nb_cells)), 0, nb_cells - 1);
+        }
+
+        if (path.region != GV_NONE) {
+            gv_rnode n = nodes[path.region];
+            float ds = fmin(eps + gv_exit(u, inv_ud, path.level_b), L - s);
+            float dens = 0.0f;
+            if (GV_NODE_KIND(n) == GV_TERMINAL) {
+                gv_samp c = gv_const(n);
+                dens = c.d;
+                gv_composite(&R->acc, fmax(c.d, 0.0f) * ext / sc, ds * sc, c.c * tint, tcam * sc, thr);
+            }
+            if (R->tracing)
+                gv_trace(trace, &R->n_trace, GV_NODE_KIND(n) == GV_TERMINAL ? GV_EV_TERMINAL : GV_EV_EMPTY,
+                         tcam * sc, lf, path.level_b, V->origin.xyz + (ub + ud * s) * size, dens, 1.0f - R->acc.T,
+                         ds * sc);
+            s += ds;
+        } else {
+            /* step from the voxel size of the finest level actually sampled */
+            float lev = fmin(lf, (float)path.level_b);
+            float ds = P->step_factor * size / (res * exp2(lev));
+            /* a step ends at the latest on the face of the finest node sampled */
+            ds = fmin(fmin(ds, eps + gv_exit(u, inv_ud, path.level_b)), L - s);
+            float3 um = ub + ud * (s + 0.5f * ds);
+            uint slot_a, slot_b;
+            gv_samp sa = gv_node_sample(nodes, GV_POOL_ARGS, path.na, path.ba, um, P->frame, slot_time, requests,
+                                        &R->hits, &R->misses, &slot_a);
+            gv_samp sm = sa;
+            if (frac > 0.0f && path.nb != path.na) {
+                gv_samp sb = gv_node_sample(nodes, GV_POOL_ARGS, path.nb, path.bb, um, P->frame, slot_time,
+                                            requests, &R->hits, &R->misses, &slot_b);
+                sm.d = mix(sa.d, sb.d, frac);
+                sm.c = mix(sa.c, sb.c, frac);
+            }
+            float sigma = fmax(sm.d, 0.0f) * ext;
+            float3 c = sm.c * tint;
+            if (lit && slot_a != GV_NONE && sigma > 0.0f) {
+                uint lvl = GV_NODE_LEVEL(nodes[nodes[path.na].slot == slot_a ? path.na : path.ba]);
+                c *= gv_shade(GV_POOL_ARGS, slot_a, gv_local(um, lvl), light, P->ambient);
+            }
+            /* composited in world units: the depth found is a world distance */
+            gv_composite(&R->acc, sigma / sc, ds * sc, c, tcam * sc, thr);
+            if (R->tracing)
+                gv_trace(trace, &R->n_trace, GV_EV_SAMPLE, (tcam + 0.5f * ds) * sc, lf, path.level_b,
+                         V->origin.xyz + um * size, sm.d, 1.0f - R->acc.T, ds * sc);
+            s += ds;
+        }
+        if (1.0f - R->acc.T >= P->opacity_cutoff)
+            break;
+    }
+}
+
+/* Slab test of a BVH box: world entry distance, or +inf if missed or beyond tlim. */
+inline float gv_box_entry(__global const gv_bvh_node *b, float3 o, float3 inv_d, float tlim)
+{
+    float3 ta = (b->lo.xyz - o) * inv_d, tb = (b->hi.xyz - o) * inv_d;
+    float3 tmin = fmin(ta, tb), tmax = fmax(ta, tb);
+    float t0 = fmax(fmax(fmax(tmin.x, tmin.y), tmin.z), 0.0f);
+    float t1 = fmin(fmin(tmax.x, tmax.y), tmax.z);
+    return (t0 <= t1 && t0 < tlim) ? t0 : INFINITY;
+}
+
+#define GV_BVH_STACK 64
+#define GV_LEAF_MAX 8
+
 __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
-                     GV_POOL_PARAMS, __global float4 *rgba, __global float *depth, __global uint *slot_time,
-                     __global uchar *requests, __global uint *counters, __global float *trace)
+                     GV_POOL_PARAMS, __global const gv_instance *instances, __global const gv_bvh_node *bvh,
+                     __global const float *limit, __global const float4 *color_in, __global float4 *rgba,
+                     __global float *depth, __global uint *slot_time, __global uchar *requests,
+                     __global uint *counters, __global float *trace)
 {
     /* Hit/miss counters: GPUs sum them per work group first (one global atomic per group);
      * on CPUs (PoCL) a barrier costs more than the atomics it saves, twice the frame time. */
@@ -194,14 +348,20 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
 #endif
     uint x = get_global_id(0), y = get_global_id(1);
     bool active = x < P->width && y < P->height;
-    uint hits = 0u, misses = 0u;
+    gv_ray_state R;
+    R.hits = 0u;
+    R.misses = 0u;
 
     if (active) {
         uint pixel = y * P->width + x;
-        bool tracing = pixel == P->debug_pixel;
-        uint n_trace = 0u;
+        R.tracing = pixel == P->debug_pixel;
+        R.n_trace = 0u;
+        R.acc.T = 1.0f;
+        R.acc.C = (float3)(0.0f);
+        R.acc.depth = INFINITY;
         float px = ((float)x + 0.5f) / (float)P->width * 2.0f - 1.0f;
         float py = 1.0f - ((float)y + 0.5f) / (float)P->height * 2.0f;
+        /* world space relative to the camera: the eye (or the image plane's centre) is 0 */
         float3 o, d;
         if (P->ortho) {
             o = P->cam_pos.xyz + px * P->cam_right.xyz + py * P->cam_up.xyz;
@@ -210,109 +370,87 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
             o = P->cam_pos.xyz;
             d = normalize(P->cam_fwd.xyz + px * P->cam_right.xyz + py * P->cam_up.xyz);
         }
-        float size = V->size;
-        float res = (float)V->brick_res;
-        float3 uo = (o - V->origin.xyz) / size;
-        float3 ud = d / size;
-        /* no zero components: 0 * inf would make the slab test NaN on a face */
-        ud = select(ud, copysign((float3)(1e-30f), ud), fabs(ud) < (float3)(1e-30f));
-        float3 inv_ud = 1.0f / ud;
-        float3 ta = (0.0f - uo) * inv_ud, tb = (1.0f - uo) * inv_ud;
-        float3 tmin = fmin(ta, tb), tmax = fmax(ta, tb);
-        float t0 = fmax(fmax(fmax(tmin.x, tmin.y), tmin.z), 0.0f);
-        float t1 = fmin(fmin(tmax.x, tmax.y), tmax.z);
-
-        gv_accum acc;
-        acc.T = 1.0f;
-        acc.C = (float3)(0.0f);
-        acc.depth = INFINITY;
-        if (t0 < t1) {
-            /* march from the entry point: keeps precision when the camera is far away */
-            float3 ub = uo + ud * t0;
-            float L = t1 - t0;
-            float s = 0.0f;
-            float thr = P->depth_threshold;
-            /* the last descent, reused while the ray stays in the same finest cell at the same
-             * levels: consecutive steps mostly do, and the path is a function of that cell */
-            gv_path path;
-            path.level_b = 0u;
-            uint path_la = GV_NONE, path_lb = GV_NONE;
-            int3 path_cell = (int3)(-1);
-            for (uint step = 0u; s < L && step < P->max_steps; ++step) {
-                float tcam = t0 + s;
-                float diam = P->diam0 + P->spread * tcam;
-                float lf = log2(size / (res * P->lod_bias * diam));
-                lf = clamp(isnan(lf) ? (float)P->lod_max : lf, (float)P->lod_min, (float)P->lod_max);
-                uint la = (uint)lf;
-                float frac = lf - (float)la;
-                uint lb = (frac > 0.0f && la < P->lod_max) ? la + 1u : la;
-                if (lb == la)
-                    frac = 0.0f;
-                /* nodes are looked up a hair ahead of s, so that a segment ending exactly on a
-                 * face finds the next node while segments still start and end exactly on faces */
-                float eps = fmax(1e-4f * size / (float)(1u << lb), 2.4e-7f * (s + size));
-                float3 u = ub + ud * (s + eps);
-                int nb_cells = 1 << path.level_b;
-                int3 cell = clamp(convert_int3(floor(u * (float)nb_cells)), 0, nb_cells - 1);
-                if (la != path_la || lb != path_lb || any(cell != path_cell)) {
-                    path = gv_descend(nodes, u, la, lb);
-                    path_la = la;
-                    path_lb = lb;
-                    nb_cells = 1 << path.level_b;
-                    path_cell = clamp(convert_int3(floor(u * (float)nb_cells)), 0, nb_cells - 1);
+        /* an occluder's distance along this ray (world units): NaN, +inf, <= 0 mean none */
+        float tlim = INFINITY;
+        if (P->has_limit) {
+            float l = limit[pixel];
+            tlim = (isnan(l) || l <= 0.0f) ? INFINITY : l;
+        }
+        bool done = false;
+        if (P->n_bvh == 0u) {
+            /* the seed's prototype: every instance for every ray (the reference), front to
+             * back by entry distance, ties in index order */
+            float last_t = -1.0f;
+            uint last_i = GV_NONE;
+            while (!done) {
+                float best_t = INFINITY;
+                uint best_i = GV_NONE;
+                for (uint i = 0u; i < P->n_instances; ++i) {
+                    float t = gv_instance_entry(V, instances + i, o, d, tlim);
+                    bool after = t > last_t || (t == last_t && (last_i == GV_NONE || i > last_i));
+                    if (after && (t < best_t || (t == best_t && i < best_i))) {
+                        best_t = t;
+                        best_i = i;
+                    }
                 }
-
-                if (path.region != GV_NONE) {
-                    gv_rnode n = nodes[path.region];
-                    float ds = fmin(eps + gv_exit(u, inv_ud, path.level_b), L - s);
-                    float dens = 0.0f;
-                    if (GV_NODE_KIND(n) == GV_TERMINAL) {
-                        gv_samp c = gv_const(n);
-                        dens = c.d;
-                        gv_composite(&acc, fmax(c.d, 0.0f) * P->density_scale, ds, c.c, tcam, thr);
-                    }
-                    if (tracing)
-                        gv_trace(trace, &n_trace, GV_NODE_KIND(n) == GV_TERMINAL ? GV_EV_TERMINAL : GV_EV_EMPTY,
-                                 tcam, lf, path.level_b, V->origin.xyz + (ub + ud * s) * size, dens, 1.0f - acc.T, ds);
-                    s += ds;
-                } else {
-                    /* step from the voxel size of the finest level actually sampled */
-                    float lev = fmin(lf, (float)path.level_b);
-                    float ds = P->step_factor * size / (res * exp2(lev));
-                    /* a step ends at the latest on the face of the finest node sampled */
-                    ds = fmin(fmin(ds, eps + gv_exit(u, inv_ud, path.level_b)), L - s);
-                    float3 um = ub + ud * (s + 0.5f * ds);
-                    uint slot_a, slot_b;
-                    gv_samp sa = gv_node_sample(nodes, GV_POOL_ARGS, path.na, path.ba, um, P->frame, slot_time,
-                                                requests, &hits, &misses, &slot_a);
-                    gv_samp sm = sa;
-                    if (frac > 0.0f && path.nb != path.na) {
-                        gv_samp sb = gv_node_sample(nodes, GV_POOL_ARGS, path.nb, path.bb, um, P->frame,
-                                                    slot_time, requests, &hits, &misses, &slot_b);
-                        sm.d = mix(sa.d, sb.d, frac);
-                        sm.c = mix(sa.c, sb.c, frac);
-                    }
-                    float sigma = fmax(sm.d, 0.0f) * P->density_scale;
-                    float3 c = sm.c;
-                    if (P->light_dir.w > 0.0f && slot_a != GV_NONE && sigma > 0.0f) {
-                        uint lvl = GV_NODE_LEVEL(nodes[nodes[path.na].slot == slot_a ? path.na : path.ba]);
-                        c *= gv_shade(GV_POOL_ARGS, slot_a, gv_local(um, lvl), P->light_dir.xyz, P->ambient);
-                    }
-                    gv_composite(&acc, sigma, ds, c, tcam, thr);
-                    if (tracing)
-                        gv_trace(trace, &n_trace, GV_EV_SAMPLE, tcam + 0.5f * ds, lf, path.level_b,
-                                 V->origin.xyz + um * size, sm.d, 1.0f - acc.T, ds);
-                    s += ds;
-                }
-                if (1.0f - acc.T >= P->opacity_cutoff)
+                if (best_i == GV_NONE || isinf(best_t))
                     break;
+                gv_march(P, V, nodes, GV_POOL_ARGS, instances + best_i, o, d, tlim, slot_time, requests, trace, &R);
+                last_t = best_t;
+                last_i = best_i;
+                done = 1.0f - R.acc.T >= P->opacity_cutoff;
+            }
+        } else {
+            /* BVH over the instance boxes, nearest box first; within a leaf, by entry distance */
+            float3 dd = select(d, copysign((float3)(1e-30f), d), fabs(d) < (float3)(1e-30f));
+            float3 inv_d = 1.0f / dd;
+            uint stack[GV_BVH_STACK];
+            uint top = 0u;
+            if (!isinf(gv_box_entry(bvh, o, inv_d, tlim)))
+                stack[top++] = 0u;
+            while (top > 0u && !done) {
+                __global const gv_bvh_node *b = bvh + stack[--top];
+                if (b->count == 0u) {
+                    float ta = gv_box_entry(bvh + b->first, o, inv_d, tlim);
+                    float tb = gv_box_entry(bvh + b->first + 1u, o, inv_d, tlim);
+                    uint near = ta <= tb ? b->first : b->first + 1u, far = near == b->first ? b->first + 1u : b->first;
+                    float tn = fmin(ta, tb), tf = fmax(ta, tb);
+                    if (!isinf(tf) && top < GV_BVH_STACK)
+                        stack[top++] = far;
+                    if (!isinf(tn) && top < GV_BVH_STACK)
+                        stack[top++] = near;
+                    continue;
+                }
+                float tl[GV_LEAF_MAX];
+                uint il[GV_LEAF_MAX];
+                uint m = 0u;
+                for (uint k = 0u; k < b->count && k < GV_LEAF_MAX; ++k) {
+                    float t = gv_instance_entry(V, instances + b->first + k, o, d, tlim);
+                    if (isinf(t))
+                        continue;
+                    uint j = m++;
+                    while (j > 0u && tl[j - 1u] > t) { /* insertion sort: a leaf holds a few */
+                        tl[j] = tl[j - 1u];
+                        il[j] = il[j - 1u];
+                        --j;
+                    }
+                    tl[j] = t;
+                    il[j] = b->first + k;
+                }
+                for (uint k = 0u; k < m && !done; ++k) {
+                    gv_march(P, V, nodes, GV_POOL_ARGS, instances + il[k], o, d, tlim, slot_time, requests, trace, &R);
+                    done = 1.0f - R.acc.T >= P->opacity_cutoff;
+                }
             }
         }
-        if (tracing)
-            trace[0] = (float)n_trace;
-        rgba[pixel] = (float4)(acc.C, 1.0f - acc.T);
-        depth[pixel] = acc.depth;
+        if (R.tracing)
+            trace[0] = (float)R.n_trace;
+        /* the volume over what was behind it (premultiplied colour in, if any) */
+        float4 behind = P->has_color_in ? color_in[pixel] : (float4)(0.0f);
+        rgba[pixel] = (float4)(R.acc.C + R.acc.T * behind.xyz, 1.0f - R.acc.T * (1.0f - behind.w));
+        depth[pixel] = isinf(R.acc.depth) ? tlim : R.acc.depth;
     }
+    uint hits = R.hits, misses = R.misses;
 
 #ifdef GV_LOCAL_COUNTERS
     if (hits)

@@ -4,7 +4,7 @@
 #define GV_RENDER_TYPES_H
 
 typedef struct {
-    float4 cam_pos;   /* perspective: the eye; orthographic: the centre of the image plane */
+    float4 cam_pos;   /* 0 in the camera-relative world space of the kernel (instances carry the offset) */
     float4 cam_fwd;   /* unit view direction */
     float4 cam_right; /* scaled so that pixel x in [-1, 1] maps onto the image extent */
     float4 cam_up;    /* likewise for y */
@@ -25,6 +25,10 @@ typedef struct {
     uint max_steps;
     uint lod_min;     /* levels used are clamped to [lod_min, lod_max] */
     uint lod_max;
+    uint n_instances; /* instances of the object (at least 1) */
+    uint n_bvh;       /* BVH nodes over them, 0: loop over every instance (the reference) */
+    uint has_limit;   /* a per-pixel ray limit (occluder distance, world units) is given */
+    uint has_color_in; /* a premultiplied colour behind the volume is given */
 } gv_render_params;
 
 /* --pixel trace: one record of GV_TRACE_FIELDS floats per event, the count in element 0. */

@@ -91,8 +91,11 @@ def node_records(gvo: GvoFile) -> np.ndarray:
     out["kind_level"] = kinds | (nodes["level"].astype(np.uint32) << 8)
     out["child"] = nodes["child"]
     out["slot"] = NONE
-    # an empty node's value is zero by the format's rules; terminal and brick values are used as is
-    assert np.all((kinds == BRICK) | (kinds == TERMINAL) | (out["density"] == 0))
+    # an empty node holds nothing whatever its record says (the format makes it zero; a
+    # damaged file that the reader's range checks let through must not change that)
+    empty = (kinds != BRICK) & (kinds != TERMINAL)
+    out["density"][empty] = 0.0
+    out["color"][empty] = 0.0
     return out
 
 

@@ -8,7 +8,9 @@
 Each ``render`` call draws one frame with what is resident, then serves that frame's brick
 requests (compacted on the device, read by the producer, uploaded into LRU slots), so the
 next frame is finer. ``rgba`` is premultiplied linear RGBA (H, W, 4) float32; ``depth`` is the
-ray distance (model units) where opacity first reached ``depth_threshold``, +inf if never.
+world distance along the unit ray where opacity first reached ``depth_threshold`` (the
+occluder's distance where it never did and one was given; else +inf). Without instances the
+object is drawn once, model space = world space.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from gv.format.reader import GvoFile
 from gv.runtime.cache import BrickCache
 from gv.runtime.camera import Camera
 from gv.runtime.compact import Compactor
+from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_FIELDS, TRACE_MAX
@@ -137,13 +140,16 @@ class Renderer:
         self._trace = cl.Buffer(c, mf.READ_WRITE, 4 * (1 + TRACE_MAX * TRACE_FIELDS))
         self._size = (0, 0)
         self.frame = 0
+        self.instances = InstanceSet(self.ctx, self.gvo.origin, self.gvo.size)
+        self._none = cl.Buffer(c, mf.READ_ONLY, 16)  # stands for an absent depth limit or colour input
 
     # -- frame -----------------------------------------------------------------------------
     def _params_record(self, camera: Camera, width: int, height: int, s: RenderSettings, pixel: int) -> np.ndarray:
         p = np.zeros((), dtype=PARAMS_DTYPE)
-        pos, fwd, right, up = camera.basis(width, height)
+        _, fwd, right, up = camera.basis(width, height)
         diam0, spread = camera.cone(height)
-        p["cam_pos"][:3], p["cam_fwd"][:3], p["cam_right"][:3], p["cam_up"][:3] = pos, fwd, right, up
+        # the kernel works relative to the camera: instances carry the offset (in float64)
+        p["cam_fwd"][:3], p["cam_right"][:3], p["cam_up"][:3] = fwd, right, up
         if s.light is not None:
             p["light_dir"] = (*s.light, 1.0)
         p["spread"], p["diam0"], p["ortho"] = spread, diam0, int(camera.orthographic)
@@ -154,7 +160,34 @@ class Renderer:
         depth = self.gvo.max_depth
         p["lod_min"] = 0
         p["lod_max"] = depth if s.max_level is None else min(depth, s.max_level)
+        p["n_instances"] = len(self.instances)
         return p
+
+    def set_instances(self, instances: list[Instance], *, bvh: bool = True) -> None:
+        """Draw the object once per instance (model matrix and shading each), sharing one cache.
+
+        ``bvh=True`` traverses a BVH over the instances' bounds per ray (forests); ``False``
+        loops over every instance per ray (the reference, as the seed's prototype did).
+        """
+        self.instances.set(instances, bvh=bvh)
+
+    def _input(self, values: np.ndarray | cl.Buffer | None, width: int, height: int, channels: int) -> cl.Buffer:
+        if values is None:
+            return self._none
+        if isinstance(values, cl.Buffer):
+            if values.size != 4 * channels * width * height:
+                raise GvInputError(
+                    f"input buffer of {values.size} bytes, the frame needs {4 * channels * width * height}"
+                )
+            return values
+        a = np.asarray(values)
+        want = (height, width) if channels == 1 else (height, width, channels)
+        if a.shape != want:
+            raise GvInputError(f"input of shape {a.shape}, the frame needs {want}")
+        if not np.issubdtype(a.dtype, np.floating):
+            raise GvInputError(f"input of dtype {a.dtype}, expected floating point")
+        host = np.ascontiguousarray(a, dtype=np.float32)
+        return cl.Buffer(self.ctx.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=host)
 
     def _buffers(self, width: int, height: int) -> None:
         if self._size != (width, height):
@@ -172,9 +205,15 @@ class Renderer:
         *,
         pixel: tuple[int, int] | None = None,
         download: bool = True,
+        depth_limit: np.ndarray | cl.Buffer | None = None,
+        color_in: np.ndarray | cl.Buffer | None = None,
     ) -> FrameResult:
         """Draw one frame with what is resident, then fetch what it asked for.
 
+        ``depth_limit``: per pixel, the world distance along the unit ray of an occluder
+        (a triangle scene's depth, e.g. Embree's t); rays stop there, and NaN, +inf or <= 0
+        mean none. ``color_in``: premultiplied RGBA behind the volume; the output is the volume
+        over it. Both are (H, W[, 4]) float arrays or device buffers of that size.
         ``download=False`` leaves the image on the device (``device_images()``); the result's
         arrays are then empty.
         """
@@ -188,7 +227,12 @@ class Renderer:
         self._buffers(width, height)
         q = self.ctx.queue
         debug = NONE if pixel is None else pixel[1] * width + pixel[0]
+        limit_buf = self._input(depth_limit, width, height, 1)
+        color_buf = self._input(color_in, width, height, 4)
         params = self._params_record(camera, width, height, settings, debug)
+        params["has_limit"], params["has_color_in"] = depth_limit is not None, color_in is not None
+        inst_buf, bvh_buf, n_bvh = self.instances.device_buffers(np.asarray(camera.position, dtype=np.float64))
+        params["n_bvh"] = n_bvh
         self.timer.record("write_params", cl.enqueue_copy(q, self._params, params.tobytes()))
         self.timer.record("clear_counters", cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 8))
         gsize = (-(-width // LOCAL[0]) * LOCAL[0], -(-height // LOCAL[1]) * LOCAL[1])
@@ -202,6 +246,10 @@ class Renderer:
             self._volume,
             cache.nodes,
             *cache.pool_args(),
+            inst_buf,
+            bvh_buf,
+            limit_buf,
+            color_buf,
             self._rgba,
             self._depth,
             cache.slot_time,

@@ -41,6 +41,10 @@ PARAMS_DTYPE = np.dtype(
         ("max_steps", np.uint32),
         ("lod_min", np.uint32),
         ("lod_max", np.uint32),
+        ("n_instances", np.uint32),
+        ("n_bvh", np.uint32),
+        ("has_limit", np.uint32),
+        ("has_color_in", np.uint32),
     ]
 )
 PARAMS = DeviceStruct("gv_render_params", "render_types.h", PARAMS_DTYPE)

@@ -17,8 +17,8 @@ case may produce a NaN or Inf pixel (depth is +inf exactly where the threshold i
 - camera inside a brick, on a corner of 8 bricks, on a level-2 corner: within 2e-3 of the
   dense reference.
 - camera inside a terminal (constant) node: opacity 1 - exp(-sigma L) per ray, L its way out.
-- a unit volume far from the origin (1e3..1e5), camera beside it: the image at the origin
-  within 2e-4 (fails from 1e4 on: xfail, see HUGE_ORIGIN_BUG).
+- a unit volume far from the origin (1e3..1e6), camera beside it: the image at the origin
+  within 2e-4 (the host makes positions camera-relative in float64 before the kernel sees them).
 - camera facing away from the object: nothing drawn, nothing requested.
 - empty object: nothing drawn; fully opaque object (sigma up to 1e7): opacity and depth of a
   constant medium in closed form.
@@ -154,19 +154,13 @@ def offset_tree(path, origin: np.ndarray):
         return b.finish({"tool": "test"})
 
 
-HUGE_ORIGIN_BUG = (
-    "camera position and volume origin reach the kernel as float32 and are subtracted there "
-    "(render.cl: uo = (o - V->origin) / size): far from the origin the camera moves by an ulp "
-    "of |origin| (1e-3 at 1e4, 8e-3 at 1e5); measured image error 1e-3 at 1e4, 2.3e-2 at 1e5"
-)
-
-
 @pytest.mark.parametrize(
     "offset",
     [
         1e3,
-        pytest.param(1e4, marks=pytest.mark.xfail(strict=True, reason=HUGE_ORIGIN_BUG)),
-        pytest.param(1e5, marks=pytest.mark.xfail(strict=True, reason=HUGE_ORIGIN_BUG)),
+        1e4,
+        1e5,
+        1e6,
     ],
 )
 def test_unit_volume_far_from_the_origin(ctx, tmp_path, offset) -> None:
