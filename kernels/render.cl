@@ -328,7 +328,7 @@ inline float gv_box_entry(__global const gv_bvh_node *b, float3 o, float3 inv_d,
 }
 
 #define GV_BVH_STACK 64
-#define GV_LEAF_MAX 8
+#define GV_BATCH 8 /* instances ordered per BVH pass */
 
 __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
                      GV_POOL_PARAMS, __global const gv_instance *instances, __global const gv_bvh_node *bvh,
@@ -401,46 +401,61 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
                 done = 1.0f - R.acc.T >= P->opacity_cutoff;
             }
         } else {
-            /* BVH over the instance boxes, nearest box first; within a leaf, by entry distance */
+            /* BVH over the instance boxes. Sibling boxes may overlap, so the order of the
+             * traversal is not the order along the ray: each pass collects the GV_BATCH
+             * nearest instances entered after the last one marched (by entry distance, ties
+             * by index, as the loop above), pruning boxes that start beyond the batch's
+             * farthest, then marches them in order. Rays usually end within the first pass. */
             float3 dd = select(d, copysign((float3)(1e-30f), d), fabs(d) < (float3)(1e-30f));
             float3 inv_d = 1.0f / dd;
-            uint stack[GV_BVH_STACK];
-            uint top = 0u;
-            if (!isinf(gv_box_entry(bvh, o, inv_d, tlim)))
-                stack[top++] = 0u;
-            while (top > 0u && !done) {
-                __global const gv_bvh_node *b = bvh + stack[--top];
-                if (b->count == 0u) {
-                    float ta = gv_box_entry(bvh + b->first, o, inv_d, tlim);
-                    float tb = gv_box_entry(bvh + b->first + 1u, o, inv_d, tlim);
-                    uint near = ta <= tb ? b->first : b->first + 1u, far = near == b->first ? b->first + 1u : b->first;
-                    float tn = fmin(ta, tb), tf = fmax(ta, tb);
-                    if (!isinf(tf) && top < GV_BVH_STACK)
-                        stack[top++] = far;
-                    if (!isinf(tn) && top < GV_BVH_STACK)
-                        stack[top++] = near;
-                    continue;
-                }
-                float tl[GV_LEAF_MAX];
-                uint il[GV_LEAF_MAX];
+            float last_t = -1.0f;
+            uint last_i = GV_NONE;
+            while (!done) {
+                float tl[GV_BATCH];
+                uint il[GV_BATCH];
                 uint m = 0u;
-                for (uint k = 0u; k < b->count && k < GV_LEAF_MAX; ++k) {
-                    float t = gv_instance_entry(V, instances + b->first + k, o, d, tlim);
-                    if (isinf(t))
+                uint stack[GV_BVH_STACK];
+                uint top = 0u;
+                if (!isinf(gv_box_entry(bvh, o, inv_d, tlim)))
+                    stack[top++] = 0u;
+                while (top > 0u) {
+                    __global const gv_bvh_node *b = bvh + stack[--top];
+                    float bound = m == GV_BATCH ? tl[GV_BATCH - 1u] : INFINITY;
+                    if (gv_box_entry(b, o, inv_d, tlim) > bound)
                         continue;
-                    uint j = m++;
-                    while (j > 0u && tl[j - 1u] > t) { /* insertion sort: a leaf holds a few */
-                        tl[j] = tl[j - 1u];
-                        il[j] = il[j - 1u];
-                        --j;
+                    if (b->count == 0u) {
+                        if (top + 2u <= GV_BVH_STACK) {
+                            stack[top++] = b->first + 1u;
+                            stack[top++] = b->first;
+                        }
+                        continue;
                     }
-                    tl[j] = t;
-                    il[j] = b->first + k;
+                    for (uint k = 0u; k < b->count; ++k) {
+                        uint i = b->first + k;
+                        float t = gv_instance_entry(V, instances + i, o, d, tlim);
+                        bool after = t > last_t || (t == last_t && (last_i == GV_NONE || i > last_i));
+                        if (isinf(t) || !after)
+                            continue;
+                        if (m == GV_BATCH && !(t < tl[m - 1u] || (t == tl[m - 1u] && i < il[m - 1u])))
+                            continue;
+                        uint j = m < GV_BATCH ? m++ : m - 1u; /* insertion: drop the farthest if full */
+                        while (j > 0u && (tl[j - 1u] > t || (tl[j - 1u] == t && il[j - 1u] > i))) {
+                            tl[j] = tl[j - 1u];
+                            il[j] = il[j - 1u];
+                            --j;
+                        }
+                        tl[j] = t;
+                        il[j] = i;
+                    }
                 }
+                if (m == 0u)
+                    break;
                 for (uint k = 0u; k < m && !done; ++k) {
                     gv_march(P, V, nodes, GV_POOL_ARGS, instances + il[k], o, d, tlim, slot_time, requests, trace, &R);
                     done = 1.0f - R.acc.T >= P->opacity_cutoff;
                 }
+                last_t = tl[m - 1u];
+                last_i = il[m - 1u];
             }
         }
         if (R.tracing)

@@ -34,19 +34,26 @@ def bake_sphere(
     radius: float = 0.8,
     shell: float = 0.1,
     codec: str = "zstd",
+    scale: float = 1.0,
 ) -> Path:
-    """Bake a sphere centred in the cube [-1, 1]³ down to ``depth``; returns the path."""
+    """Bake a sphere centred in the cube [-1, 1]³ (times ``scale``) down to ``depth``; returns the path.
+
+    ``scale`` multiplies every length (cube, radius, shell): the same object, bigger.
+    """
     if not 0 <= depth <= MAX_DEPTH:
         raise GvInputError(f"depth {depth} is not in 0..{MAX_DEPTH}")
     if not (0 < radius < 1 and 0 < shell < radius):
         raise GvInputError(f"need 0 < shell < radius < 1 (radius {radius}, shell {shell})")
     layout = BrickLayout(brick_res, 1, (DENSITY, COLOR))
-    with OctreeBuilder(path, layout, origin=(-1.0, -1.0, -1.0), size=2.0, codec=codec) as b:
+    if not (math.isfinite(scale) and scale > 0):
+        raise GvInputError(f"scale must be finite and > 0, not {scale}")
+    with OctreeBuilder(path, layout, origin=(-scale, -scale, -scale), size=2.0 * scale, codec=codec) as b:
         frontier = [b.root]
         while frontier:
             next_frontier = []
             for node in frontier:
                 lo, edge = b.node_box(node)
+                lo, edge = lo / scale, edge / scale  # decide in the unit sphere's space
                 centre = np.linalg.norm(lo + edge / 2)
                 half_diag = edge * math.sqrt(3) / 2
                 if centre - half_diag > radius + shell / 2:
@@ -54,7 +61,7 @@ def bake_sphere(
                 elif centre + half_diag < radius - shell / 2:
                     b.set_terminal(node, {"density": 1.0, "color": (1.0, 0.6, 0.2, 1.0)})
                 else:
-                    pts = b.voxel_centers(node)
+                    pts = b.voxel_centers(node) / scale
                     d = sphere_density(pts, radius, shell)
                     colour = np.zeros(d.shape + (4,), dtype=np.float32)
                     colour[..., 0], colour[..., 1], colour[..., 2], colour[..., 3] = (
@@ -73,6 +80,7 @@ def bake_sphere(
             "parameters": {
                 "depth": depth,
                 "brick_res": brick_res,
+                "scale": scale,
                 "radius": radius,
                 "shell": shell,
             },

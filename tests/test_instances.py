@@ -1,0 +1,125 @@
+"""Instancing (seed §3): scaled instances, BVH against the reference loop, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gv.errors import GvInputError
+from gv.runtime.camera import Camera
+from gv.runtime.instances import Instance, build_bvh, decompose, world_boxes
+from gv.runtime.renderer import Renderer
+from gv.runtime.settings import RenderSettings
+from gv.tools.sample import bake_sphere
+
+SETTINGS = RenderSettings(density_scale=6.0, step_factor=0.25, opacity_cutoff=1.0)
+
+
+def matrix(translate=(0.0, 0.0, 0.0), scale=1.0, angle=0.0) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    m = np.eye(4)
+    m[:3, :3] = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]) * scale
+    m[:3, 3] = translate
+    return m
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory):
+    return bake_sphere(tmp_path_factory.mktemp("inst") / "s.gvo", depth=3, radius=0.7, shell=0.3)
+
+
+def render(ctx, path, camera, size, instances=None, bvh=True, settings=SETTINGS):
+    with Renderer(ctx, path, cache_mb=64) as r:
+        if instances is not None:
+            r.set_instances(instances, bvh=bvh)
+        return r.render_until_converged(camera, size, size, settings)
+
+
+@pytest.mark.parametrize("s", [0.25, 4.0])
+def test_scaled_instance_renders_like_a_bigger_bake(ctx, sphere, tmp_path, s: float) -> None:
+    """seed §2.3: an object scaled by s renders like the same object baked s times larger."""
+    big = bake_sphere(tmp_path / "big.gvo", depth=3, radius=0.7, shell=0.3, scale=s)
+    cam = Camera((1.2 * s, 0.9 * s, 3.4 * s), (0.0, 0.0, 0.0), fov=40.0)
+    scaled = render(ctx, sphere, cam, 48, [Instance(matrix(scale=s), shading="lit")])
+    baked = render(ctx, big, cam, 48)
+    np.testing.assert_allclose(scaled.rgba, baked.rgba, atol=2e-3)
+    hit = np.isfinite(baked.depth)
+    assert np.array_equal(np.isfinite(scaled.depth), hit)
+    np.testing.assert_allclose(scaled.depth[hit], baked.depth[hit], rtol=1e-3)
+
+
+def grid(n: int, spacing: float) -> list[Instance]:
+    """n³ rotated instances; their boxes overlap (a rotated cube of edge 0.9 reaches 0.64 from
+    its centre, beyond half the spacing), and so do the BVH's sibling boxes."""
+    offsets = (np.arange(n) - (n - 1) / 2) * spacing
+    out = []
+    for k, (x, y, z) in enumerate(np.array(np.meshgrid(offsets, offsets, offsets)).reshape(3, -1).T):
+        out.append(Instance(matrix((x, y, z), 0.45 * spacing, 0.3 * k), color=(1.0, 0.5 + 0.02 * k, 0.3)))
+    return out
+
+
+def test_bvh_matches_the_reference_loop_on_27_instances(ctx, sphere) -> None:
+    """The seed's 3×3×3 grid: per-ray BVH traversal gives the loop's image.
+
+    Instances are composited one after the other in the order the ray enters them; both
+    paths follow that order exactly, whatever the overlaps of the boxes."""
+    cam = Camera((2.5, 2.0, 6.0), (0.0, 0.0, 0.0), fov=45.0)
+    inst = grid(3, 1.0)
+    looped = render(ctx, sphere, cam, 64, inst, bvh=False)
+    traversed = render(ctx, sphere, cam, 64, inst, bvh=True)
+    np.testing.assert_allclose(traversed.rgba, looped.rgba, atol=1e-5)
+    assert np.array_equal(np.isfinite(traversed.depth), np.isfinite(looped.depth))
+    assert (looped.rgba[..., 3] > 0.5).mean() > 0.2  # the grid covers the image well
+
+
+def test_front_to_back_order_between_instances(ctx, sphere) -> None:
+    """Two coloured instances on the view axis: the nearer one's colour dominates."""
+    cam = Camera((0.0, 0.0, 6.0), (0.0, 0.0, 0.0), fov=20.0)
+    red = Instance(matrix((0.0, 0.0, 1.0), 0.5), color=(1.0, 0.0, 0.0))
+    blue = Instance(matrix((0.0, 0.0, -1.0), 0.5), color=(0.0, 0.0, 1.0))
+    for order in ([red, blue], [blue, red]):
+        for bvh in (False, True):
+            img = render(ctx, sphere, cam, 16, order, bvh=bvh).rgba
+            centre = img[8, 8]
+            assert centre[0] > 2 * centre[2], (order, bvh)
+
+
+def test_bvh_boxes_contain_their_instances() -> None:
+    inst = grid(4, 1.3)
+    boxes = world_boxes(inst, np.array([-1.0, -1.0, -1.0]), 2.0, np.zeros(3))
+    nodes, order = build_bvh(boxes)
+    assert sorted(order.tolist()) == list(range(len(inst)))
+    leaves = nodes[nodes["count"] > 0]
+    assert int(leaves["count"].sum()) == len(inst)
+    for leaf in leaves:
+        for k in range(leaf["first"], leaf["first"] + leaf["count"]):
+            b = boxes[order[k]]
+            assert np.all(leaf["lo"][:3] <= b[0]) and np.all(leaf["hi"][:3] >= b[1])
+
+
+@pytest.mark.parametrize(
+    "m, message",
+    [
+        (np.diag([1.0, 2.0, 1.0, 1.0]), "non-uniform scale"),
+        (np.diag([0.0, 0.0, 0.0, 1.0]), "singular"),
+        (np.full((4, 4), np.nan), "finite"),
+        (np.diag([-1.0, 1.0, 1.0, 1.0]), "mirror"),
+        (np.eye(3), "4×4"),
+    ],
+)
+def test_bad_model_matrices_are_refused(m, message: str) -> None:
+    with pytest.raises(GvInputError, match=message):
+        Instance(m)
+
+
+def test_decompose_round_trip() -> None:
+    r, s, t = decompose(matrix((1.0, 2.0, 3.0), 2.5, 0.7))
+    assert s == pytest.approx(2.5) and np.allclose(t, (1, 2, 3)) and np.allclose(r @ r.T, np.eye(3))
+
+
+def test_instance_list_with_nan_is_refused_before_device_work(ctx, sphere) -> None:
+    with Renderer(ctx, sphere, cache_mb=8) as r:
+        with pytest.raises(GvInputError):
+            r.set_instances([Instance(np.eye(4)), Instance(matrix((np.nan, 0.0, 0.0)))])
+        with pytest.raises(GvInputError, match="at least one"):
+            r.set_instances([])
