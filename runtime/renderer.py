@@ -221,14 +221,14 @@ class Renderer:
         check_image_size(width, height)
         if pixel is not None and not (0 <= pixel[0] < width and 0 <= pixel[1] < height):
             raise GvInputError(f"pixel {pixel[0]},{pixel[1]} is outside the {width}x{height} image")
+        limit_buf = self._input(depth_limit, width, height, 1)  # checked before any device work
+        color_buf = self._input(color_in, width, height, 4)
         start = time.perf_counter()
         self.frame += 1
         self.timer.reset()
         self._buffers(width, height)
         q = self.ctx.queue
         debug = NONE if pixel is None else pixel[1] * width + pixel[0]
-        limit_buf = self._input(depth_limit, width, height, 1)
-        color_buf = self._input(color_in, width, height, 4)
         params = self._params_record(camera, width, height, settings, debug)
         params["has_limit"], params["has_color_in"] = depth_limit is not None, color_in is not None
         inst_buf, bvh_buf, n_bvh = self.instances.device_buffers(np.asarray(camera.position, dtype=np.float64))
