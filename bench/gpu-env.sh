@@ -14,4 +14,7 @@ rm -rf /tmp/gvsrc && mkdir -p /tmp/gvsrc && cp -r "$here/gv" /tmp/gvsrc/gv
 for d in tools runtime kernels pipelines; do ln -s "$here/$d" "/tmp/gvsrc/gv/$d"; done
 export PYTHONPATH=/tmp/gvsrc:/tmp/gvpy${PYTHONPATH:+:$PYTHONPATH}
 export GV_DEVICE=${GV_DEVICE:-nvidia}
+# python -m puts the working directory first on sys.path, where the bare gv/ folder would
+# shadow the mirrored package above
+export PYTHONSAFEPATH=1
 set +e +u

@@ -24,7 +24,7 @@ from gv.runtime.presets import PRESETS, PresetAction
 from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
 from gv.runtime.settings import RenderSettings
 
-COMMANDS = ("render", "devices", "tradeoff")
+COMMANDS = ("render", "devices", "tradeoff", "scene")
 
 
 def run_list_devices(args: argparse.Namespace) -> int:
@@ -206,6 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(title="commands", metavar="COMMAND")
     add_render_parser(sub, parent)
     add_tradeoff_parser(sub, parent)
+    from gv.pipelines.cli_scene import add_parser as add_scene_parser  # the user layer, built on the runtime
+
+    add_scene_parser(sub, parent)
     p = sub.add_parser("devices", parents=[parent], help="list OpenCL devices (* = the one gv would use)")
     p.set_defaults(func=run_list_devices)
     return parser
@@ -214,7 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if args and not args[0].startswith("-") and args[0] not in COMMANDS:
-        args.insert(0, "render")
+        args.insert(0, "scene" if args[0].lower().endswith(".toml") else "render")
     return run("gv-render", build_parser(), args)
 
 

@@ -303,6 +303,8 @@ class Renderer:
         max_frames: int = 100,
         progress=None,
         download: bool = True,
+        depth_limit: np.ndarray | cl.Buffer | None = None,
+        color_in: np.ndarray | cl.Buffer | None = None,
     ) -> FrameResult:
         """Render until a frame requests nothing, the cache can take nothing more, or ``max_frames``.
 
@@ -311,7 +313,9 @@ class Renderer:
         """
         history: list[FrameStats] = []
         while True:
-            result = self.render(camera, width, height, settings, download=download)
+            result = self.render(
+                camera, width, height, settings, download=download, depth_limit=depth_limit, color_in=color_in
+            )
             history.append(result.stats)
             if progress is not None:
                 progress(result.stats)

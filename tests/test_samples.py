@@ -18,6 +18,7 @@ EXPECTED = {
     "hello_world.py": ["torus.png", "torus.exr"],
     "nebula.py": ["nebula.png", "nebula.exr"],
     "hypertextured_mesh.py": ["bunny_hypertexture.png"],
+    "composite_scene.py": ["composite.png", "composite.exr"],
 }
 
 
@@ -43,6 +44,8 @@ def test_sample_runs_quick(script: str, tmp_path: Path) -> None:
 
 def test_every_sample_is_listed() -> None:
     assert sorted(p.name for p in SAMPLES.glob("*.py")) == sorted(EXPECTED)
+    for toml in SAMPLES.glob("*.toml"):  # scene files belong to a sample script of the same name
+        assert toml.with_suffix(".py").name in EXPECTED
 
 
 def test_hello_world_is_at_most_fifteen_lines() -> None:

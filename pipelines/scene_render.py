@@ -1,0 +1,119 @@
+"""Rendering a scene file: triangles with Embree, then each voxel object cone-traced against
+that depth, composited over the colour, written with OpenImageIO.
+
+Volumes are drawn in the order of the file, each over the image so far and stopped by the
+depth so far; each volume's instances share one cache and are composited in the order the
+rays enter them.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from gv.cl.device import GvContext, get_context
+from gv.errors import GvInputError
+from gv.pipelines.scene import MeshSpec, Scene
+from gv.runtime import depth as depthconv
+from gv.runtime.camera import Camera
+from gv.runtime.image_io import write_image
+from gv.runtime.instances import Instance
+from gv.runtime.renderer import Renderer
+from gv.runtime.triangles import TriangleMesh, TriangleScene
+
+
+def scene_camera(scene: Scene) -> Camera:
+    c = scene.camera
+    return Camera(c.position, c.target, c.up, c.fov, c.ortho_height)
+
+
+def load_mesh(spec: MeshSpec, base: Path) -> TriangleMesh:
+    kwargs = {"color": spec.color, "model_matrix": spec.transform.matrix()}
+    if spec.file is not None:
+        return TriangleMesh.load(base / spec.file, **kwargs)
+    import manifold3d
+
+    size = spec.size
+    if spec.primitive == "cube":
+        dims = size * 3 if len(size) == 1 else size
+        if len(dims) != 3:
+            raise GvInputError(f"a cube's size is one edge or three, not {list(size)}")
+        solid = manifold3d.Manifold.cube(tuple(dims), center=True)
+    elif spec.primitive == "sphere":
+        solid = manifold3d.Manifold.sphere(size[0], 64)
+    else:
+        if len(size) != 2:
+            raise GvInputError(f"a cylinder's size is (radius, height), not {list(size)}")
+        solid = manifold3d.Manifold.cylinder(size[1], size[0], size[0], 64, center=True)
+    return TriangleMesh.from_manifold(solid, **kwargs)
+
+
+def output_depth(scene: Scene, camera: Camera, ray_distance: np.ndarray) -> np.ndarray:
+    """The scene's depth (world distance along unit rays) in the output convention."""
+    convention = scene.output.depth
+    if convention == "ray":
+        return ray_distance
+    w, h = ray_distance.shape[1], ray_distance.shape[0]
+    _, dirs = camera.rays(w, h)
+    _, fwd, _, _ = camera.basis(w, h)
+    eye = ray_distance.astype(np.float64) * (dirs @ fwd)
+    eye = np.where(np.isfinite(ray_distance), eye, np.inf)
+    if convention in ("eye", "exr"):
+        return eye.astype(np.float32)
+    return depthconv.from_eye(eye, convention, near=scene.render.near, far=scene.render.far).astype(np.float32)
+
+
+def render_scene(
+    scene: Scene,
+    base: Path,
+    *,
+    device: str | GvContext | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Render and write the outputs; returns a summary (outputs, frames, seconds)."""
+    t0 = time.perf_counter()
+    ctx = device if isinstance(device, GvContext) else get_context(device)
+    camera = scene_camera(scene)
+    w, h = scene.render.width, scene.render.height
+    volumes = [(base / v.file, v) for v in scene.volume]
+    for path, _ in volumes:
+        if not path.is_file():
+            raise GvInputError(f"volume file {path} does not exist")
+    meshes = [load_mesh(m, base) for m in scene.mesh]
+    tri = TriangleScene(meshes).render(camera, w, h)
+    rgba, ray = tri.rgba, tri.ray_distance
+    frames = []
+    for path, spec in volumes:
+        instances = [
+            Instance(i.transform.matrix(), color=i.color or (1.0, 1.0, 1.0), shading=i.shading, opacity=i.opacity)
+            for i in spec.instance
+        ]
+        with Renderer(ctx, path, cache_mb=scene.render.cache_mb, filter=scene.render.filter) as r:
+            r.set_instances(instances, bvh=len(instances) > 1)
+            inputs = {"depth_limit": ray, "color_in": rgba}
+            if scene.render.frames is None:
+                result = r.render_until_converged(
+                    camera, w, h, scene.settings, max_frames=scene.render.max_frames, **inputs
+                )
+                count = len(result.history)
+            else:
+                for _ in range(scene.render.frames):
+                    result = r.render(camera, w, h, scene.settings, **inputs)
+                count = scene.render.frames
+        frames.append(count)
+        if progress:
+            progress(f"{path.name}: {len(instances)} instance(s), {count} frames, {result.stats.line()}")
+        rgba, ray = result.rgba, result.depth
+    outputs = []
+    image = base / scene.output.image
+    image.parent.mkdir(parents=True, exist_ok=True)
+    zdepth = output_depth(scene, camera, ray)
+    outputs.append(str(write_image(image, rgba, zdepth if image.suffix.lower() == ".exr" else None)))
+    if scene.output.png:
+        png = base / scene.output.png
+        png.parent.mkdir(parents=True, exist_ok=True)
+        outputs.append(str(write_image(png, rgba)))
+    return {"outputs": outputs, "frames": frames, "seconds": time.perf_counter() - t0, "rgba": rgba, "depth": zdepth}

@@ -1,0 +1,97 @@
+"""gv-render scene.toml: triangles by Embree, volumes composited against their depth."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gv.pipelines.scene import load_scene
+from gv.pipelines.scene_render import render_scene
+from gv.runtime.image_io import read_image
+from gv.tools.sample import bake_sphere
+
+SCENE = """\
+[camera]
+position = [0.0, 0.0, 5.0]
+fov = 30.0
+
+[render]
+width = 64
+height = 48
+near = 0.5
+far = 50.0
+
+[settings]
+density_scale = 40.0
+
+[[mesh]]
+primitive = "cube"
+size = [0.6]
+color = [0.1, 0.2, 0.9]
+transform = { translate = [0.5, 0.0, 1.5] }
+
+[[volume]]
+file = "v.gvo"
+[[volume.instance]]
+transform = { translate = [-0.6, 0.0, 0.0], scale = 0.5 }
+color = [1.0, 0.2, 0.1]
+[[volume.instance]]
+transform = { translate = [0.6, 0.0, 0.0], scale = 0.5 }
+color = [0.1, 1.0, 0.1]
+
+[output]
+image = "out/s.exr"
+png = "out/s.png"
+depth = "gl"
+"""
+
+
+def gv_render(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "gv.runtime.cli", *args], capture_output=True, text=True)
+
+
+@pytest.fixture
+def scene_dir(tmp_path: Path) -> Path:
+    bake_sphere(tmp_path / "v.gvo", depth=2, radius=0.8)
+    (tmp_path / "scene.toml").write_text(SCENE)
+    return tmp_path
+
+
+def test_scene_renders_with_occlusion_and_gl_depth(scene_dir: Path) -> None:
+    out = gv_render(str(scene_dir / "scene.toml"))
+    assert out.returncode == 0, out.stderr
+    pixels, names = read_image(scene_dir / "out" / "s.exr")
+    assert names == ["R", "G", "B", "A", "Z"]
+    z = pixels[..., 4]
+    assert np.all((z >= 0) & (z <= 1)) and np.any(z == 1.0) and np.any(z < 1.0)  # GL: 1 is cleared
+    r, g, b = pixels[24, 16, 0], pixels[24, 16, 1], pixels[24, 16, 2]  # left instance, red
+    assert r > 3 * g and r > 3 * b
+    # the blue box, in front of the green instance, hides it
+    right = pixels[24, 44]
+    assert right[2] > 3 * right[1]
+    assert (scene_dir / "out" / "s.png").is_file()
+
+
+def test_dict_scene_equals_file_scene(scene_dir: Path) -> None:
+    import tomllib
+
+    a, base = load_scene(scene_dir / "scene.toml")
+    b, _ = load_scene(tomllib.loads(SCENE))
+    assert a == b
+    res = render_scene(a, base)
+    assert res["rgba"].shape == (48, 64, 4)
+
+
+def test_bad_scene_exit_2_with_file_and_line(scene_dir: Path) -> None:
+    (scene_dir / "bad.toml").write_text(SCENE.replace("fov = 30.0", "fov = 30.0\nzoom = 2"))
+    out = gv_render(str(scene_dir / "bad.toml"))
+    assert out.returncode == 2
+    assert "bad.toml:4" in out.stderr and "camera.zoom" in out.stderr
+    out = gv_render(str(scene_dir / "scene.toml"), "-D", "volume.0.file=missing.gvo")
+    assert out.returncode == 2 and "missing.gvo" in out.stderr
+    out = gv_render(str(scene_dir / "scene.toml"), "-D", "volume.0.instance.0.transform.scale=[1.0, 2.0, 1.0]")
+    assert out.returncode == 2 and "non-uniform scale" in out.stderr
