@@ -102,6 +102,65 @@ class Pipeline:
             history.append(result.stats)
         return Image(result.rgba, result.depth, result.stats, history)
 
+    def add_instance(
+        self, model_matrix: np.ndarray, *, color=(1.0, 1.0, 1.0), shading: str = "emissive", opacity: float = 1.0
+    ) -> None:
+        """Draw the object once more, with its own model matrix (rotation · uniform scale ·
+        translation, column vectors) and shading; the first call replaces the default
+        single identity instance. All instances share one cache."""
+        from gv.runtime.instances import Instance
+
+        inst = Instance(np.asarray(model_matrix, dtype=np.float64), color=color, shading=shading, opacity=opacity)
+        self._instances = [*getattr(self, "_instances", []), inst]
+        self.renderer.set_instances(self._instances, bvh=len(self._instances) > 1)
+
+    def draw(
+        self,
+        gl,
+        view: np.ndarray,
+        projection: np.ndarray,
+        model_matrix: np.ndarray | None = None,
+        *,
+        fbo=None,
+        settings: RenderSettings | None = None,
+        frames: int = 1,
+    ) -> Image:
+        """Composite the volume into an OpenGL framebuffer after the application's own drawing.
+
+        ``gl`` is the moderngl context, ``view`` and ``projection`` the application's OpenGL
+        matrices (column vectors), ``fbo`` the framebuffer (default: the bound one). The
+        framebuffer's depth stops the rays; the volume is blended over its colour with
+        premultiplied alpha and its depth written where it is opaque. ``model_matrix`` places
+        the object (default identity; ignored when instances were added). ``frames`` frames
+        are rendered (streaming refines each time; the first frame already is complete).
+        """
+        from gv.pipelines.opengl import GLCompositor, camera_from_gl
+        from gv.runtime import depth as depthconv
+        from gv.runtime.instances import Instance
+
+        fbo = fbo or gl.fbo
+        w, h = fbo.size
+        camera, near, far = camera_from_gl(view, projection)
+        if not getattr(self, "_instances", None):
+            m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, dtype=np.float64)
+            self.renderer.set_instances([Instance(m, shading="lit")], bvh=False)
+        compositor = getattr(self, "_gl", None)
+        if compositor is None or compositor.gl is not gl:
+            compositor = self._gl = GLCompositor(gl)
+        window_depth, _ = compositor.read(fbo, w, h)
+        _, dirs = camera.rays(w, h)
+        _, fwd, _, _ = camera.basis(w, h)
+        cos = dirs @ fwd
+        eye = depthconv.to_eye(window_depth, "gl", near=near, far=far)
+        limit = np.where(np.isfinite(eye), eye / cos, np.inf).astype(np.float32)
+        settings = settings or self.settings
+        for _ in range(max(1, frames)):
+            result = self.renderer.render(camera, w, h, settings, depth_limit=limit)
+        out_eye = np.where(np.isfinite(result.depth), result.depth * cos, np.inf)
+        out_depth = depthconv.from_eye(out_eye, "gl", near=near, far=far).astype(np.float32)
+        compositor.blend(fbo, result.rgba, out_depth)
+        return Image(result.rgba, result.depth, result.stats)
+
     def close(self) -> None:
         """Release the device cache and the file mapping."""
         self.renderer.close()
