@@ -13,12 +13,14 @@ $(STAMP): pyproject.toml constraints.txt scripts/setup-env.sh
 
 setup: $(STAMP)
 
-# The main job: bake a sample and show what the file holds (on PoCL, the CPU device).
+# The main job: bake a hypertexture torus and render it to out/ as EXR and PNG, on PoCL
+# (the CPU OpenCL device; GV_DEVICE=nvidia picks a GPU).
 demo: $(STAMP)
 	@mkdir -p out
-	$(VENV)/bin/gv-bake sample -o out/sample.gvo --depth 4
-	$(VENV)/bin/gv-bake info out/sample.gvo
-	$(VENV)/bin/gv-bake verify out/sample.gvo
+	$(VENV)/bin/gv-bake hypertexture --shape torus --max-depth 5 -o out/torus.gvo
+	$(VENV)/bin/gv-bake info out/torus.gvo
+	$(VENV)/bin/gv-render out/torus.gvo --width 768 --height 512 --camera orbit:3.2,20,35 -o out/torus.exr
+	$(VENV)/bin/gv-render out/torus.gvo --width 768 --height 512 --camera orbit:3.2,20,35 -o out/torus.png
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
