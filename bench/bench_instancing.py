@@ -1,0 +1,215 @@
+"""Instancing (seed section 3): one baked object drawn 1, 27 and 10,000 times, BVH against the loop.
+
+    python bench/bench_instancing.py [--device pocl|nvidia|P:D] [--json OUT] [--quick]
+                                     [--sizes 1920x1080] [--counts 1,27,10000] [--frames 10]
+                                     [--object sphere|torus] [--loop-max 27]
+
+One object is baked once (the sample sphere, or the torus hypertexture with ``--object
+torus``) and drawn through ``Renderer.set_instances``, all instances sharing one cache:
+- 1 instance: the object alone, the camera framing its root cube;
+- 27 instances: the seed's Fig. 7b, a 3x3x3 grid (2012: 103 -> 74 fps, a 1.39x slowdown),
+  each instance rotated and coloured on its own, the camera framing the grid the same way
+  (same direction, distance scaled to the grid's bounding sphere);
+- 10,000 instances: a "forest", a 100x100 grid on the plane y = 0 with random rotations
+  about y, small tilts and scales 0.7-1.3, seen from above one corner looking across it.
+Model matrices are rotation . uniform scale . translation (4x4, column vectors).
+Each count is drawn with the BVH over instance bounds (``bvh=True``) and with the seed's
+reference loop over every instance per ray (``bvh=False``, only up to ``--loop-max``
+instances: at 10,000 it costs a full traversal of the list per step of every ray).
+The cache is warmed first (``render_until_converged``); then ``--frames`` warm frames are timed:
+the render kernel's device time (median, from profiling events) and the whole frame's wall
+time with the image left on the device (``download=False``; this includes rebuilding the
+camera-relative instance records and BVH boxes on the host). ``ratio`` is render time over
+the one-instance time of the same path. Goals (issue 5): 27 instances <= 1.2x one instance,
+10,000 at >= 60 fps at 1920x1080 on one H100/H200.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from gv.cl.device import get_context  # noqa: E402
+from gv.runtime.camera import Camera  # noqa: E402
+from gv.runtime.instances import Instance  # noqa: E402
+from gv.runtime.renderer import Renderer  # noqa: E402
+from gv.runtime.settings import RenderSettings  # noqa: E402
+
+VIEW_DIR = np.array([0.35, 0.3, 0.89])  # from the scene's centre towards the camera (1 and 27)
+FOV = 40.0
+PALETTE = [(1.0, 0.55, 0.2), (0.3, 0.8, 1.0), (0.6, 1.0, 0.4), (1.0, 0.35, 0.6)]
+
+
+def model_matrix(rotation: np.ndarray, scale: float, translation) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rotation * scale
+    m[:3, 3] = translation
+    return m
+
+
+def rotation(axis, angle: float) -> np.ndarray:
+    """Rodrigues: the rotation by ``angle`` radians about ``axis``."""
+    k = np.asarray(axis, dtype=np.float64)
+    k = k / np.linalg.norm(k)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
+
+
+def framing_camera(centre, radius: float) -> Camera:
+    """A camera along VIEW_DIR whose view cone just holds the sphere (centre, radius)."""
+    d = radius / math.sin(math.radians(FOV) / 2) * 1.05
+    pos = np.asarray(centre) + d * VIEW_DIR / np.linalg.norm(VIEW_DIR)
+    return Camera(tuple(pos), tuple(centre), (0.0, 1.0, 0.0), FOV)
+
+
+def scene(count: int, centre: np.ndarray, half: float, seed: int = 1) -> tuple[list[Instance], Camera]:
+    """The instances of one case and the camera looking at them (object root cube: centre ± half)."""
+    rng = np.random.default_rng(seed)
+    shading = ("lit", "emissive")
+    if count == 1:
+        inst = [Instance(model_matrix(np.eye(3), 1.0, -centre), color=PALETTE[0], shading="lit")]
+        return inst, framing_camera((0.0, 0.0, 0.0), math.sqrt(3) * half)
+    if count == 27:
+        spacing = 2.4 * half
+        offsets = (np.arange(3) - 1) * spacing
+        inst = []
+        for k, (x, y, z) in enumerate(np.array(np.meshgrid(offsets, offsets, offsets)).reshape(3, -1).T):
+            r = rotation(rng.normal(size=3), rng.uniform(0, math.pi))
+            t = np.array([x, y, z]) - r @ centre
+            inst.append(Instance(model_matrix(r, 1.0, t), color=PALETTE[k % 4], shading=shading[k % 2]))
+        return inst, framing_camera((0.0, 0.0, 0.0), math.sqrt(3) * half + math.sqrt(3) * spacing)
+    side = math.ceil(math.sqrt(count))  # the forest: side x side trees on y = 0
+    spacing = 3.0 * half
+    inst = []
+    for k in range(count):
+        i, j = divmod(k, side)
+        s = rng.uniform(0.7, 1.3)
+        r = rotation((0, 1, 0), rng.uniform(0, 2 * math.pi)) @ rotation(rng.normal(size=3), rng.uniform(0, 0.2))
+        ground = np.array([(i + rng.uniform(-0.3, 0.3)) * spacing, s * half, (j + rng.uniform(-0.3, 0.3)) * spacing])
+        inst.append(Instance(model_matrix(r, s, ground - s * r @ centre), color=PALETTE[k % 4], shading=shading[k % 2]))
+    extent = (side - 1) * spacing
+    eye = (-0.08 * extent, 0.12 * extent + 4 * half, -0.08 * extent)
+    target = (0.45 * extent, 0.0, 0.45 * extent)
+    return inst, Camera(eye, target, (0.0, 1.0, 0.0), 50.0)
+
+
+def bake(ctx, kind: str, tmp: Path, depth: int) -> tuple[Path, str]:
+    if kind == "torus":
+        from gv.pipelines import bake_hypertexture
+
+        path = tmp / "torus.gvo"
+        bake_hypertexture(path, {"shape": {"kind": "torus"}}, depth=depth, device=ctx)
+        return path, f"torus hypertexture, depth {depth}"
+    from gv.tools.sample import bake_sphere
+
+    return bake_sphere(tmp / "sphere.gvo", depth=depth), f"sample sphere, depth {depth}"
+
+
+def measure(ctx, path: Path, count: int, bvh: bool, w: int, h: int, args) -> dict:
+    settings = RenderSettings(density_scale=args.density_scale, light=(0.5, 0.8, 0.3))
+    with Renderer(ctx, path, cache_mb=args.cache_mb) as r:
+        centre = np.asarray(r.gvo.origin, dtype=np.float64) + r.gvo.size / 2
+        t = time.perf_counter()
+        instances, cam = scene(count, centre, r.gvo.size / 2)
+        r.set_instances(instances, bvh=bvh)
+        setup_s = time.perf_counter() - t
+        t = time.perf_counter()
+        cold = r.render_until_converged(cam, w, h, settings, max_frames=60)
+        cold_s = time.perf_counter() - t
+        render_s, wall_s = [], []
+        for _ in range(args.frames):
+            t = time.perf_counter()
+            res = r.render(cam, w, h, settings, download=False)
+            wall_s.append(time.perf_counter() - t)
+            render_s.append(res.stats.kernels["render"][1])
+        seconds = statistics.median(render_s)
+        return {
+            "case": f"{count} {'bvh' if bvh else 'loop'}",
+            "instances": count,
+            "path": "bvh" if bvh else "loop",
+            "size": f"{w}x{h}",
+            "seconds": seconds,
+            "fps": 1.0 / seconds,
+            "render_ms_median": 1e3 * seconds,
+            "render_ms_min": 1e3 * min(render_s),
+            "frame_wall_ms_median": 1e3 * statistics.median(wall_s),
+            "wall_fps": 1.0 / statistics.median(wall_s),
+            "setup_s": setup_s,
+            "cold_frames": len(cold.history),
+            "cold_converged": cold.stats.converged,
+            "cold_wall_s": cold_s,
+            "coverage": float((cold.rgba[..., 3] > 0.05).mean()),
+        }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--json", default=None, help="write the rows here")
+    ap.add_argument("--quick", action="store_true", help="a small image and few frames (a smoke run)")
+    ap.add_argument("--sizes", default="1920x1080")
+    ap.add_argument("--counts", default="1,27,10000", help="instance counts (1, 27 and others: a forest)")
+    ap.add_argument("--frames", type=int, default=10, help="warm frames timed per case")
+    ap.add_argument("--object", choices=("sphere", "torus"), default="sphere")
+    ap.add_argument("--depth", type=int, default=4, help="octree depth of the baked object")
+    ap.add_argument("--loop-max", type=int, default=27, help="largest count also drawn with the reference loop")
+    ap.add_argument("--density-scale", type=float, default=20.0)
+    ap.add_argument("--cache-mb", type=float, default=256.0)
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.sizes, args.frames = "96x54", 2
+    ctx = get_context(args.device)
+    counts = [int(c) for c in args.counts.split(",")]
+    tmp = Path(tempfile.mkdtemp(prefix="gv-bench-instancing-"))
+    try:
+        t = time.perf_counter()
+        path, object_name = bake(ctx, args.object, tmp, args.depth)
+        print(f"baked {object_name} in {time.perf_counter() - t:.1f} s")
+        rows = []
+        for size in args.sizes.split(","):
+            w, h = (int(v) for v in size.split("x"))
+            for bvh in (True, False):
+                base = None
+                for count in counts:
+                    if not bvh and count > args.loop_max:
+                        continue
+                    row = measure(ctx, path, count, bvh, w, h, args)
+                    row["scene"] = object_name
+                    if count == 1:
+                        base = row["seconds"]
+                    row["ratio"] = row["seconds"] / base if base else None
+                    rows.append(row)
+                    print(f"  {row['case']:>11} {size}: {row['render_ms_median']:.2f} ms", flush=True)
+        print(f"\ndevice: {ctx.info.label}\nobject: {object_name}\n")
+        print(
+            f"{'instances':>9} {'path':>5} {'size':>10} {'render ms':>10} {'fps':>8} {'ratio':>6} "
+            f"{'frame ms':>9} {'wall fps':>8} {'cold fr':>7} {'coverage':>8}"
+        )
+        for r in rows:
+            ratio = f"{r['ratio']:.2f}x" if r["ratio"] is not None else ""
+            print(
+                f"{r['instances']:>9} {r['path']:>5} {r['size']:>10} {r['render_ms_median']:10.2f} {r['fps']:8.2f} "
+                f"{ratio:>6} {r['frame_wall_ms_median']:9.1f} {r['wall_fps']:8.2f} {r['cold_frames']:7d} "
+                f"{r['coverage']:8.3f}"
+            )
+        if args.json:
+            doc = {"bench": "instancing", "device": ctx.info.label, "scene": object_name, "rows": rows}
+            Path(args.json).write_text(json.dumps(doc, indent=1))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
