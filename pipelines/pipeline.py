@@ -20,7 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+import pyopencl as cl
+
 from gv.cl.device import GvContext, get_context
+from gv.pipelines.io_slots import Slot, SlotTable
+from gv.pipelines.storage import Frame, Storage
 from gv.runtime.camera import Camera
 from gv.runtime.image_io import write_image
 from gv.runtime.renderer import FrameStats, Renderer
@@ -70,6 +74,66 @@ class Pipeline:
         self.ctx = device if isinstance(device, GvContext) else get_context(device)
         self.renderer = Renderer(self.ctx, path, cache_mb=cache_mb, filter=filter)
         self.settings = settings or RenderSettings()
+        self.slots = SlotTable()
+
+    # -- I/O slots (seed §6) ---------------------------------------------------------------
+    def set_io(self, slot: Slot, storage: Storage) -> None:
+        """Plug ``storage`` into ``slot`` (iColor, oColor, ioColor, iDepth, oDepth, ioDepth).
+
+        Inputs: colour behind the volume, depth that stops the rays; outputs: the composited
+        colour and the depth, written after each ``render``. Plugging resets the slot first.
+        """
+        self.slots.set(slot, storage)
+
+    def reset_io(self, slot: Slot) -> None:
+        """The seed's resetIO: see gv.pipelines.io_slots."""
+        self.slots.reset(slot)
+
+    def _slot_inputs(self, camera: Camera, width: int, height: int) -> tuple[dict, Frame | None, np.ndarray]:
+        colour_src, depth_src = self.slots.source("color"), self.slots.source("depth")
+        colour_dst, depth_dst = self.slots.target("color"), self.slots.target("depth")
+        for storage, channel in (
+            (colour_src, "color"),
+            (depth_src, "depth"),
+            (colour_dst, "color"),
+            (depth_dst, "depth"),
+        ):
+            if storage is not None:
+                storage.check(channel, width, height)  # before any device work
+        _, dirs = camera.rays(width, height)
+        _, fwd, _, _ = camera.basis(width, height)
+        cos = np.asarray(dirs @ fwd, dtype=np.float64)
+        if not (colour_src or depth_src or colour_dst or depth_dst):
+            return {}, None, cos
+        factor = (1.0 / cos).astype(np.float32)
+        mf = cl.mem_flags
+        frame = Frame(
+            self.ctx, width, height, cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=factor)
+        )
+        inputs: dict = {}
+        if colour_src is not None:
+            buf = frame.buffer("color")
+            colour_src.read(frame, "color", buf)
+            inputs["color_in"] = buf
+        if depth_src is not None:
+            buf = frame.buffer("depth")
+            depth_src.read(frame, "depth", buf)  # eye depth
+            eye = np.zeros((height, width), np.float32)
+            cl.enqueue_copy(self.ctx.queue, eye, buf)
+            inputs["depth_limit"] = np.where(np.isfinite(eye), eye / cos, np.inf).astype(np.float32)
+        return inputs, frame, cos
+
+    def _slot_outputs(self, frame: Frame | None, result, cos: np.ndarray) -> None:
+        if frame is None:
+            return
+        colour_dst, depth_dst = self.slots.target("color"), self.slots.target("depth")
+        mf = cl.mem_flags
+        if colour_dst is not None:
+            host = np.ascontiguousarray(result.rgba, dtype=np.float32)
+            colour_dst.write(frame, "color", cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host))
+        if depth_dst is not None:
+            eye = np.where(np.isfinite(result.depth), result.depth * cos, np.inf).astype(np.float32)
+            depth_dst.write(frame, "depth", cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=eye))
 
     @classmethod
     def open(cls, path: str | os.PathLike[str], **kwargs) -> Pipeline:
@@ -93,13 +157,18 @@ class Pipeline:
         frame is complete, coarser where bricks have not arrived yet).
         """
         settings = settings or self.settings
+        inputs, frame, cos = self._slot_inputs(camera, width, height)
         if frames is None:
-            result = self.renderer.render_until_converged(camera, width, height, settings, max_frames=max_frames)
-            return Image(result.rgba, result.depth, result.stats, result.history)
-        history = []
-        for _ in range(max(1, frames)):
-            result = self.renderer.render(camera, width, height, settings)
-            history.append(result.stats)
+            result = self.renderer.render_until_converged(
+                camera, width, height, settings, max_frames=max_frames, **inputs
+            )
+            history = result.history
+        else:
+            history = []
+            for _ in range(max(1, frames)):
+                result = self.renderer.render(camera, width, height, settings, **inputs)
+                history.append(result.stats)
+        self._slot_outputs(frame, result, cos)
         return Image(result.rgba, result.depth, result.stats, history)
 
     def add_instance(
