@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
 import pyopencl as cl
 
 from gv.cl.device import GvContext, get_context
