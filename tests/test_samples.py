@@ -19,6 +19,8 @@ EXPECTED = {
     "nebula.py": ["nebula.png", "nebula.exr"],
     "hypertextured_mesh.py": ["bunny_hypertexture.png"],
     "composite_scene.py": ["composite.png", "composite.exr"],
+    "instancing_grid.py": ["instancing_grid.png"],
+    "opengl_draw.py": ["opengl_draw.png"],
 }
 
 
@@ -34,7 +36,11 @@ def test_sample_runs_quick(script: str, tmp_path: Path) -> None:
     for name in EXPECTED[script]:
         pixels, channels = read_image(tmp_path / name)
         alpha = pixels[..., channels.index("A")]
-        assert 0.02 < float((alpha > 0.5).mean()) < 0.98, f"{name}: the object should cover part of the image"
+        if name == "opengl_draw.png":  # the application's framebuffer: opaque everywhere
+            orange = (pixels[..., 0] > pixels[..., 2] + 0.2).mean()  # the volume over a grey floor
+            assert 0.02 < float(orange) < 0.9, f"{name}: the volume should cover part of the image"
+        else:
+            assert 0.02 < float((alpha > 0.5).mean()) < 0.98, f"{name}: the object should cover part of the image"
         rgba = pixels[..., [channels.index(c) for c in "RGBA"]]
         assert np.all(np.isfinite(rgba))
         if "Z" in channels:  # +inf where no object: never NaN, never negative
