@@ -281,6 +281,8 @@ def test_hypertextured_mesh_matches_the_analytic_shape(ctx, tmp_path: Path) -> N
     assert baked == pytest.approx(exact, rel=0.01)
     with GvoFile(tmp_path / "exact.gvo") as a, GvoFile(tmp_path / "mesh.gvo") as b:
         assert a.origin == pytest.approx(b.origin, rel=1e-6) and a.size == pytest.approx(b.size, rel=1e-6)
+        assert b.provenance["mesh"] == "ball.stl"
+        assert b.provenance["mesh_offset"] == pytest.approx([5.0, -2.0, 1.0], abs=1e-6)
         counts_a, counts_b = a.kind_counts_per_level(), b.kind_counts_per_level()
         for level in counts_a:  # the noise decides the flags; the base shape barely moves them
             assert abs(counts_a[level]["brick"] - counts_b[level]["brick"]) <= 0.1 * counts_a[level]["brick"] + 2

@@ -161,7 +161,10 @@ def _bake_hypertexture(args: argparse.Namespace, vertices, faces, t0: float) -> 
 
     params = load_toml(HypertextureParams, args.hypertexture)
     shape, offset = mesh_shape(vertices, faces, params, args.depth)
-    summary = bake(get_context(args.device), params, args.output, shape=shape, depth=args.depth, codec=args.codec)
+    extra = {"mesh": Path(args.input).name, "mesh_offset": [float(c) for c in offset]}
+    summary = bake(
+        get_context(args.device), params, args.output, shape=shape, depth=args.depth, codec=args.codec, provenance=extra
+    )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     moved = tuple(round(-float(c), 6) for c in offset)
     _say(

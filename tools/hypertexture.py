@@ -442,9 +442,11 @@ def bake(
     depth: int | None = None,
     codec: str = "zstd",
     progress=None,
+    provenance: dict | None = None,
 ) -> BakeSummary:
     """Bake to ``path`` (atomic: nothing is left there on failure). ``progress(level,
-    done, total)`` is called as each level's bricks are computed."""
+    done, total)`` is called as each level's bricks are computed; ``provenance`` adds keys
+    to the file's provenance block."""
     import os
     import time
 
@@ -522,6 +524,7 @@ def bake(
             "depth": baker.depth,
             "noise_bound": NOISE_BOUND,
             "codec": codec,
+            **(provenance or {}),  # what the caller knows of the shape (e.g. the mesh it came from)
         }
         out = builder.finish(provenance=provenance)
     summary.seconds = time.perf_counter() - t0
