@@ -18,7 +18,8 @@ ap.add_argument("--device", default=None)
 args = ap.parse_args()
 
 path = f"{args.out}/torus.gvo"
-bake_hypertexture(path, {"shape": {"kind": "torus"}, "colormap": "grey"}, depth=3 if args.quick else 5, device=args.device)
+grey_torus = {"shape": {"kind": "torus"}, "colormap": "grey"}  # the instances' colours tint it
+bake_hypertexture(path, grey_torus, depth=3 if args.quick else 5, device=args.device)
 with Pipeline.open(path, device=args.device, settings=RenderSettings(density_scale=25.0)) as gv:
     for k, (i, j, l) in enumerate(np.ndindex(3, 3, 3)):
         angle = 0.4 * k

@@ -29,7 +29,8 @@ def look_at(eye, target, up=(0.0, 1.0, 0.0)):
 
 def perspective(fov, aspect, n, f):
     t = 1.0 / math.tan(math.radians(fov) / 2)
-    return np.array([[t / aspect, 0, 0, 0], [0, t, 0, 0], [0, 0, (f + n) / (n - f), 2 * f * n / (n - f)], [0, 0, -1, 0]])
+    c, d = (f + n) / (n - f), 2 * f * n / (n - f)  # seed §2.1's C and D
+    return np.array([[t / aspect, 0, 0, 0], [0, t, 0, 0], [0, 0, c, d], [0, 0, -1, 0]])
 
 
 ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -58,7 +59,8 @@ fbo.clear(0.05, 0.05, 0.08, 1.0, depth=1.0)
 gl.enable(gl.DEPTH_TEST)
 gl.vertex_array(floor, [(gl.buffer(quad.tobytes()), "3f", "p")]).render(gl.TRIANGLE_STRIP)
 
-with Pipeline.open(volume, device=args.device, settings=RenderSettings(density_scale=20.0, light=(0.3, 1.0, 0.4))) as gv:
+lit = RenderSettings(density_scale=20.0, light=(0.3, 1.0, 0.4))
+with Pipeline.open(volume, device=args.device, settings=lit) as gv:
     gv.draw(gl, view, proj, fbo=fbo, frames=4)  # streaming: each frame refines, the first is complete
 pixels = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)[::-1]
 write_image(out / "opengl_draw.png", np.ascontiguousarray(pixels))
