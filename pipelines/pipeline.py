@@ -74,6 +74,8 @@ class Pipeline:
         self.renderer = Renderer(self.ctx, path, cache_mb=cache_mb, filter=filter)
         self.settings = settings or RenderSettings()
         self.slots = SlotTable()
+        self._instances: list = []  # added with add_instance; empty: one identity instance
+        self._gl = None  # the OpenGL compositor, made on the first draw
 
     # -- I/O slots (seed §6) ---------------------------------------------------------------
     def set_io(self, slot: Slot, storage: Storage) -> None:
@@ -179,7 +181,7 @@ class Pipeline:
         from gv.runtime.instances import Instance
 
         inst = Instance(np.asarray(model_matrix, dtype=np.float64), color=color, shading=shading, opacity=opacity)
-        self._instances = [*getattr(self, "_instances", []), inst]
+        self._instances.append(inst)
         self.renderer.set_instances(self._instances, bvh=len(self._instances) > 1)
 
     def draw(
@@ -209,10 +211,10 @@ class Pipeline:
         fbo = fbo or gl.fbo
         w, h = fbo.size
         camera, near, far = camera_from_gl(view, projection)
-        if not getattr(self, "_instances", None):
+        if not self._instances:
             m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, dtype=np.float64)
             self.renderer.set_instances([Instance(m, shading="lit")], bvh=False)
-        compositor = getattr(self, "_gl", None)
+        compositor = self._gl
         if compositor is None or compositor.gl is not gl:
             compositor = self._gl = GLCompositor(gl)
         window_depth, _ = compositor.read(fbo, w, h)
