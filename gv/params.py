@@ -25,17 +25,38 @@ from gv.errors import GvInputError
 T = TypeVar("T")
 
 
-def load_toml(cls: type[T], path: str | os.PathLike[str], section: str | None = None) -> T:
-    """Read ``path`` (optionally one top-level table of it) into ``cls``."""
+def read_toml(path: str | os.PathLike[str], what: str = "parameter file") -> tuple[dict[str, Any], str]:
+    """(parsed table, text) of a TOML file; a missing or malformed file is a GvInputError."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        return tomllib.loads(text), text
     except FileNotFoundError:
-        raise GvInputError(f"{path}: no such parameter file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+        raise GvInputError(f"{path}: no such {what}") from None
+    except IsADirectoryError:
+        raise GvInputError(f"{path}: is a directory, not a {what}") from None
+    except UnicodeDecodeError as exc:
         raise GvInputError(f"{path}: cannot read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise GvInputError(f"{path}: not valid TOML: {exc}") from None
+
+
+def line_of(text: str, key: str) -> int | None:
+    """The line of TOML ``text`` that sets the last component of dotted ``key`` (first match),
+    or that opens its table; None if none does. tomllib keeps no positions: this is what lets
+    errors point at a line."""
+    leaf = key.split(".")[-1].split("[")[0].strip("'")
+    for number, line in enumerate(text.splitlines(), start=1):
+        code = line.split("#", 1)[0].strip()
+        if code.startswith((f"{leaf} ", f"{leaf}=")) or f" {leaf} =" in code or code in (f"[{leaf}]", f"[[{leaf}]]"):
+            return number
+    return None
+
+
+def load_toml(cls: type[T], path: str | os.PathLike[str], section: str | None = None) -> T:
+    """Read ``path`` (optionally one top-level table of it) into ``cls``."""
+    path = Path(path)
+    data, _ = read_toml(path)
     if section is not None:
         if not isinstance(data.get(section), dict):
             raise GvInputError(f"{path}: no [{section}] table")

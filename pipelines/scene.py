@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from gv.errors import GvInputError
-from gv.params import from_dict
+from gv.params import from_dict, line_of, read_toml
 from gv.runtime.depth import CONVENTIONS
 from gv.runtime.settings import RenderSettings
 
@@ -177,21 +177,6 @@ class Scene:
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
-def _line_of(text: str, key: str) -> int | None:
-    leaf = key.split(".")[-1].split("[")[0].strip("'")
-    for number, line in enumerate(text.splitlines(), start=1):
-        stripped = line.split("#", 1)[0]
-        if (
-            stripped.strip().startswith(f"{leaf} ")
-            or stripped.strip().startswith(f"{leaf}=")
-            or f" {leaf} =" in stripped
-        ):
-            return number
-        if stripped.strip() in (f"[{leaf}]", f"[[{leaf}]]"):
-            return number
-    return None
-
-
 def _parse_value(text: str) -> Any:
     try:
         return tomllib.loads(f"v = {text}")["v"]
@@ -228,13 +213,7 @@ def load_scene(source: str | os.PathLike[str] | dict, overrides: list[str] | Non
         data, text, name, base = dict(source), "", "<dict>", Path.cwd()
     else:
         path = Path(source)
-        try:
-            text = path.read_text(encoding="utf-8")
-            data = tomllib.loads(text)
-        except FileNotFoundError:
-            raise GvInputError(f"{path}: no such scene file") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise GvInputError(f"{path}: not valid TOML: {exc}") from None
+        data, text = read_toml(path, "scene file")
         name, base = str(path), path.parent
     for assignment in overrides or []:
         apply_override(data, assignment)
@@ -243,7 +222,7 @@ def load_scene(source: str | os.PathLike[str] | dict, overrides: list[str] | Non
     except GvInputError as exc:
         message = str(exc)
         key = message.split("'")[1] if message.count("'") >= 2 else None
-        line = _line_of(text, key) if (key and text) else None
+        line = line_of(text, key) if (key and text) else None
         if line is not None and message.startswith(name + ":"):
             message = f"{name}:{line}:" + message[len(name) + 1 :]
         raise GvInputError(message) from None

@@ -32,7 +32,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import tomllib
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
@@ -40,6 +39,7 @@ from pathlib import Path
 
 from gv.errors import GvInputError, GvoFormatError
 from gv.format.reader import GvoFile
+from gv.params import line_of, read_toml
 from gv.version import __version__
 
 BATCH_KEYS = {"output", "jobs"}
@@ -92,26 +92,13 @@ class AssetResult:
     error: str | None = None
 
 
-def _line_of(text: str, key: str) -> int | None:
-    for number, line in enumerate(text.splitlines(), start=1):
-        if line.strip().startswith(key) or f"{key} =" in line or f"{key}=" in line:
-            return number
-    return None
-
-
 def load_manifest(path: str | os.PathLike[str]) -> Manifest:
     """Parse and check a manifest; errors name the file, the key and its line."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-        data = tomllib.loads(text)
-    except FileNotFoundError:
-        raise GvInputError(f"{path}: no such manifest") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise GvInputError(f"{path}: not valid TOML: {exc}") from None
+    data, text = read_toml(path, "manifest")
 
     def fail(key: str, message: str) -> None:
-        line = _line_of(text, key.split(".")[-1].split("]")[-1])
+        line = line_of(text, key.split(".")[-1].split("]")[-1])
         where = f"{path}:{line}" if line else str(path)
         raise GvInputError(f"{where}: {key}: {message}")
 
