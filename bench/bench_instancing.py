@@ -15,8 +15,11 @@ torus``) and drawn through ``Renderer.set_instances``, all instances sharing one
 Model matrices are rotation . uniform scale . translation (4x4, column vectors).
 Each count is drawn with the BVH over instance bounds (``bvh=True``) and with the seed's
 reference loop over every instance per ray (``bvh=False``, only up to ``--loop-max``
-instances: at 10,000 it costs a full traversal of the list per step of every ray).
-The cache is warmed first (``render_until_converged``); then ``--frames`` warm frames are timed:
+instances: each ray scans the whole list once per instance it marches, far too slow at
+10,000 on a CPU).
+Every case has its own renderer and cache, warmed first (``render_until_converged``); then
+``--frames`` rounds are timed, one warm frame of every case per round (round-robin, so that a
+slow spell of a shared machine weighs on all cases alike):
 the render kernel's device time (median, from profiling events) and the whole frame's wall
 time with the image left on the device (``download=False``; this includes rebuilding the
 camera-relative instance records and BVH boxes on the host). ``ratio`` is render time over
@@ -116,40 +119,51 @@ def bake(ctx, kind: str, tmp: Path, depth: int) -> tuple[Path, str]:
     return bake_sphere(tmp / "sphere.gvo", depth=depth), f"sample sphere, depth {depth}"
 
 
-def measure(ctx, path: Path, count: int, bvh: bool, w: int, h: int, args) -> dict:
-    settings = RenderSettings(density_scale=args.density_scale, light=(0.5, 0.8, 0.3))
-    with Renderer(ctx, path, cache_mb=args.cache_mb) as r:
+class Case:
+    """One count drawn one way: its renderer (own cache), warmed up, and its timed frames."""
+
+    def __init__(self, ctx, path: Path, count: int, bvh: bool, w: int, h: int, args) -> None:
+        self.count, self.bvh, self.w, self.h = count, bvh, w, h
+        self.settings = RenderSettings(density_scale=args.density_scale, light=(0.5, 0.8, 0.3))
+        self.renderer = Renderer(ctx, path, cache_mb=args.cache_mb)
+        r = self.renderer
         centre = np.asarray(r.gvo.origin, dtype=np.float64) + r.gvo.size / 2
         t = time.perf_counter()
-        instances, cam = scene(count, centre, r.gvo.size / 2)
+        instances, self.cam = scene(count, centre, r.gvo.size / 2)
         r.set_instances(instances, bvh=bvh)
-        setup_s = time.perf_counter() - t
+        self.setup_s = time.perf_counter() - t
         t = time.perf_counter()
-        cold = r.render_until_converged(cam, w, h, settings, max_frames=60)
-        cold_s = time.perf_counter() - t
-        render_s, wall_s = [], []
-        for _ in range(args.frames):
-            t = time.perf_counter()
-            res = r.render(cam, w, h, settings, download=False)
-            wall_s.append(time.perf_counter() - t)
-            render_s.append(res.stats.kernels["render"][1])
-        seconds = statistics.median(render_s)
+        self.cold = r.render_until_converged(self.cam, w, h, self.settings, max_frames=60)
+        self.cold_s = time.perf_counter() - t
+        self.render_s: list[float] = []
+        self.wall_s: list[float] = []
+
+    def frame(self) -> None:
+        t = time.perf_counter()
+        res = self.renderer.render(self.cam, self.w, self.h, self.settings, download=False)
+        self.wall_s.append(time.perf_counter() - t)
+        self.render_s.append(res.stats.kernels["render"][1])
+
+    def row(self) -> dict:
+        self.renderer.close()
+        seconds = statistics.median(self.render_s)
         return {
-            "case": f"{count} {'bvh' if bvh else 'loop'}",
-            "instances": count,
-            "path": "bvh" if bvh else "loop",
-            "size": f"{w}x{h}",
+            "case": f"{self.count} {'bvh' if self.bvh else 'loop'}",
+            "instances": self.count,
+            "path": "bvh" if self.bvh else "loop",
+            "size": f"{self.w}x{self.h}",
             "seconds": seconds,
             "fps": 1.0 / seconds,
             "render_ms_median": 1e3 * seconds,
-            "render_ms_min": 1e3 * min(render_s),
-            "frame_wall_ms_median": 1e3 * statistics.median(wall_s),
-            "wall_fps": 1.0 / statistics.median(wall_s),
-            "setup_s": setup_s,
-            "cold_frames": len(cold.history),
-            "cold_converged": cold.stats.converged,
-            "cold_wall_s": cold_s,
-            "coverage": float((cold.rgba[..., 3] > 0.05).mean()),
+            "render_ms_min": 1e3 * min(self.render_s),
+            "render_ms_max": 1e3 * max(self.render_s),
+            "frame_wall_ms_median": 1e3 * statistics.median(self.wall_s),
+            "wall_fps": 1.0 / statistics.median(self.wall_s),
+            "setup_s": self.setup_s,
+            "cold_frames": len(self.cold.history),
+            "cold_converged": self.cold.stats.converged,
+            "cold_wall_s": self.cold_s,
+            "coverage": float((self.cold.rgba[..., 3] > 0.05).mean()),
         }
 
 
@@ -179,18 +193,26 @@ def main(argv: list[str] | None = None) -> int:
         rows = []
         for size in args.sizes.split(","):
             w, h = (int(v) for v in size.split("x"))
-            for bvh in (True, False):
-                base = None
-                for count in counts:
-                    if not bvh and count > args.loop_max:
-                        continue
-                    row = measure(ctx, path, count, bvh, w, h, args)
-                    row["scene"] = object_name
-                    if count == 1:
-                        base = row["seconds"]
-                    row["ratio"] = row["seconds"] / base if base else None
-                    rows.append(row)
-                    print(f"  {row['case']:>11} {size}: {row['render_ms_median']:.2f} ms", flush=True)
+            # every case is warmed first, then timed round-robin (one frame of each per round),
+            # so a slow spell of the machine weighs on all cases alike and the ratios hold
+            cases = [
+                Case(ctx, path, count, bvh, w, h, args)
+                for bvh in (True, False)
+                for count in counts
+                if bvh or count <= args.loop_max
+            ]
+            for _ in range(args.frames):
+                for case in cases:
+                    case.frame()
+            base: dict[bool, float] = {}
+            for case in cases:
+                row = case.row()
+                row["scene"] = object_name
+                if case.count == 1:
+                    base[case.bvh] = row["seconds"]
+                row["ratio"] = row["seconds"] / base[case.bvh] if case.bvh in base else None
+                rows.append(row)
+                print(f"  {row['case']:>11} {size}: {row['render_ms_median']:.2f} ms", flush=True)
         print(f"\ndevice: {ctx.info.label}\nobject: {object_name}\n")
         print(
             f"{'instances':>9} {'path':>5} {'size':>10} {'render ms':>10} {'fps':>8} {'ratio':>6} "
