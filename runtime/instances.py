@@ -86,21 +86,33 @@ def decompose(matrix: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     return r, s, m[:3, 3].copy()
 
 
-def instance_records(instances: list[Instance], camera_position: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """Device records: the world position of each instance's root-cube corner relative to
-    the camera, computed in float64 before rounding (the kernel then never subtracts two
-    large float32 numbers, however far from the world origin the scene is)."""
+def instance_records(instances: list[Instance], origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(device records, float64 world positions of each instance's root-cube corner).
+
+    The translations in the records are left for :func:`place_records`, which makes them
+    relative to the camera each frame (vectorised: forests are redrawn every frame).
+    """
     out = np.zeros(len(instances), dtype=INSTANCE_DTYPE)
-    eye = np.asarray(camera_position, dtype=np.float64)
+    corners = np.zeros((len(instances), 3))
     origin = np.asarray(origin, dtype=np.float64)
     for i, inst in enumerate(instances):
         r, s, t = decompose(inst.model_matrix)
         inv = r.T
         out[i]["inv_rot0"][:3], out[i]["inv_rot1"][:3], out[i]["inv_rot2"][:3] = inv[0], inv[1], inv[2]
-        out[i]["translate"] = (*(t + (r * s) @ origin - eye), s)
+        out[i]["translate"][3] = s
         out[i]["color"] = (*inst.color, inst.opacity)
         out[i]["shading"] = SHADING[inst.shading]
-    return out
+        corners[i] = t + (r * s) @ origin
+    return out, corners
+
+
+def place_records(records: np.ndarray, corners: np.ndarray, camera_position: np.ndarray) -> np.ndarray:
+    """Records whose translations are the corners relative to the camera, subtracted in
+    float64 before rounding: the kernel never subtracts two large float32 numbers, however
+    far from the world origin the scene is."""
+    placed = records.copy()
+    placed["translate"][:, :3] = corners - np.asarray(camera_position, dtype=np.float64)
+    return placed
 
 
 def world_boxes(instances: list[Instance], origin: np.ndarray, size: float, eye: np.ndarray) -> np.ndarray:
@@ -180,6 +192,7 @@ class InstanceSet:
             self.instances = list(instances)
         self.use_bvh = bool(bvh)
         self._boxes = boxes
+        self._records, self._corners = instance_records(self.instances, self.origin)
 
     def __len__(self) -> int:
         return len(self.instances)
@@ -189,7 +202,7 @@ class InstanceSet:
         import pyopencl as cl
 
         eye = np.asarray(eye, dtype=np.float64)
-        records = instance_records(self.instances, eye, self.origin)
+        records = place_records(self._records, self._corners, eye)
         nodes = self._bvh.copy()
         if self.use_bvh:
             nodes["lo"][:, :3] = np.nextafter((self._lo - eye).astype(np.float32), np.float32(-np.inf))
