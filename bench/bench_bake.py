@@ -5,7 +5,7 @@
 
 Reports wall time (and the per-kernel device time), nodes per kind, octaves evaluated
 against the plain sum, and the file size against a dense grid of the same channels
-(density f16 + colour rgba8 = 6 bytes per voxel). The issue's target on 2 CPU cores
+(density f16 + colour rgba8 = 6 bytes per voxel). The target on 2 CPU cores
 (PoCL): under 30 s.
 """
 

@@ -23,7 +23,7 @@ slow spell of a shared machine weighs on all cases alike):
 the render kernel's device time (median, from profiling events) and the whole frame's wall
 time with the image left on the device (``download=False``; this includes rebuilding the
 camera-relative instance records and BVH boxes on the host). ``ratio`` is render time over
-the one-instance time of the same path. Goals (issue 5): 27 instances <= 1.2x one instance,
+the one-instance time of the same path. Goals: 27 instances <= 1.2x one instance,
 10,000 at >= 60 fps at 1920x1080 on one H100/H200.
 """
 

@@ -3,7 +3,7 @@
     python bench/bench_tradeoff.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--out DIR]
 
 Runs the sweep of runtime/tradeoff.py (64x64 views, depth-6 bakes; --quick: 32x32, depth 4,
-a smaller grid), prints the presets it derives and whether the issue's goals are met
+a smaller grid), prints the presets it derives and whether the goals are met
 (accurate >= 45 dB, fast > 30 dB and >= 5x quicker), and writes rows per preset for
 bench/run_all.py. ``--out`` keeps the CSV, JSON and PNG of the sweep.
 """

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The short GPU run (a few minutes of device time): kernels checked on NVIDIA, then the
-# render, noise and instancing benchmarks at the issue's sizes. Each step has a time limit
+# render, noise and instancing benchmarks at the target sizes. Each step has a time limit
 # so that a slow one cannot eat the others' share; results go to $OUT.
 here=$(cd "$(dirname "$0")/.." && pwd)
 source "$here/bench/gpu-env.sh"

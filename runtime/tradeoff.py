@@ -332,7 +332,7 @@ def choose_presets(rows: list[dict], cfg: SweepConfig) -> tuple[dict, list[dict]
 
 
 def goals(rows: list[dict], presets: dict, scenes: list[str]) -> dict:
-    """The issue's goals per scene: accurate >= 45 dB, fast >= 30 dB and >= 5x quicker."""
+    """The goals per scene: accurate >= 45 dB, fast >= 30 dB and >= 5x quicker."""
     out = {}
     for scene in scenes:
         per = {}
