@@ -23,7 +23,7 @@ HERE = Path(__file__).resolve().parent
 # (script, extra arguments for --quick); the order is the order of the table
 SUITE = [
     ("noise", ["--size", "64", "--repeat", "1"]),
-    ("bake", ["--quick"]),
+    ("bake", ["--resolution", "128"]),
     ("render", ["--quick"]),
     ("instancing", ["--quick"]),
     ("io_slots", ["--quick"]),
