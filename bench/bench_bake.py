@@ -63,6 +63,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f"file {report['bytes'] / 2**20:.1f} MiB vs dense {dense / 2**20:.0f} MiB ({report['bytes'] / dense:.2%})")
     if args.json:
         report.update(device=ctx.info.label, resolution=side, dense_bytes=dense, node_kinds=kinds)
+        # the row bench/run_all.py puts in its table
+        rate = report["voxels_per_second"]
+        report["rows"] = [
+            {
+                "case": "torus",
+                "size": f"{side}^3",
+                "seconds": report["seconds"],
+                "throughput": rate / 1e6,
+                "unit": "Mvoxel/s",
+            }
+        ]
         Path(args.json).write_text(json.dumps(report, indent=1), encoding="utf-8")
     return 0
 
