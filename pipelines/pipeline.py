@@ -24,7 +24,7 @@ import pyopencl as cl
 from gv.cl.device import GvContext, get_context
 from gv.pipelines.io_slots import Slot, SlotTable
 from gv.pipelines.storage import Frame, Storage
-from gv.runtime.camera import Camera
+from gv.runtime.camera import Camera, eye_depth_per_distance
 from gv.runtime.image_io import write_image
 from gv.runtime.renderer import FrameStats, Renderer
 from gv.runtime.settings import RenderSettings
@@ -101,9 +101,7 @@ class Pipeline:
         ):
             if storage is not None:
                 storage.check(channel, width, height)  # before any device work
-        _, dirs = camera.rays(width, height)
-        _, fwd, _, _ = camera.basis(width, height)
-        cos = np.asarray(dirs @ fwd, dtype=np.float64)
+        cos = eye_depth_per_distance(camera, width, height)
         if not (colour_src or depth_src or colour_dst or depth_dst):
             return {}, None, cos
         factor = (1.0 / cos).astype(np.float32)
@@ -218,9 +216,7 @@ class Pipeline:
         if compositor is None or compositor.gl is not gl:
             compositor = self._gl = GLCompositor(gl)
         window_depth, _ = compositor.read(fbo, w, h)
-        _, dirs = camera.rays(w, h)
-        _, fwd, _, _ = camera.basis(w, h)
-        cos = dirs @ fwd
+        cos = eye_depth_per_distance(camera, w, h)
         eye = depthconv.to_eye(window_depth, "gl", near=near, far=far)
         limit = np.where(np.isfinite(eye), eye / cos, np.inf).astype(np.float32)
         settings = settings or self.settings

@@ -18,7 +18,7 @@ from gv.cl.device import GvContext, get_context
 from gv.errors import GvInputError
 from gv.pipelines.scene import MeshSpec, Scene
 from gv.runtime import depth as depthconv
-from gv.runtime.camera import Camera
+from gv.runtime.camera import Camera, eye_depth_per_distance
 from gv.runtime.image_io import write_image
 from gv.runtime.instances import Instance
 from gv.runtime.renderer import Renderer
@@ -56,10 +56,8 @@ def output_depth(scene: Scene, camera: Camera, ray_distance: np.ndarray) -> np.n
     convention = scene.output.depth
     if convention == "ray":
         return ray_distance
-    w, h = ray_distance.shape[1], ray_distance.shape[0]
-    _, dirs = camera.rays(w, h)
-    _, fwd, _, _ = camera.basis(w, h)
-    eye = ray_distance.astype(np.float64) * (dirs @ fwd)
+    h, w = ray_distance.shape
+    eye = ray_distance.astype(np.float64) * eye_depth_per_distance(camera, w, h)
     eye = np.where(np.isfinite(ray_distance), eye, np.inf)
     if convention in ("eye", "exr"):
         return eye.astype(np.float32)

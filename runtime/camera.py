@@ -77,6 +77,17 @@ class Camera:
         return np.broadcast_to(pos, plane.shape).copy(), d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
+def eye_depth_per_distance(camera: Camera, width: int, height: int) -> np.ndarray:
+    """(H, W) cos of each pixel's unit ray to the view axis: eye depth = ray distance × this.
+
+    Converts the renderer's depth (distance along unit rays) to and from the linear eye depth
+    of the depth conventions (gv.runtime.depth); 1 everywhere for an orthographic camera.
+    """
+    _, dirs = camera.rays(width, height)
+    _, forward, _, _ = camera.basis(width, height)
+    return np.asarray(dirs @ forward, dtype=np.float64)
+
+
 def orbit(distance: float, azimuth: float = 30.0, elevation: float = 20.0, *, fov: float = 40.0) -> Camera:
     """A camera on a sphere around the origin looking at it (angles in degrees)."""
     az, el = math.radians(azimuth), math.radians(elevation)
