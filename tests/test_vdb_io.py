@@ -235,17 +235,60 @@ def test_refusals_exit_2_and_leave_nothing(fog, tmp_path: Path) -> None:
     assert res.returncode == 2 and "level 9" in res.stderr
     res = gv_bake("export-vdb", str(fog["gvo"]), "-o", str(tmp_path / "nowhere" / "x.vdb"))
     assert res.returncode == 2 and "does not exist" in res.stderr
-    tilted = smooth_fog()
-    tilted.transform.rotate(0.3, vdb.Axis.Z)
     empty = vdb.FloatGrid()
     empty.name = "density"
-    for name, grid in (("tilted.vdb", tilted), ("empty.vdb", empty)):
-        vdb.write(str(tmp_path / name), [grid])
-    res = gv_bake("vdb", str(tmp_path / "tilted.vdb"), "-o", str(out))
-    assert res.returncode == 2 and "axis-aligned" in res.stderr
+    vdb.write(str(tmp_path / "empty.vdb"), [empty])
     res = gv_bake("vdb", str(tmp_path / "empty.vdb"), "-o", str(out))
     assert res.returncode == 2 and "no active voxels" in res.stderr
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.vdb", "junk.vdb", "tilted.vdb"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.vdb", "junk.vdb"]
+
+
+def test_rotated_fog_volume_is_resampled_and_keeps_its_mass(tmp_path: Path) -> None:
+    """A fog volume with a rotated, non-uniform transform is honoured: resampled onto an
+    axis-aligned lattice of its smallest voxel edge, it keeps its total density (mass)."""
+    g = smooth_fog()
+    g.transform = vdb.createLinearTransform(
+        [
+            [0.08 * math.cos(0.5), 0.08 * math.sin(0.5), 0, 0],
+            [-0.1 * math.sin(0.5), 0.1 * math.cos(0.5), 0, 0],
+            [0, 0, 0.09, 0],
+            [1.0, 2.0, 3.0, 1],
+        ]
+    )
+    vdb.write(str(tmp_path / "tilted.vdb"), [g])
+    res = gv_bake("vdb", str(tmp_path / "tilted.vdb"), "-o", str(tmp_path / "t.gvo"))
+    assert res.returncode == 0, res.stderr
+    lo, hi = g.evalActiveVoxelBoundingBox()
+    values = dense(g, lo, tuple(int(x) for x in np.asarray(hi) - lo + 1))
+    voxel_volume = 0.08 * 0.1 * 0.09
+    mass = float(values.sum(dtype=np.float64)) * voxel_volume
+    assert integrated_density(tmp_path / "t.gvo") == pytest.approx(mass, rel=0.02)
+    with GvoFile(tmp_path / "t.gvo") as f:  # the world position survives the rotation
+        centre = np.asarray(f.origin) + f.size / 2
+    blob = np.asarray(g.transform.indexToWorld((18.3 - 7, 21.7 + 3, 17.1 + 5)))
+    assert np.linalg.norm(centre - blob) < f.size / 2
+
+
+def test_rotated_level_set_sphere_keeps_its_volume(tmp_path: Path) -> None:
+    g = vdb.createLevelSetSphere(radius=1.0, center=(0.0, 0.0, 0.0), voxelSize=0.05)
+    g.name = "surface"
+    g.transform.rotate(0.7, vdb.Axis.Y)
+    vdb.write(str(tmp_path / "ls.vdb"), [g])
+    res = gv_bake("vdb", str(tmp_path / "ls.vdb"), "-o", str(tmp_path / "ls.gvo"))
+    assert res.returncode == 0, res.stderr
+    assert integrated_density(tmp_path / "ls.gvo") == pytest.approx(4 / 3 * math.pi, rel=0.01)
+
+
+def test_resampling_beyond_the_limit_is_refused(tmp_path: Path, monkeypatch) -> None:
+    from gv.errors import GvInputError
+    from gv.tools import vdb_io
+
+    g = smooth_fog()
+    g.transform.rotate(0.3, vdb.Axis.Z)
+    vdb.write(str(tmp_path / "tilted.vdb"), [g])
+    monkeypatch.setattr(vdb_io, "MAX_RESAMPLE_VOXELS", 1000)
+    with pytest.raises(GvInputError, match="axis-aligned grid"):
+        vdb_io.read_source(tmp_path / "tilted.vdb")
 
 
 def test_export_never_leaves_a_half_written_file(fog, tmp_path: Path) -> None:

@@ -6,8 +6,10 @@ stores signed distance in world units, negative inside, ±background outside its
 band; a fog volume (class ``fog volume``) stores density, background 0. Houdini and Blender
 look for the names ``density`` and ``surface``.
 
-Only grids of float values with an axis-aligned, uniform-scale transform are read: gv's
-octree is a cube of cubic voxels, and resampling a rotated grid is not done here.
+Only grids of float values are read. gv's octree is a cube of cubic voxels: a grid whose
+linear transform is rotated, sheared or non-uniform is resampled first, trilinearly, onto an
+axis-aligned lattice whose voxel is the grid's smallest voxel edge, through a dense copy of
+its active bounding box (refused beyond MAX_RESAMPLE_VOXELS, with a message saying so).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import pyopenvdb as vdb
 from gv.errors import GvInputError
 
 DEFAULT_GRIDS = ("density", "surface")  # tried in this order when no name is given
+MAX_RESAMPLE_VOXELS = 256**3  # a dense float32 copy of 64 MiB on each side of the resampling
 
 
 @dataclass(frozen=True)
@@ -68,8 +71,76 @@ def read_source(path: str | os.PathLike[str], name: str | None = None) -> VdbSou
     if value_type != "float":
         raise GvInputError(f"{path}: grid {name!r} holds {value_type} values; only float grids can be baked")
     grid = vdb.read(str(path), name)
-    h, t = _uniform_transform(grid.transform, f"{path}: grid {name!r}")
+    what = f"{path}: grid {name!r}"
+    if not grid.transform.isLinear:
+        raise GvInputError(f"{what}: a {grid.transform.typeName} transform is not linear; it cannot be resampled")
+    if not _is_axis_aligned(grid.transform):
+        grid = resample_axis_aligned(grid, what)
+    h, t = _uniform_transform(grid.transform, what)
     return VdbSource(grid, name, grid.gridClass == vdb.GridClass.LEVEL_SET, h, t)
+
+
+def _axes(transform: vdb.Transform) -> tuple[np.ndarray, np.ndarray]:
+    """(world position of voxel (0,0,0), rows = world offsets of one step along i, j, k)."""
+    t = np.asarray(transform.indexToWorld((0, 0, 0)), dtype=np.float64)
+    return t, np.array([transform.indexToWorld(e) for e in np.eye(3)], dtype=np.float64) - t
+
+
+def _is_axis_aligned(transform: vdb.Transform) -> bool:
+    _, axes = _axes(transform)
+    h = float(transform.voxelSize()[0])
+    return bool(np.isfinite(h) and h > 0 and np.allclose(axes, h * np.eye(3), rtol=1e-6, atol=0.0))
+
+
+def _trilinear(values: np.ndarray, ijk: np.ndarray, outside: float) -> np.ndarray:
+    """Trilinear samples of ``values`` [i, j, k] at fractional indices (N, 3); ``outside`` beyond."""
+    base = np.floor(ijk).astype(np.int64)
+    w = ijk - base
+    n = np.array(values.shape)
+    out = np.zeros(len(ijk), dtype=np.float64)
+    for corner in range(8):
+        off = np.array([(corner >> a) & 1 for a in range(3)])
+        idx = base + off
+        inside = np.all((idx >= 0) & (idx < n), axis=1)
+        v = np.full(len(ijk), outside, dtype=np.float64)
+        v[inside] = values[idx[inside, 0], idx[inside, 1], idx[inside, 2]]
+        weight = np.prod(np.where(off == 1, w, 1.0 - w), axis=1)
+        out += weight * v
+    return out
+
+
+def resample_axis_aligned(grid: vdb.FloatGrid, what: str) -> vdb.FloatGrid:
+    """The grid on an axis-aligned lattice of cubic voxels (its smallest voxel edge)."""
+    t, axes = _axes(grid.transform)
+    h = float(np.min(np.linalg.norm(axes, axis=1)))
+    if not (np.isfinite(h) and h > 0) or abs(np.linalg.det(axes)) < 1e-300:
+        raise GvInputError(f"{what}: the transform is singular")
+    lo, hi = (np.asarray(c, dtype=np.int64) for c in grid.evalActiveVoxelBoundingBox())
+    shape = tuple(int(x) for x in hi - lo + 1)
+    background = float(grid.background)
+    source = np.full(shape, background, dtype=np.float32)
+    if min(shape) <= 0:
+        raise GvInputError(f"{what}: the grid has no active voxels")
+    corners = np.array([[(c >> a) & 1 for a in range(3)] for c in range(8)], dtype=np.float64)
+    world = t + ((lo - 0.5) + corners * (hi - lo + 1)) @ axes
+    w_lo, w_hi = world.min(axis=0), world.max(axis=0)
+    n = np.ceil((w_hi - w_lo) / h).astype(np.int64)
+    if int(np.prod(n)) > MAX_RESAMPLE_VOXELS or int(np.prod(shape)) > MAX_RESAMPLE_VOXELS:
+        raise GvInputError(
+            f"{what}: resampling this rotated grid needs a dense {tuple(n.tolist())} lattice, over the "
+            f"{MAX_RESAMPLE_VOXELS}-voxel limit; give an axis-aligned grid"
+        )
+    grid.copyToArray(source, ijk=tuple(int(c) for c in lo))
+    i, j, k = np.meshgrid(*(np.arange(m) for m in n), indexing="ij")
+    centres = w_lo + (np.stack([i, j, k], axis=-1).reshape(-1, 3) + 0.5) * h
+    ijk = np.linalg.solve(axes.T, (centres - t).T).T - lo
+    values = _trilinear(source, ijk, background).reshape(tuple(n)).astype(np.float32)
+    out = vdb.FloatGrid(background=background)
+    out.name = grid.name
+    out.gridClass = grid.gridClass
+    out.transform = linear_transform(h, w_lo + 0.5 * h)
+    out.copyFromArray(values, ijk=(0, 0, 0), tolerance=0.0)
+    return out
 
 
 def _uniform_transform(transform: vdb.Transform, what: str) -> tuple[float, np.ndarray]:
