@@ -166,6 +166,28 @@ rotate = [90.0, 0.0, 0.0]
 """
 
 
+def test_csg_carries_each_solids_colour(tmp_path: Path) -> None:
+    """A red block minus a blue ball: the carved surface is blue, the block's faces red."""
+    recipe = tmp_path / "carved.toml"
+    recipe.write_text(
+        'result = "carved"\n[solids.carved]\nop = "difference"\nof = ["block", "ball"]\n'
+        '[solids.block]\nop = "cube"\nsize = [1.55, 1.55, 1.55]\ncolor = [1.0, 0.0, 0.0]\n'
+        '[solids.ball]\nop = "sphere"\nradius = 1.0\nsegments = 96\ntranslate = [0.9, 0.0, 0.0]\n'
+        "color = [0.0, 0.0, 1.0]\n"
+    )
+    out = tmp_path / "carved.gvo"
+    res = gv_bake("csg", str(recipe), "-o", str(out), "--depth", "3")
+    assert res.returncode == 0, res.stderr
+    # the block's faces fall on voxel boundaries, where the density steps from 0 to 1: take
+    # the solid voxels next to them
+    pts, cols = deepest_surface_voxels(out, lo=0.5, hi=1.01)
+    from_ball = np.abs(np.linalg.norm(pts - [0.9, 0.0, 0.0], axis=1) - 1.0) < 0.03
+    on_faces = (np.abs(np.abs(pts).max(axis=1) - 0.775) < 0.04) & (np.linalg.norm(pts - [0.9, 0.0, 0.0], axis=1) > 1.2)
+    assert from_ball.sum() > 50 and on_faces.sum() > 50
+    assert cols[from_ball, 2].mean() > 0.8 and cols[from_ball, 0].mean() < 0.2
+    assert cols[on_faces, 0].mean() > 0.8 and cols[on_faces, 2].mean() < 0.2
+
+
 def test_csg_volume_matches_manifold3d(tmp_path: Path) -> None:
     recipe = tmp_path / "part.toml"
     recipe.write_text(CSG)

@@ -3,7 +3,9 @@
 manifold3d's booleans are exact on oriented 2-manifolds and always return one, so the
 result can be baked without further repair; a mesh solid is repaired first (as by
 ``gv-bake mesh``) because manifold3d refuses anything that is not closed and manifold.
-Mesh colours are not carried through the booleans: the result bakes in one colour.
+Colours go through the booleans: each solid with a ``color`` is made an "original" of
+manifold3d, which then tags every triangle of the result with the original it came from; a
+boolean with a ``color`` paints all of its result. Mesh files' own colours are not carried.
 """
 
 from __future__ import annotations
@@ -45,8 +47,13 @@ def _primitive(s: Solid) -> mf.Manifold:
     raise AssertionError(s.op)
 
 
-def build(recipe: Recipe, *, merge_tolerance: float = 1e-5, max_hole: int = 100) -> tuple[mf.Manifold, list[str]]:
-    """The recipe's result solid, and lines saying what repair changed in its mesh solids."""
+def build(
+    recipe: Recipe, *, merge_tolerance: float = 1e-5, max_hole: int = 100, colours: dict[int, tuple] | None = None
+) -> tuple[mf.Manifold, list[str]]:
+    """The recipe's result solid, and lines saying what repair changed in its mesh solids.
+
+    ``colours``, if given, is filled with {manifold original id: RGB} for the coloured solids.
+    """
     done: dict[str, mf.Manifold] = {}
     log: list[str] = []
 
@@ -62,6 +69,9 @@ def build(recipe: Recipe, *, merge_tolerance: float = 1e-5, max_hole: int = 100)
         else:
             m = _primitive(s)
         m = m.scale(s.scale3).rotate(s.rotate).translate(s.translate)
+        if s.color is not None and colours is not None:
+            m = m.as_original()  # a new id: the result's triangles from here on carry it
+            colours[m.original_id()] = tuple(s.color)
         done[name] = m
         return m
 
@@ -78,3 +88,15 @@ def manifold_arrays(m: mf.Manifold) -> tuple[np.ndarray, np.ndarray]:
         np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3].copy(),
         np.asarray(mesh.tri_verts, dtype=np.int64).copy(),
     )
+
+
+def face_colours(m: mf.Manifold, colours: dict[int, tuple], default: tuple) -> np.ndarray:
+    """(M, 4) linear RGBA per face of ``m.to_mesh()`` (the order of :func:`manifold_arrays`)."""
+    mesh = m.to_mesh()
+    n_faces = len(np.asarray(mesh.tri_verts))
+    rgba = np.tile(np.asarray(default, dtype=np.float32), (n_faces, 1))
+    runs = np.asarray(mesh.run_index, dtype=np.int64) // 3
+    for r, original in enumerate(np.asarray(mesh.run_original_id, dtype=np.int64)):
+        if int(original) in colours:
+            rgba[runs[r] : runs[r + 1], :3] = colours[int(original)]
+    return rgba

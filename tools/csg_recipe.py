@@ -58,8 +58,11 @@ class Solid:
     translate: Vec3 = (0.0, 0.0, 0.0)
     rotate: Vec3 = (0.0, 0.0, 0.0)
     scale: float | Vec3 = 1.0
+    color: Vec3 | None = None  # linear RGB of the surface this solid contributes (a boolean's: all of it)
 
     def __post_init__(self) -> None:
+        if self.color is not None and not all(math.isfinite(c) and 0.0 <= c <= 1.0 for c in self.color):
+            raise GvInputError(f"color components must be in [0, 1], got {list(self.color)}")
         if not all(math.isfinite(v) for v in (*self.translate, *self.rotate)):
             raise GvInputError("translate and rotate must be finite")
         _positive("scale", *self.scale3)
