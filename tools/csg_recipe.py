@@ -26,7 +26,9 @@
 
 Every solid also takes ``translate`` ([x, y, z]), ``rotate`` ([x, y, z] degrees, about the
 global x, then y, then z axis) and ``scale`` (a number or [x, y, z]), applied in that
-order: scale, rotate, translate. Each solid's table is read by ``gv.params`` with the
+order: scale, rotate, translate, and ``color`` ([r, g, b], linear, in [0, 1]): the colour of
+the surface the solid contributes to the result (a boolean's colour paints all of its own
+result); uncoloured surface takes ``gv-bake csg --color``. Each solid's table is read by ``gv.params`` with the
 dataclass of its op, so the rules are those of every gv parameter file: unknown keys,
 wrong types and bad values are errors naming the file, the line and the dotted key; so
 are unknown or cyclic references.
