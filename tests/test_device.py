@@ -67,18 +67,30 @@ def test_context_is_shared_per_device() -> None:
     assert device_mod.get_context() is get_context("pocl")
 
 
+def _import(name: str) -> None:
+    try:
+        importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        # A machine without an optional library (the GPU machine has no pyopenvdb) still
+        # checks every struct it can import; gv's own modules must always import, and the
+        # tests of the modules that need the library fail there on their own.
+        if exc.name is None or exc.name.split(".")[0] == "gv":
+            raise
+
+
 def _import_all_gv_modules() -> None:
     for mod in pkgutil.walk_packages(gv.__path__, "gv."):
-        importlib.import_module(mod.name)
+        _import(mod.name)
     for sub in ("gv.tools", "gv.runtime", "gv.pipelines"):
         pkg = importlib.import_module(sub)
         for mod in pkgutil.walk_packages(pkg.__path__, sub + "."):
-            importlib.import_module(mod.name)
+            _import(mod.name)
 
 
 def test_every_device_struct_matches_its_dtype(ctx) -> None:
     _import_all_gv_modules()
-    assert any(s.c_name == "gv_volume" for s in REGISTRY)
+    expected = {"gv_volume", "gv_rnode", "gv_render_params", "gv_instance", "gv_bvh_node", "gv_noise"}
+    assert expected <= {s.c_name for s in REGISTRY}
     for struct in REGISTRY:
         struct.check(ctx)
 
