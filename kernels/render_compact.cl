@@ -13,6 +13,18 @@
 #define GV_ITEMS 16
 #endif
 
+/* Inclusive Hillis-Steele scan of GV_WG values in local memory; every work item calls it
+ * after a barrier that follows its write of a[lid]. */
+inline void gv_local_inclusive_scan(__local uint *a, uint lid)
+{
+    for (uint off = 1; off < GV_WG; off <<= 1) {
+        uint v = lid >= off ? a[lid - off] : 0u;
+        barrier(CLK_LOCAL_MEM_FENCE);
+        a[lid] += v;
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+}
+
 __kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_count(__global const uchar *flags, uint n,
                                                                                 __global uint *group_counts)
 {
@@ -47,12 +59,7 @@ __kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_scan(__
         sum += group_counts[i];
     part[lid] = sum;
     barrier(CLK_LOCAL_MEM_FENCE);
-    for (uint off = 1; off < GV_WG; off <<= 1) {
-        uint v = lid >= off ? part[lid - off] : 0u;
-        barrier(CLK_LOCAL_MEM_FENCE);
-        part[lid] += v;
-        barrier(CLK_LOCAL_MEM_FENCE);
-    }
+    gv_local_inclusive_scan(part, lid);
     uint run = part[lid] - sum; /* exclusive prefix of this work item's range */
     for (uint i = lo; i < hi; ++i) {
         uint c = group_counts[i];
@@ -76,12 +83,7 @@ __kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_write(_
         uint f = (i < n && flags[i]) ? 1u : 0u;
         scan[lid] = f;
         barrier(CLK_LOCAL_MEM_FENCE);
-        for (uint off = 1; off < GV_WG; off <<= 1) {
-            uint v = lid >= off ? scan[lid - off] : 0u;
-            barrier(CLK_LOCAL_MEM_FENCE);
-            scan[lid] += v;
-            barrier(CLK_LOCAL_MEM_FENCE);
-        }
+        gv_local_inclusive_scan(scan, lid);
         if (f) {
             out[run + scan[lid] - 1u] = i;
             flags[i] = (uchar)0;
