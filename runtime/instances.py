@@ -193,6 +193,12 @@ class InstanceSet:
         self.use_bvh = bool(bvh)
         self._boxes = boxes
         self._records, self._corners = instance_records(self.instances, self.origin)
+        # device buffers made once per instance set; each frame only writes into them
+        import pyopencl as cl
+
+        mf = cl.mem_flags
+        self._inst_buf = cl.Buffer(self.ctx.context, mf.READ_ONLY, self._records.nbytes)
+        self._bvh_buf = cl.Buffer(self.ctx.context, mf.READ_ONLY, self._bvh.nbytes)
 
     def __len__(self) -> int:
         return len(self.instances)
@@ -207,8 +213,8 @@ class InstanceSet:
         if self.use_bvh:
             nodes["lo"][:, :3] = np.nextafter((self._lo - eye).astype(np.float32), np.float32(-np.inf))
             nodes["hi"][:, :3] = np.nextafter((self._hi - eye).astype(np.float32), np.float32(np.inf))
-        mf = cl.mem_flags
-        c = self.ctx.context
-        inst_buf = cl.Buffer(c, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=records)
-        bvh_buf = cl.Buffer(c, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=nodes)
-        return inst_buf, bvh_buf, len(nodes) if self.use_bvh else 0
+        q = self.ctx.queue
+        cl.enqueue_copy(q, self._inst_buf, records, is_blocking=False)  # in order before the render
+        cl.enqueue_copy(q, self._bvh_buf, nodes, is_blocking=False)
+        self._pending = (records, nodes)  # kept alive until the copies have read them
+        return self._inst_buf, self._bvh_buf, len(nodes) if self.use_bvh else 0
