@@ -125,7 +125,7 @@ def _bake(args: argparse.Namespace, vertices, faces, colour_mesh, tool: str, sou
         provenance=prov,
         progress=(lambda s: _say(args, "  " + s)) if args.verbose else None,
     )
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak = _peak_mib()
     bricks = sum(c["brick"] for c in rep.per_level)
     _say(
         args,
@@ -134,6 +134,11 @@ def _bake(args: argparse.Namespace, vertices, faces, colour_mesh, tool: str, sou
         f"in {time.perf_counter() - t0:.2f} s, peak memory {peak:.0f} MiB",
     )
     return EXIT_OK
+
+
+def _peak_mib() -> float:
+    """Peak resident memory of this process so far (Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def run_mesh(args: argparse.Namespace) -> int:
@@ -165,7 +170,7 @@ def _bake_hypertexture(args: argparse.Namespace, vertices, faces, t0: float) -> 
     summary = bake(
         get_context(args.device), params, args.output, shape=shape, depth=args.depth, codec=args.codec, provenance=extra
     )
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak = _peak_mib()
     moved = tuple(round(-float(c), 6) for c in offset)
     _say(
         args,
