@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Everything the GPU machine is needed for, in one call of under 10 minutes: kernels checked on
+# the NVIDIA device by the tests that need no OpenVDB/Embree/OpenGL, then every benchmark at its
+# full size, each under its own time limit so that a slow one cannot eat the others' share.
+# The log and a tarball of the JSON results go to $OUT (or ./gpu-results).
+here=$(cd "$(dirname "$0")/.." && pwd)
+source "$here/bench/gpu-env.sh"
+out=${OUT:-$here/gpu-results}
+res=/tmp/gv-results
+mkdir -p "$out" "$res"
+export PYTHONUNBUFFERED=1
+keep() { tar czf "$out/results.tgz" -C "$res" .; }
+step() {  # step SECONDS NAME COMMAND...
+    local limit=$1 name=$2; shift 2
+    echo "== $name (limit ${limit}s)"
+    local t0=$SECONDS
+    timeout "$limit" "$@"; local rc=$?
+    echo "== $name: rc=$rc in $((SECONDS - t0))s"
+    keep
+}
+{
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$res/gpu.txt"
+python3 -m gv.runtime.cli devices
+tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py"}
+# shellcheck disable=SC2086
+step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -x -p no:cacheprovider \
+    -k "not gl_textures and not default_is_pocl and not cli_reports_missing" $tests
+cd "$here/bench" || exit 1
+step 90 render python3 bench_render.py --device nvidia --frames 20 --json "$res/render.json"
+step 45 noise python3 bench_noise.py --device nvidia --json "$res/noise.json"
+step 60 bake python3 bench_bake.py --device nvidia --json "$res/bake.json"
+step 80 instancing python3 bench_instancing.py --device nvidia --json "$res/instancing.json"
+step 40 io_slots python3 bench_io_slots.py --device nvidia --json "$res/io_slots.json"
+step "${GV_TRADEOFF_S:-110}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
+} 2>&1 | tee "$out/log.txt"
