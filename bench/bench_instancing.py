@@ -41,7 +41,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+try:  # an installed gv (or bench/gpu-env.sh's mirror) first; else this checkout
+    import gv.runtime  # noqa: F401
+except ImportError:
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.camera import Camera  # noqa: E402

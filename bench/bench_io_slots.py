@@ -38,7 +38,10 @@ from pathlib import Path
 import numpy as np
 import pyopencl as cl
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+try:  # an installed gv (or bench/gpu-env.sh's mirror) first; else this checkout
+    import gv.runtime  # noqa: F401
+except ImportError:
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.pipelines.storage import CLBuffer, CLImage, DepthFormat, ExrFile, Frame, GLTexture, HostArray  # noqa: E402

@@ -17,7 +17,10 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+try:  # an installed gv (or bench/gpu-env.sh's mirror) first; else this checkout
+    import gv.runtime  # noqa: F401
+except ImportError:
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.cli_tradeoff import preset_table, write_outputs  # noqa: E402

@@ -3,6 +3,7 @@
 # the NVIDIA device by the tests that need no OpenVDB/Embree/OpenGL, then every benchmark at its
 # full size, each under its own time limit so that a slow one cannot eat the others' share.
 # The log and a tarball of the JSON results go to $OUT (or ./gpu-results).
+#   bash bench/gpu-session.sh [step names...]   (default: all; names as in the log)
 here=$(cd "$(dirname "$0")/.." && pwd)
 source "$here/bench/gpu-env.sh"
 out=${OUT:-$here/gpu-results}
@@ -10,8 +11,10 @@ res=/tmp/gv-results
 mkdir -p "$out" "$res"
 export PYTHONUNBUFFERED=1
 keep() { tar czf "$out/results.tgz" -C "$res" .; }
+only=" $* "
 step() {  # step SECONDS NAME COMMAND...
     local limit=$1 name=$2; shift 2
+    [ "$only" = "  " ] || [[ "$only" == *" $name "* ]] || return 0
     echo "== $name (limit ${limit}s)"
     local t0=$SECONDS
     timeout "$limit" "$@"; local rc=$?
@@ -23,7 +26,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 python3 -m gv.runtime.cli devices
 tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py"}
 # shellcheck disable=SC2086
-step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -x -p no:cacheprovider \
+step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -p no:cacheprovider \
     -k "not gl_textures and not default_is_pocl and not cli_reports_missing" $tests
 cd "$here/bench" || exit 1
 step 90 render python3 bench_render.py --device nvidia --frames 20 --json "$res/render.json"

@@ -24,10 +24,16 @@ def test_default_is_pocl_cpu(monkeypatch: pytest.MonkeyPatch) -> None:
     assert info.kind == "cpu"
 
 
-@pytest.mark.parametrize("spec", ["pocl", "cpu", "0:0", "portable computing"])
+@pytest.mark.parametrize("spec", ["pocl", "cpu", "portable computing"])
 def test_explicit_specs_select_pocl(spec: str) -> None:
     info, _ = choose_device(spec)
     assert info.platform == POCL_PLATFORM
+
+
+def test_index_spec_selects_that_platform_and_device() -> None:
+    first = list_devices()[0][0]
+    info, _ = choose_device("0:0")
+    assert (info.platform_index, info.device_index, info.platform, info.name) == (0, 0, first.platform, first.name)
 
 
 def test_environment_variable_is_used(monkeypatch: pytest.MonkeyPatch) -> None:
