@@ -27,7 +27,7 @@ python3 -m gv.runtime.cli devices
 tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py"}
 # shellcheck disable=SC2086
 step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -p no:cacheprovider \
-    -k "not gl_textures and not default_is_pocl and not cli_reports_missing" $tests
+    -k "not gl_textures and not default_is_pocl and not cli_reports_missing and not no_platform" $tests
 cd "$here/bench" || exit 1
 step 90 render python3 bench_render.py --device nvidia --frames 20 --json "$res/render.json"
 step 45 noise python3 bench_noise.py --device nvidia --json "$res/noise.json"

@@ -317,14 +317,22 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
     }
 }
 
-/* Slab test of a BVH box: world entry distance, or +inf if missed or beyond tlim. */
-inline float gv_box_entry(__global const gv_bvh_node *b, float3 o, float3 inv_d, float tlim)
+/* Slab test of a BVH box: (entry, exit) world distances along the ray, entry clamped at 0. */
+inline float2 gv_box_span(__global const gv_bvh_node *b, float3 o, float3 inv_d)
 {
     float3 ta = (b->lo.xyz - o) * inv_d, tb = (b->hi.xyz - o) * inv_d;
     float3 tmin = fmin(ta, tb), tmax = fmax(ta, tb);
-    float t0 = fmax(fmax(fmax(tmin.x, tmin.y), tmin.z), 0.0f);
-    float t1 = fmin(fmin(tmax.x, tmax.y), tmax.z);
-    return (t0 <= t1 && t0 < tlim) ? t0 : INFINITY;
+    return (float2)(fmax(fmax(fmax(tmin.x, tmin.y), tmin.z), 0.0f), fmin(fmin(tmax.x, tmax.y), tmax.z));
+}
+
+/* Whether a box can hold an instance entered at or after `after` and before `before`
+ * (and before tlim). Box and instance distances are rounded differently, so the box is
+ * widened by a relative margin: keeping a box too many costs a test, pruning one too many
+ * would lose an instance. */
+inline bool gv_box_useful(float2 span, float after, float before, float tlim)
+{
+    float margin = 1e-5f * fabs(span.y) + 1e-30f;
+    return span.x <= span.y + margin && span.x < tlim && span.y + margin >= after && span.x - margin <= before;
 }
 
 #define GV_BVH_STACK 64
@@ -414,19 +422,41 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
                 float tl[GV_BATCH];
                 uint il[GV_BATCH];
                 uint m = 0u;
+                /* nodes to visit and their entry distances, the nearest child on top */
                 uint stack[GV_BVH_STACK];
+                float stack_t[GV_BVH_STACK];
                 uint top = 0u;
-                if (!isinf(gv_box_entry(bvh, o, inv_d, tlim)))
-                    stack[top++] = 0u;
+                float2 root = gv_box_span(bvh, o, inv_d);
+                if (gv_box_useful(root, last_t, INFINITY, tlim)) {
+                    stack[0] = 0u;
+                    stack_t[0] = root.x;
+                    top = 1u;
+                }
                 while (top > 0u) {
-                    __global const gv_bvh_node *b = bvh + stack[--top];
+                    --top;
                     float bound = m == GV_BATCH ? tl[GV_BATCH - 1u] : INFINITY;
-                    if (gv_box_entry(b, o, inv_d, tlim) > bound)
-                        continue;
+                    if (stack_t[top] - 1e-5f * fabs(stack_t[top]) > bound)
+                        continue; /* the batch filled with nearer instances since the push */
+                    __global const gv_bvh_node *b = bvh + stack[top];
                     if (b->count == 0u) {
-                        if (top + 2u <= GV_BVH_STACK) {
-                            stack[top++] = b->first + 1u;
-                            stack[top++] = b->first;
+                        float2 s0 = gv_box_span(bvh + b->first, o, inv_d);
+                        float2 s1 = gv_box_span(bvh + b->first + 1u, o, inv_d);
+                        bool use0 = gv_box_useful(s0, last_t, bound, tlim);
+                        bool use1 = gv_box_useful(s1, last_t, bound, tlim);
+                        /* boxes already passed (exit before the last instance marched) are
+                         * skipped: later passes do not walk again what earlier ones did */
+                        if (top + 2u > GV_BVH_STACK)
+                            continue;
+                        uint near = s0.x <= s1.x ? 0u : 1u;
+                        float2 sn = near == 0u ? s0 : s1, sf = near == 0u ? s1 : s0;
+                        bool use_n = near == 0u ? use0 : use1, use_f = near == 0u ? use1 : use0;
+                        if (use_f) {
+                            stack[top] = b->first + 1u - near;
+                            stack_t[top++] = sf.x;
+                        }
+                        if (use_n) {
+                            stack[top] = b->first + near;
+                            stack_t[top++] = sn.x;
                         }
                         continue;
                     }

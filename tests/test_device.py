@@ -68,7 +68,8 @@ def test_cli_reports_missing_platform_with_exit_1(tmp_path) -> None:
     assert out.stderr.count("\n") == 1 and "no OpenCL platform found" in out.stderr
 
 
-def test_context_is_shared_per_device() -> None:
+def test_context_is_shared_per_device(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("GV_DEVICE", raising=False)
     assert get_context("pocl") is get_context("cpu")
     assert device_mod.get_context() is get_context("pocl")
 

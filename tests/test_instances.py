@@ -72,6 +72,23 @@ def test_bvh_matches_the_reference_loop_on_27_instances(ctx, sphere) -> None:
     assert (looped.rgba[..., 3] > 0.5).mean() > 0.2  # the grid covers the image well
 
 
+def test_bvh_matches_the_loop_when_rays_cross_many_batches(ctx, sphere) -> None:
+    """Rows of faint overlapping instances seen end-on: each ray enters up to ~40 of them,
+    several BVH passes of GV_BATCH each, and the passes must neither skip nor repeat one."""
+    cam = Camera((0.3, 0.25, 9.0), (0.0, 0.0, -10.0), fov=30.0)
+    inst = []
+    for k in range(40):
+        for x in (-0.6, 0.0, 0.6):
+            m = matrix((x + 0.05 * k % 0.3, 0.1 * (k % 3), -0.55 * k), 0.45, 0.4 * k)
+            inst.append(Instance(m, color=(0.2 + 0.02 * k, 0.5, 1.0 - 0.02 * k), opacity=0.06))
+    looped = render(ctx, sphere, cam, 40, inst, bvh=False)
+    traversed = render(ctx, sphere, cam, 40, inst, bvh=True)
+    np.testing.assert_allclose(traversed.rgba, looped.rgba, atol=1e-5)
+    assert np.array_equal(np.isfinite(traversed.depth), np.isfinite(looped.depth))
+    # the rows are faint: the middle of the image sees through many of them
+    assert 0.3 < looped.rgba[20, 20, 3] < 0.99
+
+
 def test_front_to_back_order_between_instances(ctx, sphere) -> None:
     """Two coloured instances on the view axis: the nearer one's colour dominates."""
     cam = Camera((0.0, 0.0, 6.0), (0.0, 0.0, 0.0), fov=20.0)

@@ -27,24 +27,32 @@ def close(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 @pytest.fixture(scope="module")
+def pool_filter(ctx) -> str:
+    """The filter the slot-independence tests run with. GPUs filter images with 8-bit
+    weights computed from the slot's coordinates, so a brick's samples change in the last
+    digits when it lands in another slot: there the same test runs on the buffer pool."""
+    return "hw" if ctx.info.platform == "Portable Computing Language" else "sw"
+
+
+@pytest.fixture(scope="module")
 def sphere(tmp_path_factory):
     return bake_sphere(tmp_path_factory.mktemp("cache") / "s.gvo", depth=3)
 
 
 @pytest.fixture(scope="module")
-def reference_images(ctx, sphere):
+def reference_images(ctx, sphere, pool_filter):
     """Each view converged with a pool that holds the whole file."""
-    with Renderer(ctx, sphere, cache_mb=64) as r:
+    with Renderer(ctx, sphere, cache_mb=64, filter=pool_filter) as r:
         assert r.cache.capacity == len(r.gvo.bricks)
         return [r.render_until_converged(v, W, H, SETTINGS) for v in VIEWS]
 
 
-def test_pool_smaller_than_the_file_converges_to_the_same_images(ctx, sphere, reference_images) -> None:
+def test_pool_smaller_than_the_file_converges_to_the_same_images(ctx, sphere, reference_images, pool_filter) -> None:
     # bricks each view needs at full detail (all it uploaded from a cold cache)
     need = [sum(s.uploads for s in ref.history) for ref in reference_images]
     with GvoFile(sphere) as f:
         assert max(need) + 8 < len(f.bricks)
-    with Renderer(ctx, sphere, cache_bricks=max(need) + 8) as r:
+    with Renderer(ctx, sphere, cache_bricks=max(need) + 8, filter=pool_filter) as r:
         evictions = 0
         for view, ref in zip(VIEWS, reference_images, strict=True):
             res = r.render_until_converged(view, W, H, SETTINGS)
@@ -54,17 +62,17 @@ def test_pool_smaller_than_the_file_converges_to_the_same_images(ctx, sphere, re
     assert evictions > 0, "the views together must not fit: the test is about replacement"
 
 
-def test_few_uploads_per_frame_converge_over_more_frames(ctx, sphere, reference_images) -> None:
-    with Renderer(ctx, sphere, cache_mb=64) as r:
+def test_few_uploads_per_frame_converge_over_more_frames(ctx, sphere, reference_images, pool_filter) -> None:
+    with Renderer(ctx, sphere, cache_mb=64, filter=pool_filter) as r:
         res = r.render_until_converged(VIEWS[0], W, H, RenderSettings(**{**SETTINGS.__dict__, "max_uploads": 40}))
     assert res.stats.converged and len(res.history) > len(reference_images[0].history)
     assert close(res.rgba, reference_images[0].rgba)
 
 
-def test_pool_far_smaller_than_a_frame_settles_instead_of_thrashing(ctx, sphere, reference_images) -> None:
+def test_pool_far_smaller_than_a_frame_settles_instead_of_thrashing(ctx, sphere, reference_images, pool_filter) -> None:
     ref = reference_images[0]
     need = ref.history[0].requests
-    with Renderer(ctx, sphere, cache_bricks=need // 4) as r:
+    with Renderer(ctx, sphere, cache_bricks=need // 4, filter=pool_filter) as r:
         history, images = [], []
         for _ in range(40):
             res = r.render(VIEWS[0], W, H, SETTINGS)
@@ -79,8 +87,8 @@ def test_pool_far_smaller_than_a_frame_settles_instead_of_thrashing(ctx, sphere,
     assert np.abs(images[-1][..., 3] - ref.rgba[..., 3]).mean() < 0.2
 
 
-def test_first_frame_draws_a_whole_image_from_fallbacks(ctx, sphere, reference_images) -> None:
-    with Renderer(ctx, sphere) as r:
+def test_first_frame_draws_a_whole_image_from_fallbacks(ctx, sphere, reference_images, pool_filter) -> None:
+    with Renderer(ctx, sphere, filter=pool_filter) as r:
         first = r.render(VIEWS[0], W, H, SETTINGS)
     assert first.stats.hit_rate == 0.0 and first.stats.requests > 0
     # nothing was resident: the node means alone give a blocky but whole silhouette
@@ -91,11 +99,11 @@ def test_first_frame_draws_a_whole_image_from_fallbacks(ctx, sphere, reference_i
     assert last.hit_rate == 1.0 and last.requests == 0 and last.uploads == 0
 
 
-def test_stats_count_what_was_read(ctx, sphere, reference_images) -> None:
+def test_stats_count_what_was_read(ctx, sphere, reference_images, pool_filter) -> None:
     with GvoFile(sphere) as f:
         stored = f.bricks["stored_size"].astype(np.int64)
         brick_of = f.nodes["brick"].astype(np.int64)
-    with Renderer(ctx, sphere) as r:
+    with Renderer(ctx, sphere, filter=pool_filter) as r:
         res = r.render_until_converged(VIEWS[0], W, H, SETTINGS)
         resident = np.array(sorted(r.cache.resident), dtype=np.int64)
         assert sum(s.uploads for s in res.history) == len(resident)
@@ -104,8 +112,8 @@ def test_stats_count_what_was_read(ctx, sphere, reference_images) -> None:
         assert {"render", "compact_count", "compact_write", "upload_bricks"} <= set(res.history[0].kernels)
 
 
-def test_rendering_is_deterministic(ctx, sphere, reference_images) -> None:
-    with Renderer(ctx, sphere, cache_mb=64) as r:
+def test_rendering_is_deterministic(ctx, sphere, reference_images, pool_filter) -> None:
+    with Renderer(ctx, sphere, cache_mb=64, filter=pool_filter) as r:
         again = r.render_until_converged(VIEWS[0], W, H, SETTINGS)
     assert np.array_equal(again.rgba, reference_images[0].rgba)
     assert np.array_equal(again.depth, reference_images[0].depth)
@@ -120,9 +128,11 @@ def test_software_filter_agrees_with_images_on_pocl(ctx, sphere, reference_image
     assert np.abs(sw.rgba - reference_images[0].rgba).max() < 1e-4
 
 
-def test_corrupt_brick_is_reported_once_and_rendered_as_missing(ctx, sphere, reference_images, tmp_path, caplog):
+def test_corrupt_brick_is_reported_once_and_rendered_as_missing(
+    ctx, sphere, reference_images, tmp_path, caplog, pool_filter
+):
     ref = reference_images[0]
-    with Renderer(ctx, sphere) as r:
+    with Renderer(ctx, sphere, filter=pool_filter) as r:
         r.render_until_converged(VIEWS[0], W, H, SETTINGS)
         # a deep brick the view uses, so the damage is visible but local
         with GvoFile(sphere) as f:
@@ -138,7 +148,7 @@ def test_corrupt_brick_is_reported_once_and_rendered_as_missing(ctx, sphere, ref
         fh.seek(offset + 3)
         fh.write(bytes([byte[0] ^ 0x5A]))
     caplog.set_level(logging.WARNING, logger="gv.runtime")
-    with Renderer(ctx, bad) as r:
+    with Renderer(ctx, bad, filter=pool_filter) as r:
         res = r.render_until_converged(VIEWS[0], W, H, SETTINGS)
         again = r.render(VIEWS[0], W, H, SETTINGS)
     warnings = [rec for rec in caplog.records if "unreadable" in rec.getMessage()]
