@@ -179,6 +179,8 @@ inline void gv_trace(__global float *trace, uint *count, float ev, float t, floa
     ++*count;
 }
 
+#define GV_LONG_STEPS_ABOVE 2.0f /* step factor above which steps cross brick faces */
+
 /* Everything one ray carries from instance to instance. */
 typedef struct {
     gv_accum acc;
@@ -285,16 +287,33 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
         } else {
             /* step from the voxel size of the finest level actually sampled */
             float lev = fmin(lf, (float)path.level_b);
-            float ds = P->step_factor * size / (res * exp2(lev));
+            float ds_want = P->step_factor * size / (res * exp2(lev));
             /* a step ends at the latest on the face of the finest node sampled */
-            ds = fmin(fmin(ds, eps + gv_exit(u, inv_ud, path.level_b)), L - s);
+            float ds_face = eps + gv_exit(u, inv_ud, path.level_b);
+            float ds = fmin(fmin(ds_want, ds_face), L - s);
             float3 um = ub + ud * (s + 0.5f * ds);
+            /* Above step factor 2 (speed settings) a step keeps its length across the face
+             * into a neighbouring brick node, sampled at its midpoint: otherwise every step
+             * would end on the face of a node of res..2 res voxels, and step factors beyond
+             * a few voxels would buy nothing. Where the midpoint lies in an empty or terminal
+             * node the step still ends on the face, so those stay exact. */
+            gv_path sp = path;
+            if (P->step_factor > GV_LONG_STEPS_ABOVE && ds_want > ds_face) {
+                float dl = fmin(ds_want, L - s);
+                float3 um2 = ub + ud * (s + 0.5f * dl);
+                gv_path pm = gv_descend(nodes, um2, la, lb);
+                if (pm.region == GV_NONE) {
+                    sp = pm;
+                    ds = dl;
+                    um = um2;
+                }
+            }
             uint slot_a, slot_b;
-            gv_samp sa = gv_node_sample(nodes, GV_POOL_ARGS, path.na, path.ba, um, P->frame, slot_time, requests,
+            gv_samp sa = gv_node_sample(nodes, GV_POOL_ARGS, sp.na, sp.ba, um, P->frame, slot_time, requests,
                                         &R->hits, &R->misses, &slot_a);
             gv_samp sm = sa;
-            if (frac > 0.0f && path.nb != path.na) {
-                gv_samp sb = gv_node_sample(nodes, GV_POOL_ARGS, path.nb, path.bb, um, P->frame, slot_time,
+            if (frac > 0.0f && sp.nb != sp.na) {
+                gv_samp sb = gv_node_sample(nodes, GV_POOL_ARGS, sp.nb, sp.bb, um, P->frame, slot_time,
                                             requests, &R->hits, &R->misses, &slot_b);
                 sm.d = mix(sa.d, sb.d, frac);
                 sm.c = mix(sa.c, sb.c, frac);
@@ -302,7 +321,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
             float sigma = fmax(sm.d, 0.0f) * ext;
             float3 c = sm.c * tint;
             if (lit && slot_a != GV_NONE && sigma > 0.0f) {
-                uint lvl = GV_NODE_LEVEL(nodes[nodes[path.na].slot == slot_a ? path.na : path.ba]);
+                uint lvl = GV_NODE_LEVEL(nodes[nodes[sp.na].slot == slot_a ? sp.na : sp.ba]);
                 c *= gv_shade(GV_POOL_ARGS, slot_a, gv_local(um, lvl), light, P->ambient);
             }
             /* composited in world units: the depth found is a world distance */

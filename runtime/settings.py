@@ -2,7 +2,7 @@
 
 | setting | meaning |
 |---|---|
-| step_factor | step length as a fraction of the voxel size of the level sampled (smaller: slower, more exact) |
+| step_factor | step over the voxel size of the level sampled (smaller: slower, more exact; above 2: crosses bricks) |
 | lod_bias | voxel size sought = cone diameter × lod_bias (> 1: coarser levels, faster, blurrier) |
 | opacity_cutoff | stop a ray once its opacity reaches this (1: never stop early) |
 | density_scale | extinction σ = density × density_scale, in 1 / model units |
