@@ -18,6 +18,8 @@ typedef struct {
     uint brick_res;  /* interior voxels per brick side */
     uint border;     /* border voxels per side */
     uint max_depth;  /* deepest level of the file */
+    float4 occupied_lo; /* xyz: the box of every non-empty node, in the unit cube [0, 1]^3: */
+    float4 occupied_hi; /* rays are clipped to it (outside it the volume is empty) */
 } gv_volume;
 
 #endif

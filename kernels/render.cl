@@ -189,7 +189,8 @@ typedef struct {
 } gv_ray_state;
 
 /* The ray (o, d) (camera-relative world space, d unit) in instance I's unit cube:
- * uo + ud·t for t in model units; returns the model-space span [t0, t1] (empty if t0 >= t1). */
+ * uo + ud·t for t in model units; returns the model-space span [t0, t1] (empty if t0 >= t1)
+ * over which it crosses the occupied box (outside it every node is empty). */
 inline float2 gv_instance_ray(__constant gv_volume *V, __global const gv_instance *I, float3 o, float3 d,
                               float3 *uo, float3 *ud)
 {
@@ -202,7 +203,7 @@ inline float2 gv_instance_ray(__constant gv_volume *V, __global const gv_instanc
     /* no zero components: 0 * inf would make the slab test NaN on a face */
     *ud = select(u_d, copysign((float3)(1e-30f), u_d), fabs(u_d) < (float3)(1e-30f));
     float3 inv_ud = 1.0f / *ud;
-    float3 ta = (0.0f - *uo) * inv_ud, tb = (1.0f - *uo) * inv_ud;
+    float3 ta = (V->occupied_lo.xyz - *uo) * inv_ud, tb = (V->occupied_hi.xyz - *uo) * inv_ud;
     float3 tmin = fmin(ta, tb), tmax = fmax(ta, tb);
     return (float2)(fmax(fmax(fmax(tmin.x, tmin.y), tmin.z), 0.0f), fmin(fmin(tmax.x, tmax.y), tmax.z));
 }

@@ -115,9 +115,18 @@ def place_records(records: np.ndarray, corners: np.ndarray, camera_position: np.
     return placed
 
 
-def world_boxes(instances: list[Instance], origin: np.ndarray, size: float, eye: np.ndarray) -> np.ndarray:
-    """(N, 2, 3) camera-relative world boxes of each instance's root cube."""
-    corners = np.array([[(c >> k) & 1 for k in range(3)] for c in range(8)], dtype=np.float64) * size + origin
+def world_boxes(
+    instances: list[Instance],
+    origin: np.ndarray,
+    size: float,
+    eye: np.ndarray,
+    occupied: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """(N, 2, 3) camera-relative world boxes of each instance's occupied box (``occupied``:
+    (lo, hi) in the root's unit cube; default the whole root cube)."""
+    lo, hi = (np.zeros(3), np.ones(3)) if occupied is None else (np.asarray(occupied[0]), np.asarray(occupied[1]))
+    unit = np.array([[(c >> k) & 1 for k in range(3)] for c in range(8)], dtype=np.float64)
+    corners = (lo + unit * (hi - lo)) * size + origin
     boxes = np.zeros((len(instances), 2, 3))
     for i, inst in enumerate(instances):
         r, s, t = decompose(inst.model_matrix)
@@ -168,10 +177,17 @@ class InstanceSet:
     position and rounds to float32, so moving the camera costs no rebuild.
     """
 
-    def __init__(self, ctx, origin: tuple[float, float, float], size: float) -> None:
+    def __init__(
+        self,
+        ctx,
+        origin: tuple[float, float, float],
+        size: float,
+        occupied: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
         self.ctx = ctx
         self.origin = np.asarray(origin, dtype=np.float64)
         self.size = float(size)
+        self.occupied = occupied  # the boxes bound what the kernel clips rays to
         self.set([Instance(np.eye(4), shading="lit")], bvh=False)
 
     def set(self, instances: list[Instance], *, bvh: bool = True) -> None:
@@ -180,7 +196,7 @@ class InstanceSet:
             raise GvInputError("at least one instance is needed")
         if not all(isinstance(i, Instance) for i in instances):
             raise GvInputError("instances must be gv.runtime.instances.Instance objects")
-        boxes = world_boxes(instances, self.origin, self.size, np.zeros(3))
+        boxes = world_boxes(instances, self.origin, self.size, np.zeros(3), self.occupied)
         if bvh:
             nodes, order = build_bvh(boxes)
             self._lo = np.array([n["lo"][:3] for n in nodes], dtype=np.float64)

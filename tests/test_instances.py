@@ -140,3 +140,32 @@ def test_instance_list_with_nan_is_refused_before_device_work(ctx, sphere) -> No
             r.set_instances([Instance(np.eye(4)), Instance(matrix((np.nan, 0.0, 0.0)))])
         with pytest.raises(GvInputError, match="at least one"):
             r.set_instances([])
+
+
+def test_occupied_box_holds_every_non_empty_leaf_and_little_else(tmp_path) -> None:
+    from gv.format.layout import EMPTY, NONE
+    from gv.format.occupancy import occupied_box
+    from gv.format.reader import GvoFile
+
+    small = bake_sphere(tmp_path / "small.gvo", depth=4, radius=0.4, shell=0.2)
+    with GvoFile(small) as f:
+        nodes = f.nodes.copy()
+    lo, hi = occupied_box(nodes)
+    # the same box by recursion over the tree, leaf by leaf
+    leaves = []
+
+    def walk(node: int, cell: tuple[int, int, int], level: int) -> None:
+        if nodes["kind"][node] == EMPTY:
+            return
+        if nodes["child"][node] == NONE:
+            leaves.append((np.array(cell) / 2**level, (np.array(cell) + 1) / 2**level))
+            return
+        for k in range(8):
+            walk(int(nodes["child"][node]) + k, tuple(2 * c + ((k >> a) & 1) for a, c in enumerate(cell)), level + 1)
+
+    walk(0, (0, 0, 0), 0)
+    assert leaves
+    np.testing.assert_array_equal(lo, np.min([a for a, _ in leaves], axis=0))
+    np.testing.assert_array_equal(hi, np.max([b for _, b in leaves], axis=0))
+    # a sphere of radius 0.6 in a cube of half-edge 1 leaves the cube's rim empty
+    assert np.all(lo >= 0.125) and np.all(hi <= 0.875)

@@ -13,6 +13,8 @@ VOLUME_DTYPE = np.dtype(
         ("brick_res", np.uint32),
         ("border", np.uint32),
         ("max_depth", np.uint32),
+        ("occupied_lo", np.float32, (4,)),
+        ("occupied_hi", np.float32, (4,)),
     ],
     align=True,
 )
@@ -20,9 +22,18 @@ VOLUME = DeviceStruct("gv_volume", "gv_common.h", VOLUME_DTYPE)
 
 
 def volume_record(
-    origin: tuple[float, float, float], size: float, brick_res: int, border: int, max_depth: int
+    origin: tuple[float, float, float],
+    size: float,
+    brick_res: int,
+    border: int,
+    max_depth: int,
+    occupied: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
+    """``occupied``: (lo, hi) of the non-empty nodes in the unit cube (default: all of it)."""
     rec = np.zeros((), dtype=VOLUME_DTYPE)
+    lo, hi = occupied if occupied is not None else (np.zeros(3), np.ones(3))
+    rec["occupied_lo"] = (*lo, 0.0)
+    rec["occupied_hi"] = (*hi, 0.0)
     rec["origin"] = (*origin, 0.0)
     rec["size"] = size
     rec["brick_res"] = brick_res
