@@ -11,6 +11,7 @@ bench/run_all.py. ``--out`` keeps the CSV, JSON and PNG of the sweep.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -24,7 +25,7 @@ except ImportError:
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.cli_tradeoff import preset_table, write_outputs  # noqa: E402
-from gv.runtime.tradeoff import Sweep, SweepConfig, default_scenes  # noqa: E402
+from gv.runtime.tradeoff import OTHER_KNOBS, Sweep, SweepConfig, default_scenes  # noqa: E402
 
 FULL = SweepConfig(
     width=64,
@@ -56,9 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="write the rows here")
     ap.add_argument("--quick", action="store_true", help="small images and grid (a smoke run)")
     ap.add_argument("--out", default=None, help="keep tradeoff.csv/.json/.png here")
+    ap.add_argument("--grid-only", action="store_true", help="the presets' grid alone, no bake/filter/cache variants")
     args = ap.parse_args(argv)
     ctx = get_context(args.device)
     cfg = QUICK if args.quick else FULL
+    if args.grid_only:
+        cfg = dataclasses.replace(cfg, **{k: getattr(cfg, k)[:1] for k in OTHER_KNOBS})
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="gv-bench-tradeoff-") as tmp:
         sweep = Sweep(cfg, default_scenes(), Path(tmp), ctx=ctx, log=lambda t: print(t, flush=True))

@@ -291,7 +291,7 @@ def view_report(renderer, history) -> dict:
 
 
 def _summary(rows: list[dict]) -> str:
-    return f"{1e3 * sum(r['seconds'] for r in rows):.1f} ms, worst {min(r['psnr'] for r in rows):.2f} dB"
+    return f"{1e3 * sum(r['seconds'] for r in rows):.3f} ms, worst {min(r['psnr'] for r in rows):.2f} dB"
 
 
 def _settings_key(row: dict) -> tuple:
