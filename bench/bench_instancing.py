@@ -2,10 +2,12 @@
 
     python bench/bench_instancing.py [--device pocl|nvidia|P:D] [--json OUT] [--quick]
                                      [--sizes 1920x1080] [--counts 1,27,10000] [--frames 10]
-                                     [--object sphere|torus] [--loop-max 27]
+                                     [--object sphere|torus] [--depth N] [--loop-max 27]
 
 One object is baked once (the sample sphere, or the torus hypertexture with ``--object
-torus``) and drawn through ``Renderer.set_instances``, all instances sharing one cache:
+torus``), by default at the depth whose finest voxel matches the one-instance view's pixels
+(``matched_depth``: 6 at 1080p), and drawn through ``Renderer.set_instances``, all instances
+sharing one cache:
 - 1 instance: the object alone, the camera framing its root cube;
 - 27 instances: the seed's Fig. 7b, a 3x3x3 grid (2012: 103 -> 74 fps, a 1.39x slowdown),
   each instance rotated and coloured on its own, the camera framing the grid the same way
@@ -110,6 +112,18 @@ def scene(count: int, centre: np.ndarray, half: float, seed: int = 1) -> tuple[l
     return inst, Camera(eye, target, (0.0, 1.0, 0.0), 50.0)
 
 
+def matched_depth(height: int, brick_res: int = 8) -> int:
+    """The depth whose finest voxel is nearest the pixel footprint of the single instance.
+
+    The one-instance camera fits the root cube's bounding sphere (radius sqrt(3) half-edges)
+    to the image height, so the cube's edge spans height / (sqrt(3) * 1.05) pixels. A bake
+    shallower than that clamps every instance at its finest level however small it is on
+    screen, and the cost then follows the pixels covered (1.8x more for the 3x3x3 grid) rather
+    than the level of detail each instance needs, which is what instancing is about."""
+    edge_px = height / (math.sqrt(3) * 1.05)
+    return max(1, round(math.log2(edge_px / brick_res)))
+
+
 def bake(ctx, kind: str, tmp: Path, depth: int) -> tuple[Path, str]:
     if kind == "torus":
         from gv.pipelines import bake_hypertexture
@@ -179,7 +193,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--counts", default="1,27,10000", help="instance counts (1, 27 and others: a forest)")
     ap.add_argument("--frames", type=int, default=10, help="warm frames timed per case")
     ap.add_argument("--object", choices=("sphere", "torus"), default="sphere")
-    ap.add_argument("--depth", type=int, default=4, help="octree depth of the baked object")
+    ap.add_argument(
+        "--depth", type=int, default=None, help="octree depth of the baked object (default: matched to the image)"
+    )
     ap.add_argument("--loop-max", type=int, default=27, help="largest count also drawn with the reference loop")
     ap.add_argument("--density-scale", type=float, default=20.0)
     ap.add_argument("--cache-mb", type=float, default=256.0)
@@ -188,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
         args.sizes, args.frames = "96x54", 2
     ctx = get_context(args.device)
     counts = [int(c) for c in args.counts.split(",")]
+    if args.depth is None:
+        args.depth = matched_depth(max(int(size.split("x")[1]) for size in args.sizes.split(",")))
     tmp = Path(tempfile.mkdtemp(prefix="gv-bench-instancing-"))
     try:
         t = time.perf_counter()
