@@ -22,11 +22,12 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 115.8 ms, 31.92 dB (torus 31.92, nebula 37.03)
-    "fast": {"step_factor": 8.0, "lod_bias": 0.35, "opacity_cutoff": 0.98, "filter": "sw"},
-    # 178.8 ms, 39.28 dB (torus 39.28, nebula 39.94)
+    # 69.0 ms, 31.74 dB (torus 31.74, nebula 37.61)
+    "fast": {"step_factor": 4.0, "lod_bias": 0.5, "opacity_cutoff": 0.98, "filter": "sw"},
+    # 118.4 ms, 38.97 dB (torus 38.97, nebula 40.18)
     "balanced": {"step_factor": 4.0, "lod_bias": 0.25, "opacity_cutoff": 0.98, "filter": "sw"},
-    # 267.0 ms, 45.51 dB (torus 45.51, nebula 50.23): 2.3x the time of fast, not the 5x hoped for
+    # 239.1 ms, 45.51 dB (torus 45.51, nebula 50.23): 3.5x the time of fast (torus 3.8x,
+    # nebula 3.2x), not the 5x hoped for
     "accurate": {"step_factor": 2.0, "lod_bias": 0.25, "opacity_cutoff": 0.995, "filter": "sw"},
 }
 
