@@ -38,7 +38,7 @@ from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
 
-UPLOAD_KERNELS = ("upload_bricks", "pool_copy", "set_slots")
+UPLOAD_KERNELS = ("upload_bricks", "pool_copy", "pool_scatter", "set_slots")
 
 
 def bake_default(ctx, out: Path, depth: int) -> tuple[Path, str]:

@@ -29,14 +29,15 @@ tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_nois
 step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -p no:cacheprovider \
     -k "not gl_textures and not default_is_pocl and not cli_reports_missing and not no_platform" $tests
 cd "$here/bench" || exit 1
-step 90 render python3 bench_render.py --device nvidia --frames 20 --json "$res/render.json"
+step 40 render python3 bench_render.py --device nvidia --frames 20 --json "$res/render.json"
 step 45 noise python3 bench_noise.py --device nvidia --json "$res/noise.json"
 step 60 bake python3 bench_bake.py --device nvidia --json "$res/bake.json"
-step 80 instancing python3 bench_instancing.py --device nvidia --json "$res/instancing.json"
-step 50 instancing_torus python3 bench_instancing.py --device nvidia --object torus --counts 1,27 \
+step 40 upload python3 bench_upload.py --device nvidia --json "$res/upload.json"
+step 70 instancing python3 bench_instancing.py --device nvidia --json "$res/instancing.json"
+step 40 instancing_torus python3 bench_instancing.py --device nvidia --object torus --counts 1,27 \
     --json "$res/instancing_torus.json"
 step 40 io_slots python3 bench_io_slots.py --device nvidia --json "$res/io_slots.json"
 step "${GV_TRADEOFF_S:-330}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
 # the grid that picks the presets, without the bake/filter/cache variants (a shorter call)
-step 300 tradeoff_grid python3 bench_tradeoff.py --device nvidia --grid-only --json "$res/tradeoff_grid.json"
+step 280 tradeoff_grid python3 bench_tradeoff.py --device nvidia --grid-only --json "$res/tradeoff_grid.json"
 } 2>&1 | tee "$out/log.txt"

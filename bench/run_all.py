@@ -26,6 +26,7 @@ SUITE = [
     ("bake", ["--resolution", "128"]),
     ("render", ["--quick"]),
     ("instancing", ["--quick"]),
+    ("upload", ["--quick"]),
     ("io_slots", ["--quick"]),
     ("tradeoff", ["--quick"]),
 ]

@@ -100,6 +100,13 @@ def node_records(gvo: GvoFile) -> np.ndarray:
 
 
 class BrickCache:
+    # Scatter each upload batch into its slots with one kernel launch; False: one copy
+    # command per brick and channel. Image pools scatter only on GPUs with
+    # cl_khr_3d_image_writes: PoCL writes images texel by texel in software, 2.7x slower
+    # than its copies (bench/bench_upload.py), while its buffer scatter is 1.4x faster.
+    use_scatter = True
+    force_image_scatter = False  # image scatter on any device with the extension (tests, benchmarks)
+
     def __init__(
         self,
         ctx: GvContext,
@@ -154,6 +161,10 @@ class BrickCache:
         self.slot_owner = np.full(self.capacity, -1, dtype=np.int64)  # node held by each slot
         self.slot_loaded = np.zeros(self.capacity, dtype=np.int64)  # frame each slot was filled
         self.resident: dict[int, int] = {}  # node -> slot
+        image_writes = ctx.info.kind == "gpu" and "cl_khr_3d_image_writes" in ctx.device.extensions
+        if self.force_image_scatter:
+            image_writes = "cl_khr_3d_image_writes" in ctx.device.extensions
+        self.scatter = self.use_scatter and (filter == "sw" or image_writes)
         self._make_pool()
         self._batch = max(1, min(self.capacity, UPLOAD_BATCH_BYTES // self.stride))
         # Staging in pinned (page-locked) host memory: NVIDIA's copies from pageable memory
@@ -167,6 +178,9 @@ class BrickCache:
         self._staging_host[:] = 0
         self._staging = cl.Buffer(context, mf.READ_ONLY, n_staging)
         self.set_slots_kernel = cl.Kernel(build(ctx, "render.cl", self.defines()), "set_slots")
+        if self.scatter:
+            name = "scatter_buffer" if filter == "sw" else "scatter_images"
+            self.scatter_kernel = cl.Kernel(build(ctx, "upload.cl", self.upload_defines()), name)
 
     # -- sizing -------------------------------------------------------------------------------
     def brick_device_bytes(self) -> int:
@@ -212,10 +226,12 @@ class BrickCache:
         self.gx, self.gy, self.gz = gx, gy, gz
         shape = (gx * self.side, gy * self.side, gz * self.side)
         fmt_d = cl.ImageFormat(cl.channel_order.R, self.density_image_type)
-        self.density_image = cl.create_image(c, mf.READ_ONLY, fmt_d, shape=shape)
+        # kernels write the pool when uploads are scattered; the renderer only reads it
+        access = mf.READ_WRITE if self.scatter else mf.READ_ONLY
+        self.density_image = cl.create_image(c, access, fmt_d, shape=shape)
         if self.color is not None:
             fmt_c = cl.ImageFormat(cl.channel_order.RGBA, _IMAGE_TYPES[self.color.type])
-            self.color_image = cl.create_image(c, mf.READ_ONLY, fmt_c, shape=shape)
+            self.color_image = cl.create_image(c, access, fmt_c, shape=shape)
         else:
             self.color_image = self.density_image  # never read (GV_COLOR_TYPE 0)
 
@@ -235,6 +251,15 @@ class BrickCache:
         # the kernel reads density at offset 0 of a brick: true of every file gv writes
         if self.density_offset != 0:
             raise GvInputError(f"{self.gvo.path}: 'density' must be the first channel")
+        return d
+
+    def upload_defines(self) -> dict[str, object]:
+        """Defines of kernels/upload.cl for this pool."""
+        d: dict[str, object] = {"GV_SIDE": self.side, "GV_STRIDE": self.stride}
+        if self.filter == "hw":
+            staged = 4 if self.convert_density else TYPE_CODES[self.density.type]
+            d.update(GV_IMAGES=1, GV_POOL_GX=self.gx, GV_POOL_GY=self.gy, GV_STAGED_DENSITY_TYPE=staged)
+            d.update(GV_COLOR_TYPE=TYPE_CODES[self.color.type] if self.color else 0, GV_COLOR_OFFSET=self.color_offset)
         return d
 
     def pool_args(self) -> tuple[cl.MemoryObject, ...]:
@@ -297,6 +322,9 @@ class BrickCache:
             n_bytes = len(chunk) * self.stride
             ev = cl.enqueue_copy(q, self._staging, self._staging_host[:n_bytes], is_blocking=True)
             self.timer.record("upload_bricks", ev)
+            if self.scatter:
+                self._scatter(slots[start : start + len(chunk)])
+                continue
             for i, slot in enumerate(slots[start : start + len(chunk)]):
                 slot = int(slot)
                 src = i * self.stride
@@ -327,6 +355,18 @@ class BrickCache:
                         region=(S, S, S),
                     )
                     self.timer.record("pool_copy", ev)
+
+    def _scatter(self, slots: np.ndarray) -> None:
+        """The staged bricks into ``slots``, one launch: a work item per 16 bytes (buffer pool)
+        or per voxel (image pool) along dimension 0, per brick along dimension 1."""
+        n = len(slots)
+        ids = cl.Buffer(
+            self.ctx.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=slots.astype(np.uint32)
+        )
+        args: tuple[cl.MemoryObject, ...] = self.pool_args()
+        items = self.stride // 16 if self.filter == "sw" else self.side**3
+        size = (-(-items // 64) * 64, n)
+        self.timer.launch("pool_scatter", self.scatter_kernel, size, (64, 1), self._staging, ids, np.uint32(n), *args)
 
     def _stage(self, at: int, raw: bytes) -> None:
         data = np.frombuffer(raw, np.uint8)
