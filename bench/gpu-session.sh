@@ -38,6 +38,7 @@ step 30 instancing_torus python3 bench_instancing.py --device nvidia --object to
     --json "$res/instancing_torus.json"
 step 40 io_slots python3 bench_io_slots.py --device nvidia --json "$res/io_slots.json"
 step "${GV_TRADEOFF_S:-330}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
+step 90 presets python3 bench_presets.py --device nvidia --json "$res/presets.json"
 # the grid that picks the presets, without the bake/filter/cache variants (a shorter call)
 step 250 tradeoff_grid python3 bench_tradeoff.py --device nvidia --grid-only --json "$res/tradeoff_grid.json"
 } 2>&1 | tee "$out/log.txt"

@@ -29,6 +29,7 @@ SUITE = [
     ("upload", ["--quick"]),
     ("io_slots", ["--quick"]),
     ("tradeoff", ["--quick"]),
+    ("presets", ["--quick", "--frames", "2"]),
 ]
 
 

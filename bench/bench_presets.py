@@ -1,0 +1,82 @@
+"""Frame time of each named preset on the trade-off sweep's scenes and views, without references.
+
+    python bench/bench_presets.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--frames 5]
+
+The sweep (bench/bench_tradeoff.py) measures time and error for every configuration and picks
+the presets; the error of a configuration does not depend on the device (the same kernels, the
+software filter), its time does. This times the three presets of runtime/presets.py alone on
+the sweep's bakes (torus and nebula, depth 6, 8^3 bricks) and views (three 64x64 views), as
+the sweep does: the render kernel's device time, best of ``--frames`` warm frames, summed over
+the views; then the fast preset's speed-up over the accurate one per scene.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+try:  # an installed gv (or bench/gpu-env.sh's mirror) first; else this checkout
+    import gv.runtime  # noqa: F401
+except ImportError:
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/: the sweep's configurations
+from bench_tradeoff import FULL, QUICK  # noqa: E402
+
+from gv.cl.device import get_context  # noqa: E402
+from gv.runtime.camera import orbit  # noqa: E402
+from gv.runtime.presets import PRESETS  # noqa: E402
+from gv.runtime.renderer import Renderer  # noqa: E402
+from gv.runtime.settings import RenderSettings  # noqa: E402
+from gv.runtime.tradeoff import default_scenes  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--json", default=None, help="write the rows here")
+    ap.add_argument("--quick", action="store_true", help="the quick sweep's bakes and views (a smoke run)")
+    ap.add_argument("--frames", type=int, default=5)
+    args = ap.parse_args(argv)
+    from gv.tools.hypertexture import bake
+
+    cfg = QUICK if args.quick else FULL
+    ctx = get_context(args.device)
+    cams = [orbit(d, az, el) for d, az, el in cfg.views]
+    rows, speedups = [], {}
+    with tempfile.TemporaryDirectory(prefix="gv-bench-presets-") as tmp:
+        for scene, params in default_scenes().items():
+            path = Path(tmp) / f"{scene}.gvo"
+            bake(ctx, dataclasses.replace(params, brick=cfg.brick[0], max_depth=cfg.max_depth[0]), path)
+            seconds = {}
+            for name, preset in PRESETS.items():
+                knobs = {k: v for k, v in preset.items() if k != "filter"}
+                s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
+                total = 0.0
+                for cam in cams:
+                    with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=str(preset["filter"])) as r:
+                        r.render_until_converged(cam, cfg.width, cfg.height, s, max_frames=64)
+                        total += min(
+                            r.render(cam, cfg.width, cfg.height, s).stats.kernels["render"][1]
+                            for _ in range(args.frames)
+                        )
+                seconds[name] = total
+                size = f"{cfg.width}x{cfg.height}x{len(cams)} views"
+                rows.append({"case": f"{scene} {name}", "size": size, "seconds": total, "fps": len(cams) / total})
+                print(f"{scene:>7} {name:>9}: {total * 1e3:8.3f} ms", flush=True)
+            speedups[scene] = seconds["accurate"] / seconds["fast"]
+    print(f"\ndevice: {ctx.info.label}")
+    for scene, x in speedups.items():
+        print(f"{scene}: fast is {x:.2f}x quicker than accurate (goal 5x)")
+    if args.json:
+        doc = {"bench": "presets", "device": ctx.info.label, "rows": rows, "speedup_fast_vs_accurate": speedups}
+        Path(args.json).write_text(json.dumps(doc, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
