@@ -32,13 +32,13 @@ cd "$here/bench" || exit 1
 step 40 render python3 bench_render.py --device nvidia --frames 20 --json "$res/render.json"
 step 45 noise python3 bench_noise.py --device nvidia --json "$res/noise.json"
 step 60 bake python3 bench_bake.py --device nvidia --json "$res/bake.json"
-step 30 upload python3 bench_upload.py --device nvidia --json "$res/upload.json"
 step 60 instancing python3 bench_instancing.py --device nvidia --json "$res/instancing.json"
 step 30 instancing_torus python3 bench_instancing.py --device nvidia --object torus --counts 1,27 \
     --json "$res/instancing_torus.json"
 step 40 io_slots python3 bench_io_slots.py --device nvidia --json "$res/io_slots.json"
 step "${GV_TRADEOFF_S:-330}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
-step 90 presets python3 bench_presets.py --device nvidia --json "$res/presets.json"
+step 80 presets python3 bench_presets.py --device nvidia --json "$res/presets.json"
+step 30 upload python3 bench_upload.py --device nvidia --json "$res/upload.json"
 # the grid that picks the presets, without the bake/filter/cache variants (a shorter call)
 step 250 tradeoff_grid python3 bench_tradeoff.py --device nvidia --grid-only --json "$res/tradeoff_grid.json"
 } 2>&1 | tee "$out/log.txt"
