@@ -169,3 +169,20 @@ def test_occupied_box_holds_every_non_empty_leaf_and_little_else(tmp_path) -> No
     np.testing.assert_array_equal(hi, np.max([b for _, b in leaves], axis=0))
     # a sphere of radius 0.6 in a cube of half-edge 1 leaves the cube's rim empty
     assert np.all(lo >= 0.125) and np.all(hi <= 0.875)
+
+
+def test_clipping_rays_to_the_occupied_box_changes_no_pixel(ctx, tmp_path, monkeypatch) -> None:
+    """Outside the occupied box every node is empty: clipping the rays there (the default)
+    renders what marching the whole root cube renders, from outside and from inside the cube."""
+    import gv.runtime.renderer as renderer_mod
+
+    small = bake_sphere(tmp_path / "small.gvo", depth=4, radius=0.4, shell=0.2)
+    settings = RenderSettings(density_scale=8.0, step_factor=0.5, lod_bias=0.5)
+    cams = [Camera((1.6, 1.1, 2.9), (0.0, 0.0, 0.0), fov=40.0), Camera((0.9, 0.1, 0.8), (0.0, 0.0, 0.0), fov=70.0)]
+    clipped = [render(ctx, small, cam, 48, settings=settings) for cam in cams]
+    monkeypatch.setattr(renderer_mod, "occupied_box", lambda nodes: (np.zeros(3), np.ones(3)))
+    whole = [render(ctx, small, cam, 48, settings=settings) for cam in cams]
+    for a, b in zip(clipped, whole, strict=True):
+        assert (b.rgba[..., 3] > 0.5).mean() > 0.05  # the sphere is in view
+        np.testing.assert_allclose(a.rgba, b.rgba, atol=2e-6)
+        assert np.array_equal(np.isfinite(a.depth), np.isfinite(b.depth))
