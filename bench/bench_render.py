@@ -6,10 +6,12 @@
 Without a file it bakes the torus hypertexture (tools/hypertexture.py, default parameters,
 ``--depth``) or, where that baker is unavailable, the sample sphere. For each image size:
 - cold: a fresh renderer converges from an empty cache: frames, bricks and bytes uploaded,
-  upload throughput (raw brick bytes / device time of the upload and pool copies), wall time;
+  upload throughput (raw brick bytes / device time of the staging copy and the pool scatter
+  or copies), wall time;
 - warm: ``--frames`` further frames of the same view: the render kernel's device time
   (median, from profiling events) and the whole frame's wall time with the image left on the
-  device (``download=False``: read-back is an I/O-slot cost, measured separately once);
+  device (``download=False``: read-back is an I/O-slot cost, timed by itself: the RGBA and
+  depth buffers copied to the host, median of 3);
 - where the time of a warm frame goes, per kernel; the same for the software filter.
 ``--vdb-render`` also exports the finest level as a .vdb fog volume and times OpenVDB's
 ``vdb_render`` on the same view (CPU), for a side-by-side ratio.
@@ -32,6 +34,9 @@ try:  # an installed gv (or bench/gpu-env.sh's mirror) first; else this checkout
     import gv.runtime  # noqa: F401
 except ImportError:
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np  # noqa: E402
+import pyopencl as cl  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
@@ -79,9 +84,18 @@ def bench_size(ctx, path: Path, w: int, h: int, args, filter: str) -> dict:
             render_ms.append(1e3 * res.stats.kernels["render"][1])
             for name, (_, sec) in res.stats.kernels.items():
                 kernels.setdefault(name, []).append(1e3 * sec)
-        t = time.perf_counter()
         full = r.render(cam, w, h, settings)
-        readback_ms = 1e3 * (time.perf_counter() - t) - statistics.median(wall_ms)
+        # the image's way to the host (RGBA float4 and depth), timed by itself: the
+        # difference of two frame times drowns in the frames' noise where frames are long
+        rgba_dev, depth_dev = r.device_images()
+        host_rgba, host_depth = np.zeros((h, w, 4), np.float32), np.zeros((h, w), np.float32)
+        copies = []
+        for _ in range(3):
+            t = time.perf_counter()
+            cl.enqueue_copy(r.ctx.queue, host_rgba, rgba_dev)
+            cl.enqueue_copy(r.ctx.queue, host_depth, depth_dev, is_blocking=True)
+            copies.append(1e3 * (time.perf_counter() - t))
+        readback_ms = statistics.median(copies)
         coverage = float(full.rgba[..., 3].mean())
         return {
             "case": f"warm {filter}" + ("" if light else " unlit"),
