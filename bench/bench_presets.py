@@ -32,7 +32,7 @@ from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
-from gv.runtime.tradeoff import default_scenes  # noqa: E402
+from gv.runtime.tradeoff import default_scenes, warm_render_time  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,11 +59,7 @@ def main(argv: list[str] | None = None) -> int:
                 total = 0.0
                 for cam in cams:
                     with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=str(preset["filter"])) as r:
-                        r.render_until_converged(cam, cfg.width, cfg.height, s, max_frames=64)
-                        total += min(
-                            r.render(cam, cfg.width, cfg.height, s).stats.kernels["render"][1]
-                            for _ in range(args.frames)
-                        )
+                        total += warm_render_time(r, cam, cfg.width, cfg.height, s, args.frames)[0]
                 seconds[name] = total
                 size = f"{cfg.width}x{cfg.height}x{len(cams)} views"
                 rows.append({"case": f"{scene} {name}", "size": size, "seconds": total, "fps": len(cams) / total})

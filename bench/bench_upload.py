@@ -10,7 +10,7 @@ cl_khr_3d_image_writes) and ``copy`` (one copy command per brick and channel). T
 the device time of every upload command (the staging copy, the scatter or the copies, the
 node-slot update) summed over the frames, best of ``--repeat``; throughput is the bytes placed
 in the pool over that time. Which method the renderer uses where is said in
-runtime/cache.py (``BrickCache.use_scatter``).
+runtime/cache.py (``BrickCache``, ``upload="auto"``).
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ except ImportError:
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.pipelines import bake_hypertexture  # noqa: E402
-from gv.runtime.cache import BrickCache  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
@@ -37,22 +36,18 @@ UPLOAD_KERNELS = ("upload_bricks", "pool_copy", "pool_scatter", "set_slots")
 
 
 def cold_upload(ctx, path: Path, filter: str, scatter: bool, size: int) -> dict:
-    BrickCache.use_scatter = scatter
-    BrickCache.force_image_scatter = scatter  # measure it on any device that has image writes
-    try:
-        with Renderer(ctx, path, cache_mb=2048, filter=filter) as r:
-            if scatter and not r.cache.scatter:
-                return {"skipped": "no cl_khr_3d_image_writes"}
-            res = r.render_until_converged(orbit(3.0, 30.0, 35.0), size, size, RenderSettings(), max_frames=30)
-            seconds = sum(h.kernels.get(k, (0, 0.0))[1] for h in res.history for k in UPLOAD_KERNELS)
-            return {
-                "seconds": seconds,
-                "bricks": sum(h.uploads for h in res.history),
-                "bytes": sum(h.bytes_uploaded for h in res.history),
-                "frames": len(res.history),
-            }
-    finally:
-        BrickCache.use_scatter, BrickCache.force_image_scatter = True, False
+    # "scatter" forces it on any device with image writes, where "auto" would copy
+    with Renderer(ctx, path, cache_mb=2048, filter=filter, upload="scatter" if scatter else "copy") as r:
+        if scatter and not r.cache.scatter:
+            return {"skipped": "no cl_khr_3d_image_writes"}
+        res = r.render_until_converged(orbit(3.0, 30.0, 35.0), size, size, RenderSettings(), max_frames=30)
+        seconds = sum(h.kernels.get(k, (0, 0.0))[1] for h in res.history for k in UPLOAD_KERNELS)
+        return {
+            "seconds": seconds,
+            "bricks": sum(h.uploads for h in res.history),
+            "bytes": sum(h.bytes_uploaded for h in res.history),
+            "frames": len(res.history),
+        }
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -99,14 +99,10 @@ def node_records(gvo: GvoFile) -> np.ndarray:
     return out
 
 
-class BrickCache:
-    # Scatter each upload batch into its slots with one kernel launch; False: one copy
-    # command per brick and channel. Image pools scatter only on GPUs with
-    # cl_khr_3d_image_writes: PoCL writes images texel by texel in software, 2.7x slower
-    # than its copies (bench/bench_upload.py), while its buffer scatter is 1.4x faster.
-    use_scatter = True
-    force_image_scatter = False  # image scatter on any device with the extension (tests, benchmarks)
+UPLOADS = ("auto", "scatter", "copy")
 
+
+class BrickCache:
     def __init__(
         self,
         ctx: GvContext,
@@ -116,9 +112,17 @@ class BrickCache:
         cache_mb: float | None = 256.0,
         cache_bricks: int | None = None,
         filter: str = "hw",
+        upload: str = "auto",
     ) -> None:
+        """``upload``: "scatter" places each batch of bricks into its slots with one kernel
+        launch (image pools need cl_khr_3d_image_writes), "copy" with one copy command per
+        brick and channel, "auto" scatters buffer pools everywhere and image pools on GPUs
+        only: PoCL writes images texel by texel in software, 2.7x slower than its copies
+        (bench/bench_upload.py), while its buffer scatter is 1.4x faster."""
         if filter not in FILTERS:
             raise GvInputError(f"filter {filter!r} is not one of {FILTERS}")
+        if upload not in UPLOADS:
+            raise GvInputError(f"upload {upload!r} is not one of {UPLOADS}")
         if filter == "hw" and not ctx.supports_images:
             raise GvInputError(f"{ctx.info.name} has no image support: use filter 'sw'")
         layout = gvo.layout
@@ -161,10 +165,11 @@ class BrickCache:
         self.slot_owner = np.full(self.capacity, -1, dtype=np.int64)  # node held by each slot
         self.slot_loaded = np.zeros(self.capacity, dtype=np.int64)  # frame each slot was filled
         self.resident: dict[int, int] = {}  # node -> slot
-        image_writes = ctx.info.kind == "gpu" and "cl_khr_3d_image_writes" in ctx.device.extensions
-        if self.force_image_scatter:
-            image_writes = "cl_khr_3d_image_writes" in ctx.device.extensions
-        self.scatter = self.use_scatter and (filter == "sw" or image_writes)
+        image_writes = "cl_khr_3d_image_writes" in ctx.device.extensions
+        if upload == "auto":
+            self.scatter = filter == "sw" or (image_writes and ctx.info.kind == "gpu")
+        else:
+            self.scatter = upload == "scatter" and (filter == "sw" or image_writes)
         self._make_pool()
         self._batch = max(1, min(self.capacity, UPLOAD_BATCH_BYTES // self.stride))
         # Staging in pinned (page-locked) host memory: NVIDIA's copies from pageable memory
@@ -181,6 +186,7 @@ class BrickCache:
         if self.scatter:
             name = "scatter_buffer" if filter == "sw" else "scatter_images"
             self.scatter_kernel = cl.Kernel(build(ctx, "upload.cl", self.upload_defines()), name)
+            self._slot_ids = cl.Buffer(context, mf.READ_ONLY, 4 * self._batch)  # one batch's slots
 
     # -- sizing -------------------------------------------------------------------------------
     def brick_device_bytes(self) -> int:
@@ -360,13 +366,11 @@ class BrickCache:
         """The staged bricks into ``slots``, one launch: a work item per 16 bytes (buffer pool)
         or per voxel (image pool) along dimension 0, per brick along dimension 1."""
         n = len(slots)
-        ids = cl.Buffer(
-            self.ctx.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=slots.astype(np.uint32)
-        )
-        args: tuple[cl.MemoryObject, ...] = self.pool_args()
+        cl.enqueue_copy(self.ctx.queue, self._slot_ids, slots.astype(np.uint32), is_blocking=True)
         items = self.stride // 16 if self.filter == "sw" else self.side**3
         size = (-(-items // 64) * 64, n)
-        self.timer.launch("pool_scatter", self.scatter_kernel, size, (64, 1), self._staging, ids, np.uint32(n), *args)
+        args = (self._staging, self._slot_ids, np.uint32(n), *self.pool_args())
+        self.timer.launch("pool_scatter", self.scatter_kernel, size, (64, 1), *args)
 
     def _stage(self, at: int, raw: bytes) -> None:
         data = np.frombuffer(raw, np.uint8)

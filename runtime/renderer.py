@@ -116,13 +116,20 @@ class Renderer:
         cache_mb: float | None = 256.0,
         cache_bricks: int | None = None,
         filter: str = "hw",
+        upload: str = "auto",
     ) -> None:
         self.ctx = ctx or get_context()
         self.gvo = GvoFile(path)
         self.timer = KernelTimer(self.ctx.queue)
         try:
             self.cache = BrickCache(
-                self.ctx, self.gvo, self.timer, cache_mb=cache_mb, cache_bricks=cache_bricks, filter=filter
+                self.ctx,
+                self.gvo,
+                self.timer,
+                cache_mb=cache_mb,
+                cache_bricks=cache_bricks,
+                filter=filter,
+                upload=upload,
             )
         except BaseException:
             self.gvo.close()

@@ -216,11 +216,7 @@ class Sweep:
         for view, cam in enumerate(self.cameras()):
             ref = self.reference(scene, view)
             with Renderer(self.ctx, path, cache_mb=knobs["cache_mb"], filter=knobs["filter"]) as r:
-                cold = r.render_until_converged(cam, cfg.width, cfg.height, s, max_frames=64)
-                best, last = math.inf, cold
-                for _ in range(cfg.frames):
-                    last = r.render(cam, cfg.width, cfg.height, s)
-                    best = min(best, last.stats.kernels["render"][1])
+                best, cold, last = warm_render_time(r, cam, cfg.width, cfg.height, s, cfg.frames)
                 v = view_report(r, cold.history)
             out.append(
                 {"scene": scene, "view": view} | knobs | settings
@@ -270,6 +266,17 @@ class Sweep:
             "presets": presets,
             "goals": goals(self.rows, presets, list(self.scenes)),
         }
+
+
+def warm_render_time(renderer, camera: Camera, width: int, height: int, settings: RenderSettings, frames: int):
+    """(best render-kernel seconds of ``frames`` warm frames, the cold convergence, the last
+    frame): how the sweep times a configuration, the same wherever it is timed."""
+    cold = renderer.render_until_converged(camera, width, height, settings, max_frames=64)
+    best, last = math.inf, cold
+    for _ in range(frames):
+        last = renderer.render(camera, width, height, settings)
+        best = min(best, last.stats.kernels["render"][1])
+    return best, cold, last
 
 
 def view_report(renderer, history) -> dict:

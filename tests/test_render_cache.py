@@ -160,18 +160,14 @@ def test_corrupt_brick_is_reported_once_and_rendered_as_missing(
 
 
 @pytest.mark.parametrize("filter", ["hw", "sw"])
-def test_scattered_uploads_fill_the_pool_as_copies_do(ctx, sphere, filter, monkeypatch) -> None:
+def test_scattered_uploads_fill_the_pool_as_copies_do(ctx, sphere, filter) -> None:
     """One scatter launch per batch against one copy command per brick and channel: the
     same pool contents, hence the same image, bit for bit."""
-    from gv.runtime.cache import BrickCache
-
     if filter == "hw" and not ctx.supports_images:
         pytest.skip("no image support")
     images = {}
-    monkeypatch.setattr(BrickCache, "force_image_scatter", True)  # PoCL too, where it is slower
-    for scatter in (True, False):
-        monkeypatch.setattr(BrickCache, "use_scatter", scatter)
-        with Renderer(ctx, sphere, cache_mb=64, filter=filter) as r:
+    for scatter in (True, False):  # scatter forced: PoCL too, where "auto" copies into images
+        with Renderer(ctx, sphere, cache_mb=64, filter=filter, upload="scatter" if scatter else "copy") as r:
             res = r.render_until_converged(VIEWS[1], W, H, SETTINGS)
             kernels = set().union(*(h.kernels for h in res.history))
             images[scatter] = res.rgba
@@ -180,3 +176,10 @@ def test_scattered_uploads_fill_the_pool_as_copies_do(ctx, sphere, filter, monke
             if not scatter:
                 assert "pool_copy" in kernels and "pool_scatter" not in kernels
     assert np.array_equal(images[True], images[False])
+
+
+def test_unknown_upload_method_is_refused(ctx, sphere) -> None:
+    from gv.errors import GvInputError
+
+    with pytest.raises(GvInputError, match="upload 'fast'"):
+        Renderer(ctx, sphere, upload="fast")
