@@ -30,13 +30,43 @@ inline uint gv_child_index(float3 u, uint level)
     return (uint)((c.x & 1) | ((c.y & 1) << 1) | ((c.z & 1) << 2));
 }
 
-inline gv_path gv_descend(__global const gv_rnode *nodes, float3 u, uint la, uint lb)
+/* A node of the last descent to restart the next one from (levels above it are skipped):
+ * the next lookup of a ray mostly falls in the same cell of that level. */
+typedef struct {
+    uint node;  /* GV_NONE: none yet */
+    uint best;  /* deepest resident brick node strictly above it, or GV_NONE */
+    uint level;
+    int3 cell;  /* its cell at that level */
+} gv_anchor;
+
+inline int3 gv_cell(float3 u, uint level)
+{
+    int n = 1 << level;
+    return clamp(convert_int3(floor(u * (float)n)), 0, n - 1);
+}
+
+/* The nodes sampled at u for levels la <= lb: from the anchor when u is in its cell and it is
+ * no deeper than la (every node above it is then a brick node that is neither at la nor the
+ * last one), else from the root. Leaves the anchor at level la - 1 when it passes there. */
+inline gv_path gv_descend(__global const gv_rnode *nodes, float3 u, uint la, uint lb, gv_anchor *A)
 {
     gv_path p;
     p.region = p.na = p.nb = p.ba = p.bb = GV_NONE;
-    uint node = 0u, best = GV_NONE;
-    for (uint level = 0u;; ++level) {
+    uint node = 0u, best = GV_NONE, level = 0u;
+    if (A->node != GV_NONE && A->level <= la && all(gv_cell(u, A->level) == A->cell)) {
+        node = A->node;
+        best = A->best;
+        level = A->level;
+    }
+    uint keep = la > 0u ? la - 1u : 0u;
+    for (;; ++level) {
         gv_rnode n = nodes[node];
+        if (level == keep) {
+            A->node = node;
+            A->best = best;
+            A->level = level;
+            A->cell = gv_cell(u, level);
+        }
         p.level_b = level;
         if (GV_NODE_KIND(n) != GV_BRICK) {
             if (level <= la) {
@@ -186,6 +216,7 @@ typedef struct {
     gv_accum acc;
     uint hits, misses, n_trace;
     bool tracing;
+    gv_anchor anchor; /* the tree is the same in every instance: it serves them all */
 } gv_ray_state;
 
 /* The ray (o, d) (camera-relative world space, d unit) in instance I's unit cube:
@@ -261,14 +292,11 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
          * face finds the next node while segments still start and end exactly on faces */
         float eps = fmax(1e-4f * size / (float)(1u << lb), 2.4e-7f * (s + size));
         float3 u = ub + ud * (s + eps);
-        int nb_cells = 1 << path.level_b;
-        int3 cell = clamp(convert_int3(floor(u * (float)nb_cells)), 0, nb_cells - 1);
-        if (la != path_la || lb != path_lb || any(cell != path_cell)) {
-            path = gv_descend(nodes, u, la, lb);
+        if (la != path_la || lb != path_lb || any(gv_cell(u, path.level_b) != path_cell)) {
+            path = gv_descend(nodes, u, la, lb, &R->anchor);
             path_la = la;
             path_lb = lb;
-            nb_cells = 1 << path.level_b;
-            path_cell = clamp(convert_int3(floor(u * (float)nb_cells)), 0, nb_cells - 1);
+            path_cell = gv_cell(u, path.level_b);
         }
 
         if (path.region != GV_NONE) {
@@ -302,11 +330,14 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
             if (P->step_factor > GV_LONG_STEPS_ABOVE && ds_want > ds_face) {
                 float dl = fmin(ds_want, L - s);
                 float3 um2 = ub + ud * (s + 0.5f * dl);
-                gv_path pm = gv_descend(nodes, um2, la, lb);
+                gv_path pm = gv_descend(nodes, um2, la, lb, &R->anchor);
                 if (pm.region == GV_NONE) {
                     sp = pm;
                     ds = dl;
                     um = um2;
+                    /* the next step mostly starts in the cell of this midpoint */
+                    path = pm;
+                    path_cell = gv_cell(um2, pm.level_b);
                 }
             }
             uint slot_a, slot_b;
@@ -379,6 +410,7 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     gv_ray_state R;
     R.hits = 0u;
     R.misses = 0u;
+    R.anchor.node = GV_NONE;
 
     if (active) {
         uint pixel = y * P->width + x;
