@@ -330,7 +330,9 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
             if (P->step_factor > GV_LONG_STEPS_ABOVE && ds_want > ds_face) {
                 float dl = fmin(ds_want, L - s);
                 float3 um2 = ub + ud * (s + 0.5f * dl);
-                gv_path pm = gv_descend(nodes, um2, la, lb, &R->anchor);
+                /* a midpoint still in the cell of the start has the same nodes */
+                bool same = all(gv_cell(um2, path.level_b) == path_cell);
+                gv_path pm = same ? path : gv_descend(nodes, um2, la, lb, &R->anchor);
                 if (pm.region == GV_NONE) {
                     sp = pm;
                     ds = dl;

@@ -184,5 +184,7 @@ def test_clipping_rays_to_the_occupied_box_changes_no_pixel(ctx, tmp_path, monke
     whole = [render(ctx, small, cam, 48, settings=settings) for cam in cams]
     for a, b in zip(clipped, whole, strict=True):
         assert (b.rgba[..., 3] > 0.5).mean() > 0.05  # the sphere is in view
-        np.testing.assert_allclose(a.rgba, b.rgba, atol=2e-6)
+        # the marches start from different points, so positions round differently: up to
+        # 1e-6 on PoCL, 8.6e-6 on an H100 (NVIDIA's exp and log are not PoCL's)
+        np.testing.assert_allclose(a.rgba, b.rgba, atol=2e-5)
         assert np.array_equal(np.isfinite(a.depth), np.isfinite(b.depth))
