@@ -210,6 +210,13 @@ inline void gv_trace(__global float *trace, uint *count, float ev, float t, floa
 }
 
 #define GV_LONG_STEPS_ABOVE 2.0f /* step factor above which steps cross brick faces */
+/* Above that factor, a step whose extinction differs from the previous sample's by more than
+ * this optical depth (|sigma - sigma_prev| * ds) is taken again at half its length, down to
+ * GV_LONG_STEPS_ABOVE voxels; the length doubles back, step by step, where the field is smooth.
+ * Long steps are then spent where the medium changes little: without it, a step of 8 voxels
+ * lands anywhere in a thin shell and its colour is that of a random depth in it. 0.05 gave the
+ * best trade of the values measured (0.025, 0.05, 0.1, 0.2; docs/GUIDE.md). */
+#define GV_REFINE_TAU 0.05f
 
 /* Everything one ray carries from instance to instance. */
 typedef struct {
@@ -277,6 +284,8 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
     path.level_b = 0u;
     uint path_la = GV_NONE, path_lb = GV_NONE;
     int3 path_cell = (int3)(-1);
+    float shrink = 1.0f;     /* this step's length over the step factor's (refinement) */
+    float sigma_prev = 0.0f; /* extinction of the last step composited (0 before the box: empty) */
     for (uint step = 0u; s < L && step < P->max_steps; ++step) {
         float tcam = t0 + s;
         /* the cone's diameter is a world length; in model units it shrinks with the scale */
@@ -301,6 +310,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
 
         if (path.region != GV_NONE) {
             gv_rnode n = nodes[path.region];
+            sigma_prev = GV_NODE_KIND(n) == GV_TERMINAL ? fmax(n.density, 0.0f) * ext : 0.0f;
             float ds = fmin(eps + gv_exit(u, inv_ud, path.level_b), L - s);
             float dens = 0.0f;
             if (GV_NODE_KIND(n) == GV_TERMINAL) {
@@ -316,7 +326,8 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
         } else {
             /* step from the voxel size of the finest level actually sampled */
             float lev = fmin(lf, (float)path.level_b);
-            float ds_want = P->step_factor * size / (res * exp2(lev));
+            float factor = P->step_factor * shrink;
+            float ds_want = factor * size / (res * exp2(lev));
             /* a step ends at the latest on the face of the finest node sampled */
             float ds_face = eps + gv_exit(u, inv_ud, path.level_b);
             float ds = fmin(fmin(ds_want, ds_face), L - s);
@@ -327,7 +338,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
              * a few voxels would buy nothing. Where the midpoint lies in an empty or terminal
              * node the step still ends on the face, so those stay exact. */
             gv_path sp = path;
-            if (P->step_factor > GV_LONG_STEPS_ABOVE && ds_want > ds_face) {
+            if (factor > GV_LONG_STEPS_ABOVE && ds_want > ds_face) {
                 float dl = fmin(ds_want, L - s);
                 float3 um2 = ub + ud * (s + 0.5f * dl);
                 /* a midpoint still in the cell of the start has the same nodes */
@@ -353,6 +364,12 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                 sm.c = mix(sa.c, sb.c, frac);
             }
             float sigma = fmax(sm.d, 0.0f) * ext;
+            if (factor > GV_LONG_STEPS_ABOVE && fabs(sigma - sigma_prev) * ds > GV_REFINE_TAU) {
+                shrink *= 0.5f; /* nothing composited: the same start, half the length */
+                continue;
+            }
+            shrink = fmin(1.0f, 2.0f * shrink);
+            sigma_prev = sigma;
             float3 c = sm.c * tint;
             if (lit && slot_a != GV_NONE && sigma > 0.0f) {
                 uint lvl = GV_NODE_LEVEL(nodes[nodes[sp.na].slot == slot_a ? sp.na : sp.ba]);
