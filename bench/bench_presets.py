@@ -1,13 +1,16 @@
 """Frame time of each named preset on the trade-off sweep's scenes and views, without references.
 
     python bench/bench_presets.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--frames 5]
+                                  [--sizes WxH,WxH...]
 
 The sweep (bench/bench_tradeoff.py) measures time and error for every configuration and picks
 the presets; the error of a configuration does not depend on the device (the same kernels, the
 software filter), its time does. This times the three presets of runtime/presets.py alone on
 the sweep's bakes (torus and nebula, depth 6, 8^3 bricks) and views (three 64x64 views), as
 the sweep does: the render kernel's device time, best of ``--frames`` warm frames, summed over
-the views; then the fast preset's speed-up over the accurate one per scene.
+the views; then the fast preset's speed-up over the accurate one per scene. ``--sizes`` times
+the same views at other image sizes too (on a GPU the sweep's 64x64 keeps only a few warps
+busy, so its times are the latency of the longest rays; larger images show the throughput).
 """
 
 from __future__ import annotations
@@ -41,10 +44,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="write the rows here")
     ap.add_argument("--quick", action="store_true", help="the quick sweep's bakes and views (a smoke run)")
     ap.add_argument("--frames", type=int, default=5)
+    ap.add_argument("--sizes", default=None, help="image sizes WxH,... (default: the sweep's)")
     args = ap.parse_args(argv)
     from gv.tools.hypertexture import bake
 
     cfg = QUICK if args.quick else FULL
+    sizes = [(cfg.width, cfg.height)]
+    if args.sizes:
+        sizes = [tuple(int(v) for v in wh.lower().split("x")) for wh in args.sizes.split(",")]
     ctx = get_context(args.device)
     cams = [orbit(d, az, el) for d, az, el in cfg.views]
     rows, speedups = [], {}
@@ -52,22 +59,23 @@ def main(argv: list[str] | None = None) -> int:
         for scene, params in default_scenes().items():
             path = Path(tmp) / f"{scene}.gvo"
             bake(ctx, dataclasses.replace(params, brick=cfg.brick[0], max_depth=cfg.max_depth[0]), path)
-            seconds = {}
-            for name, preset in PRESETS.items():
-                knobs = {k: v for k, v in preset.items() if k != "filter"}
-                s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
-                total = 0.0
-                for cam in cams:
-                    with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=str(preset["filter"])) as r:
-                        total += warm_render_time(r, cam, cfg.width, cfg.height, s, args.frames)[0]
-                seconds[name] = total
-                size = f"{cfg.width}x{cfg.height}x{len(cams)} views"
-                rows.append({"case": f"{scene} {name}", "size": size, "seconds": total, "fps": len(cams) / total})
-                print(f"{scene:>7} {name:>9}: {total * 1e3:8.3f} ms", flush=True)
-            speedups[scene] = seconds["accurate"] / seconds["fast"]
+            for width, height in sizes:
+                seconds = {}
+                size = f"{width}x{height}x{len(cams)} views"
+                for name, preset in PRESETS.items():
+                    knobs = {k: v for k, v in preset.items() if k != "filter"}
+                    s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
+                    total = 0.0
+                    for cam in cams:
+                        with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=str(preset["filter"])) as r:
+                            total += warm_render_time(r, cam, width, height, s, args.frames)[0]
+                    seconds[name] = total
+                    rows.append({"case": f"{scene} {name}", "size": size, "seconds": total, "fps": len(cams) / total})
+                    print(f"{scene:>7} {width}x{height} {name:>9}: {total * 1e3:8.3f} ms", flush=True)
+                speedups[f"{scene} {width}x{height}"] = seconds["accurate"] / seconds["fast"]
     print(f"\ndevice: {ctx.info.label}")
-    for scene, x in speedups.items():
-        print(f"{scene}: fast is {x:.2f}x quicker than accurate (goal 5x)")
+    for case, x in speedups.items():
+        print(f"{case}: fast is {x:.2f}x quicker than accurate (goal 5x)")
     if args.json:
         doc = {"bench": "presets", "device": ctx.info.label, "rows": rows, "speedup_fast_vs_accurate": speedups}
         Path(args.json).write_text(json.dumps(doc, indent=1))

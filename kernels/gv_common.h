@@ -20,6 +20,7 @@ typedef struct {
     uint max_depth;  /* deepest level of the file */
     float4 occupied_lo; /* xyz: the box of every non-empty node, in the unit cube [0, 1]^3: */
     float4 occupied_hi; /* rays are clipped to it (outside it the volume is empty) */
+    float4 occupied_sphere; /* and to this sphere (xyz: centre, the box's; w: radius) */
 } gv_volume;
 
 #endif

@@ -228,7 +228,7 @@ typedef struct {
 
 /* The ray (o, d) (camera-relative world space, d unit) in instance I's unit cube:
  * uo + ud·t for t in model units; returns the model-space span [t0, t1] (empty if t0 >= t1)
- * over which it crosses the occupied box (outside it every node is empty). */
+ * over which it crosses the occupied box and sphere (outside them every node is empty). */
 inline float2 gv_instance_ray(__constant gv_volume *V, __global const gv_instance *I, float3 o, float3 d,
                               float3 *uo, float3 *ud)
 {
@@ -243,7 +243,19 @@ inline float2 gv_instance_ray(__constant gv_volume *V, __global const gv_instanc
     float3 inv_ud = 1.0f / *ud;
     float3 ta = (V->occupied_lo.xyz - *uo) * inv_ud, tb = (V->occupied_hi.xyz - *uo) * inv_ud;
     float3 tmin = fmin(ta, tb), tmax = fmax(ta, tb);
-    return (float2)(fmax(fmax(fmax(tmin.x, tmin.y), tmin.z), 0.0f), fmin(fmin(tmax.x, tmax.y), tmax.z));
+    float2 span = (float2)(fmax(fmax(fmax(tmin.x, tmin.y), tmin.z), 0.0f), fmin(fmin(tmax.x, tmax.y), tmax.z));
+    /* the sphere, from the ray's closest approach to its centre (no cancellation between
+     * large terms); widened by the rounding of that point, which grows with the distance */
+    float3 w = *uo - V->occupied_sphere.xyz;
+    float a = dot(*ud, *ud);
+    float tc = -dot(w, *ud) / a;
+    float3 q = w + *ud * tc;
+    float r = V->occupied_sphere.w * (1.0f + 1e-5f) + 1e-5f * length(w);
+    float h2 = (r * r - dot(q, q)) / a;
+    if (!(h2 >= 0.0f))
+        return (float2)(1.0f, 0.0f);
+    float h = sqrt(h2);
+    return (float2)(fmax(span.x, tc - h), fmin(span.y, tc + h));
 }
 
 /* World-space entry distance of the ray into instance I, +inf if it misses or starts beyond tlim. */

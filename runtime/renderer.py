@@ -28,7 +28,7 @@ from gv.cl.timing import KernelTimer
 from gv.cl.volume import VOLUME_DTYPE, volume_record
 from gv.errors import GvInputError
 from gv.format.layout import NONE
-from gv.format.occupancy import occupied_box
+from gv.format.occupancy import occupied_bounds
 from gv.format.reader import GvoFile
 from gv.runtime.cache import BrickCache
 from gv.runtime.camera import Camera
@@ -141,7 +141,7 @@ class Renderer:
         c, mf = self.ctx.context, cl.mem_flags
         layout = self.gvo.layout
         ox, oy, oz = self.gvo.origin
-        self.occupied = occupied_box(self.gvo.nodes)
+        self.occupied = occupied_bounds(self.gvo.nodes)
         vol = volume_record(
             (ox, oy, oz), self.gvo.size, layout.brick_res, layout.border, self.gvo.max_depth, self.occupied
         )
@@ -151,7 +151,7 @@ class Renderer:
         self._trace = cl.Buffer(c, mf.READ_WRITE, 4 * (1 + TRACE_MAX * TRACE_FIELDS))
         self._size = (0, 0)
         self.frame = 0
-        self.instances = InstanceSet(self.ctx, self.gvo.origin, self.gvo.size, self.occupied)
+        self.instances = InstanceSet(self.ctx, self.gvo.origin, self.gvo.size, self.occupied[:2])
         self._none = cl.Buffer(c, mf.READ_ONLY, 16)  # stands for an absent depth limit or colour input
 
     # -- frame -----------------------------------------------------------------------------

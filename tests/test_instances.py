@@ -142,9 +142,9 @@ def test_instance_list_with_nan_is_refused_before_device_work(ctx, sphere) -> No
             r.set_instances([])
 
 
-def test_occupied_box_holds_every_non_empty_leaf_and_little_else(tmp_path) -> None:
+def test_occupied_box_and_sphere_hold_every_non_empty_leaf_and_little_else(tmp_path) -> None:
     from gv.format.layout import EMPTY, NONE
-    from gv.format.occupancy import occupied_box
+    from gv.format.occupancy import occupied_box, occupied_radius
     from gv.format.reader import GvoFile
 
     small = bake_sphere(tmp_path / "small.gvo", depth=4, radius=0.4, shell=0.2)
@@ -169,10 +169,17 @@ def test_occupied_box_holds_every_non_empty_leaf_and_little_else(tmp_path) -> No
     np.testing.assert_array_equal(hi, np.max([b for _, b in leaves], axis=0))
     # a sphere of radius 0.6 in a cube of half-edge 1 leaves the cube's rim empty
     assert np.all(lo >= 0.125) and np.all(hi <= 0.875)
+    # the sphere about the box's centre reaches the farthest corner of a leaf, and no farther
+    centre = 0.5 * (lo + hi)
+    corners = [np.where([(k >> a) & 1 for a in range(3)], b, a) for a, b in leaves for k in range(8)]
+    farthest = max(float(np.linalg.norm(c - centre)) for c in corners)
+    assert occupied_radius(nodes, centre) == pytest.approx(farthest, rel=1e-12)
+    # round: the sphere misses the box's corners (rays through them are not marched)
+    assert farthest < 0.9 * float(np.linalg.norm(hi - centre))
 
 
 def test_clipping_rays_to_the_occupied_box_changes_no_pixel(ctx, tmp_path, monkeypatch) -> None:
-    """Outside the occupied box every node is empty: clipping the rays there (the default)
+    """Outside the occupied box and sphere every node is empty: clipping the rays there (the default)
     renders what marching the whole root cube renders, from outside and from inside the cube."""
     import gv.runtime.renderer as renderer_mod
 
@@ -180,7 +187,7 @@ def test_clipping_rays_to_the_occupied_box_changes_no_pixel(ctx, tmp_path, monke
     settings = RenderSettings(density_scale=8.0, step_factor=0.5, lod_bias=0.5)
     cams = [Camera((1.6, 1.1, 2.9), (0.0, 0.0, 0.0), fov=40.0), Camera((0.9, 0.1, 0.8), (0.0, 0.0, 0.0), fov=70.0)]
     clipped = [render(ctx, small, cam, 48, settings=settings) for cam in cams]
-    monkeypatch.setattr(renderer_mod, "occupied_box", lambda nodes: (np.zeros(3), np.ones(3)))
+    monkeypatch.setattr(renderer_mod, "occupied_bounds", lambda nodes: (np.zeros(3), np.ones(3), 0.5 * 3**0.5))
     whole = [render(ctx, small, cam, 48, settings=settings) for cam in cams]
     for a, b in zip(clipped, whole, strict=True):
         assert (b.rgba[..., 3] > 0.5).mean() > 0.05  # the sphere is in view
