@@ -195,3 +195,14 @@ def test_clipping_rays_to_the_occupied_box_changes_no_pixel(ctx, tmp_path, monke
         # 1e-6 on PoCL, 8.6e-6 on an H100 (NVIDIA's exp and log are not PoCL's)
         np.testing.assert_allclose(a.rgba, b.rgba, atol=2e-5)
         assert np.array_equal(np.isfinite(a.depth), np.isfinite(b.depth))
+    # and the comparison can fail: a sphere 30% smaller cuts the object (the leaves' far
+    # corners reach beyond the visible density, so 15-25% smaller still cut nothing seen)
+    from gv.format.occupancy import occupied_bounds
+
+    def shrunk(nodes):
+        lo, hi, radius = occupied_bounds(nodes)
+        return lo, hi, 0.7 * radius
+
+    monkeypatch.setattr(renderer_mod, "occupied_bounds", shrunk)
+    cut = render(ctx, small, cams[0], 48, settings=settings)
+    assert np.abs(cut.rgba - whole[0].rgba).max() > 0.05
