@@ -29,14 +29,9 @@ def _leaf_cells(nodes: np.ndarray) -> Iterator[tuple[np.ndarray, int]]:
         level += 1
 
 
-def occupied_box(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) in the root's unit cube of the union of the non-empty leaves' cubes.
-
-    Boxes are exact multiples of node sizes, so clipping a ray to them drops only empty
-    space. An all-empty file gives lo = hi = 0 (every ray misses).
-    """
+def _box(leaves: list[tuple[np.ndarray, int]]) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    for cells, level in _leaf_cells(nodes):
+    for cells, level in leaves:
         n = float(1 << level)
         lo = np.minimum(lo, cells.min(axis=0) / n)
         hi = np.maximum(hi, (cells.max(axis=0) + 1) / n)
@@ -45,20 +40,34 @@ def occupied_box(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def occupied_radius(nodes: np.ndarray, centre: np.ndarray) -> float:
-    """Radius of the sphere about ``centre`` (unit cube) holding every non-empty leaf's cube:
-    its farthest corner. With the box it bounds round objects far tighter than the box
-    alone (a ray through a corner of a sphere's box meets only empty nodes). 0 when empty."""
+def _radius(leaves: list[tuple[np.ndarray, int]], centre: np.ndarray) -> float:
     radius = 0.0
     c = np.asarray(centre, dtype=np.float64)
-    for cells, level in _leaf_cells(nodes):
+    for cells, level in leaves:
         n = float(1 << level)
         far = np.maximum(np.abs(cells / n - c), np.abs((cells + 1) / n - c))
         radius = max(radius, float(np.sqrt((far * far).sum(axis=1)).max()))
     return radius
 
 
+def occupied_box(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) in the root's unit cube of the union of the non-empty leaves' cubes.
+
+    Boxes are exact multiples of node sizes, so clipping a ray to them drops only empty
+    space. An all-empty file gives lo = hi = 0 (every ray misses).
+    """
+    return _box(list(_leaf_cells(nodes)))
+
+
+def occupied_radius(nodes: np.ndarray, centre: np.ndarray) -> float:
+    """Radius of the sphere about ``centre`` (unit cube) holding every non-empty leaf's cube:
+    its farthest corner. With the box it bounds round objects far tighter than the box
+    alone (a ray through a corner of a sphere's box meets only empty nodes). 0 when empty."""
+    return _radius(list(_leaf_cells(nodes)), centre)
+
+
 def occupied_bounds(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """(lo, hi, radius): the occupied box and the sphere about its centre (see above)."""
-    lo, hi = occupied_box(nodes)
-    return lo, hi, occupied_radius(nodes, 0.5 * (lo + hi))
+    """(lo, hi, radius): the occupied box and the sphere about its centre, from one walk."""
+    leaves = list(_leaf_cells(nodes))
+    lo, hi = _box(leaves)
+    return lo, hi, _radius(leaves, 0.5 * (lo + hi))
