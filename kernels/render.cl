@@ -5,7 +5,8 @@
  * picks a continuous level lf: the level whose voxel (size / (res * 2^l)) matches the
  * diameter times the LOD bias. The sample is trilinear in the brick of level floor(lf) and in
  * that of the next level, blended linearly by the fraction (quadrilinear: no popping).
- * Empty nodes are crossed in one step and terminal (constant) nodes in closed form. Missing
+ * Empty nodes are crossed in one step and terminal (constant) nodes in closed form; so are
+ * the zero blocks of a brick (its cells two levels down where every sample is <= 0). Missing
  * bricks fall back to the deepest resident ancestor (else the node's mean) and are requested;
  * every slot sampled gets this frame's timestamp, which drives the LRU replacement.
  */
@@ -151,6 +152,54 @@ inline gv_samp gv_node_sample(__global const gv_rnode *nodes, GV_POOL_PARAMS, ui
         return gv_sample_brick(GV_POOL_ARGS, b.slot, gv_local(u, GV_NODE_LEVEL(b)));
     }
     return gv_const(n);
+}
+
+/* Whether u is in a zero block of the brick in `slot`, that of a level-`level` node: the
+ * blocks are the node's cells two levels down (gv.runtime.zero_blocks). */
+inline bool gv_in_zero_block(GV_POOL_PARAMS, uint slot, float3 u, uint level)
+{
+    int3 k = gv_cell(u, level + 2u) & 3;
+    uint b = (uint)((k.z * 4 + k.y) * 4 + k.x);
+    uint2 m = zmask[slot];
+    return (((b < 32u ? m.x : m.y) >> (b & 31u)) & 1u) != 0u;
+}
+
+/* How far the march can jump from s: across the zero blocks, one after the other, of the
+ * resident bricks that the sample at u would read (both levels when it blends two), within
+ * the finest node sampled and the span L; 0 when u is not in one. Every sample in a zero
+ * block is <= 0, so the jump composites exactly what the steps would have (nothing). */
+inline float gv_zero_run(__global const gv_rnode *nodes, GV_POOL_PARAMS, gv_path path, float frac, float3 ub,
+                         float3 ud, float3 inv_ud, float s, float eps, float L, uint frame,
+                         __global uint *slot_time, uint *hits)
+{
+    gv_rnode na = nodes[path.na];
+    if (GV_NODE_KIND(na) != GV_BRICK || na.slot >= GV_SLOT_BAD)
+        return 0.0f;
+    bool two = frac > 0.0f && path.nb != path.na;
+    gv_rnode nb = two ? nodes[path.nb] : na;
+    if (two && (GV_NODE_KIND(nb) != GV_BRICK || nb.slot >= GV_SLOT_BAD))
+        return 0.0f;
+    uint lva = GV_NODE_LEVEL(na), lvb = GV_NODE_LEVEL(nb);
+    int3 node_cell = gv_cell(ub + ud * (s + eps), lvb);
+    float run = 0.0f;
+    /* a ray crosses at most 10 of a node's 4 x 4 x 4 blocks */
+    for (uint i = 0u; i < 12u && s + run < L; ++i) {
+        float3 u = ub + ud * (s + run + eps);
+        if (any(gv_cell(u, lvb) != node_cell) || !gv_in_zero_block(GV_POOL_ARGS, na.slot, u, lva) ||
+            (two && !gv_in_zero_block(GV_POOL_ARGS, nb.slot, u, lvb)))
+            break;
+        /* the blocks of the finer level lie inside those of the coarser */
+        run += eps + gv_exit(u, inv_ud, lvb + 2u);
+    }
+    if (run > 0.0f) {
+        slot_time[na.slot] = frame;
+        ++*hits;
+        if (two) {
+            slot_time[nb.slot] = frame;
+            ++*hits;
+        }
+    }
+    return fmin(run, L - s);
 }
 
 /* Lambert factor from the density gradient in one brick (central differences over one voxel,
@@ -336,6 +385,16 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                          ds * sc);
             s += ds;
         } else {
+            float run = gv_zero_run(nodes, GV_POOL_ARGS, path, frac, ub, ud, inv_ud, s, eps, L, P->frame, slot_time,
+                                    &R->hits);
+            if (run > 0.0f) {
+                if (R->tracing)
+                    gv_trace(trace, &R->n_trace, GV_EV_ZERO, tcam * sc, lf, path.level_b,
+                             V->origin.xyz + (ub + ud * s) * size, 0.0f, 1.0f - R->acc.T, run * sc);
+                s += run;
+                sigma_prev = 0.0f;
+                continue;
+            }
             /* step from the voxel size of the finest level actually sampled */
             float lev = fmin(lf, (float)path.level_b);
             float factor = P->step_factor * shrink;
@@ -601,6 +660,14 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
 }
 
 /* After uploads and evictions: point nodes at their new slots (GV_NONE when evicted). */
+/* After uploads: the zero-block masks of the slots filled. */
+__kernel void set_zero_masks(__global uint2 *zmask, __global const uint *slots, __global const uint2 *masks, uint n)
+{
+    uint i = get_global_id(0);
+    if (i < n)
+        zmask[slots[i]] = masks[i];
+}
+
 __kernel void set_slots(__global gv_rnode *nodes, __global const uint *node_ids, __global const uint *slots, uint n)
 {
     uint i = get_global_id(0);

@@ -7,6 +7,8 @@
  *   GV_SLOT_STRIDE  bytes per slot (buffer pools); GV_COLOR_OFFSET: start of the colour block
  *   GV_DENSITY_TYPE, GV_COLOR_TYPE  channel storage: 1 u8, 2 s8, 3 f16, 4 f32 (colour 0: none)
  *
+ * Both pools come with `zmask`, the zero-block mask of each slot (gv.runtime.zero_blocks).
+ *
  * `lc` is the position inside the node's cube, [0, 1]^3 (up to half a voxel beyond, for gradients). Voxel v of the brick has its
  * centre at lc (v + 1/2) / GV_RES and the border voxels v = -1 and v = GV_RES continue the
  * neighbour's lattice, so reading only this brick is seamless across brick faces.
@@ -21,8 +23,8 @@ typedef struct {
 
 #ifdef GV_FILTER_SW
 
-#define GV_POOL_PARAMS __global const uchar *pool
-#define GV_POOL_ARGS pool
+#define GV_POOL_PARAMS __global const uchar *pool, __global const uint2 *zmask
+#define GV_POOL_ARGS pool, zmask
 
 #if GV_DENSITY_TYPE == 1
 #define GV_LOAD_D(b, i) ((float)(b)[i] * (1.0f / 255.0f))
@@ -71,8 +73,8 @@ inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
 
 #else /* hardware trilinear filtering of 3D images */
 
-#define GV_POOL_PARAMS __read_only image3d_t dens_img, __read_only image3d_t color_img
-#define GV_POOL_ARGS dens_img, color_img
+#define GV_POOL_PARAMS __read_only image3d_t dens_img, __read_only image3d_t color_img, __global const uint2 *zmask
+#define GV_POOL_ARGS dens_img, color_img, zmask
 
 __constant sampler_t gv_linear = CLK_NORMALIZED_COORDS_FALSE | CLK_ADDRESS_CLAMP_TO_EDGE | CLK_FILTER_LINEAR;
 

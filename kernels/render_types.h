@@ -37,5 +37,6 @@ typedef struct {
 #define GV_EV_SAMPLE 0.0f
 #define GV_EV_EMPTY 1.0f
 #define GV_EV_TERMINAL 2.0f
+#define GV_EV_ZERO 3.0f /* zero blocks of a brick crossed */
 
 #endif

@@ -8,6 +8,8 @@ What lives on the device:
   RGBA in the channels' own storage formats, so the hardware filters trilinearly and the
   1-voxel borders make that seamless) or, with ``filter="sw"``, one byte buffer of raw bricks
   the kernel filters itself (exact weights; no image support needed);
+- per slot, the zero-block mask of its brick (runtime/zero_blocks.py), computed on the host
+  from the brick's density as it is staged;
 - one timestamp per slot (the last frame that sampled it) and one request flag per node.
 
 Replacement: after a frame, the requested nodes (compacted on the device, ascending node id
@@ -31,6 +33,7 @@ from gv.format.layout import BRICK, NONE, TERMINAL
 from gv.format.reader import GvoFile
 from gv.runtime.producer import Producer
 from gv.runtime.structs import RNODE_DTYPE, SLOT_BAD
+from gv.runtime.zero_blocks import zero_block_masks
 
 FILTERS = ("hw", "sw")
 TYPE_CODES = {"u8": 1, "s8": 2, "f16": 3, "f32": 4}
@@ -162,6 +165,8 @@ class BrickCache:
         self.requests = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros)
         zeros = np.zeros(self.capacity, np.uint32)
         self.slot_time = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros)
+        zeros = np.zeros((self.capacity, 2), np.uint32)
+        self.zero_masks = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros)
         self.slot_owner = np.full(self.capacity, -1, dtype=np.int64)  # node held by each slot
         self.slot_loaded = np.zeros(self.capacity, dtype=np.int64)  # frame each slot was filled
         self.resident: dict[int, int] = {}  # node -> slot
@@ -182,7 +187,11 @@ class BrickCache:
         self._staging_host = mapped
         self._staging_host[:] = 0
         self._staging = cl.Buffer(context, mf.READ_ONLY, n_staging)
-        self.set_slots_kernel = cl.Kernel(build(ctx, "render.cl", self.defines()), "set_slots")
+        program = build(ctx, "render.cl", self.defines())
+        self.set_slots_kernel = cl.Kernel(program, "set_slots")
+        self.set_zero_masks_kernel = cl.Kernel(program, "set_zero_masks")
+        self._mask_slots = cl.Buffer(context, mf.READ_ONLY, 4 * self._batch)
+        self._mask_values = cl.Buffer(context, mf.READ_ONLY, 8 * self._batch)
         if self.scatter:
             name = "scatter_buffer" if filter == "sw" else "scatter_images"
             self.scatter_kernel = cl.Kernel(build(ctx, "upload.cl", self.upload_defines()), name)
@@ -328,6 +337,7 @@ class BrickCache:
             n_bytes = len(chunk) * self.stride
             ev = cl.enqueue_copy(q, self._staging, self._staging_host[:n_bytes], is_blocking=True)
             self.timer.record("upload_bricks", ev)
+            self._set_zero_masks(chunk, slots[start : start + len(chunk)])
             if self.scatter:
                 self._scatter(slots[start : start + len(chunk)])
                 continue
@@ -371,6 +381,17 @@ class BrickCache:
         size = (-(-items // 64) * 64, n)
         args = (self._staging, self._slot_ids, np.uint32(n), *self.pool_args())
         self.timer.launch("pool_scatter", self.scatter_kernel, size, (64, 1), *args)
+
+    def _set_zero_masks(self, raws: list[bytes], slots: np.ndarray) -> None:
+        n_dens = self.gvo.layout.channel_bytes(self.density)
+        dtype = self.density.ctype.dtype
+        dens = self.density.dequantize(np.stack([np.frombuffer(raw, np.uint8, n_dens).view(dtype) for raw in raws]))
+        masks = zero_block_masks(dens.reshape(len(raws), self.side, self.side, self.side), self.gvo.layout.brick_res)
+        q, n = self.ctx.queue, len(raws)
+        cl.enqueue_copy(q, self._mask_slots, slots.astype(np.uint32), is_blocking=True)
+        cl.enqueue_copy(q, self._mask_values, masks, is_blocking=True)
+        args = (self.zero_masks, self._mask_slots, self._mask_values, np.uint32(n))
+        self.timer.launch("set_zero_masks", self.set_zero_masks_kernel, (-(-n // 64) * 64,), (64,), *args)
 
     def _stage(self, at: int, raw: bytes) -> None:
         data = np.frombuffer(raw, np.uint8)

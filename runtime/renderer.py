@@ -44,7 +44,7 @@ LOCAL = (8, 8)
 
 TRACE_DTYPE = np.dtype(
     [
-        ("event", np.float32),  # 0 sample, 1 empty node skipped, 2 terminal node integrated
+        ("event", np.float32),  # 0 sample, 1 empty node skipped, 2 terminal node integrated, 3 zero blocks crossed
         ("t", np.float32),  # ray distance of the sample (of the segment start for nodes)
         ("lod", np.float32),  # continuous level from the cone diameter
         ("level", np.float32),  # finest node level reached there
@@ -257,6 +257,7 @@ class Renderer:
             self._volume,
             cache.nodes,
             *cache.pool_args(),
+            cache.zero_masks,
             inst_buf,
             bvh_buf,
             limit_buf,

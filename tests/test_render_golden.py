@@ -3,7 +3,9 @@
 Thresholds, as OpenImageIO's own test suite states them: a pixel fails if a channel differs
 by more than 0.004; the test fails if more than 2% of the pixels fail or any channel differs
 by more than 0.012 (hard fail). References are 8-bit sRGB PNGs (straight alpha, as
-gv.runtime.image_io writes them). Regenerate them with ``GV_REGEN_GOLDEN=1 pytest
+gv.runtime.image_io writes them), compared premultiplied: the colour of a pixel whose alpha
+rounds to 0 is not seen, and a density of 1e-7 more or less at a silhouette flips it between
+black and the full colour. Regenerate them with ``GV_REGEN_GOLDEN=1 pytest
 tests/test_render_golden.py``; a failure writes image / reference / difference PNGs under
 ``test-output/golden/<name>/``.
 """
@@ -47,8 +49,13 @@ CASES = [("sphere_hw", "hw"), ("sphere_sw", "sw"), ("wavy_hw", "hw")]
 
 
 def compare(image: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    """(percent of failing pixels, max channel error), both in 8-bit units / 255."""
-    err = np.abs(image.astype(np.float64) - reference.astype(np.float64)) / 255.0
+    """(percent of failing pixels, max channel error) of premultiplied RGBA, in units of 1/255."""
+
+    def premultiplied(pixels: np.ndarray) -> np.ndarray:
+        p = pixels.astype(np.float64) / 255.0
+        return np.concatenate([p[..., :3] * p[..., 3:], p[..., 3:]], axis=-1)
+
+    err = np.abs(premultiplied(image) - premultiplied(reference))
     per_pixel = err.max(axis=-1)
     return 100.0 * float(np.mean(per_pixel > FAIL)), float(err.max())
 
@@ -84,8 +91,16 @@ def test_golden_image(ctx, tmp_path, name, filter) -> None:
 def test_compare_detects_a_change() -> None:
     """The comparison itself: a one-level change passes, a visible one fails."""
     base = np.full((10, 10, 4), 100, dtype=np.uint8)
-    assert compare(base + 1, base) == (0.0, pytest.approx(1 / 255))
+    base[..., 3] = 255
+    bumped = base.copy()
+    bumped[..., :3] += 1
+    assert compare(bumped, base) == (0.0, pytest.approx(1 / 255))
     changed = base.copy()
-    changed[:2, :2] += 5  # 4% of the pixels off by 5/255
+    changed[:2, :2, :3] += 5  # 4% of the pixels off by 5/255
     percent, max_err = compare(changed, base)
     assert percent == pytest.approx(4.0) and max_err > FAIL
+    unseen = base.copy()
+    unseen[0, 0] = (255, 0, 0, 0)  # a colour under alpha 0
+    clear = base.copy()
+    clear[0, 0] = 0
+    assert compare(unseen, clear) == (0.0, 0.0)

@@ -1,0 +1,103 @@
+"""Zero blocks: the cells of a brick where every sample is <= 0 are crossed in one jump.
+
+The masks are checked against their definition and against trilinear samples; a render with
+them is checked against the same render with every mask cleared (nothing skipped).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pyopencl as cl
+import pytest
+from test_render_scenes import build_full_tree
+
+from gv.runtime.camera import Camera
+from gv.runtime.renderer import Renderer
+from gv.runtime.settings import RenderSettings
+from gv.runtime.zero_blocks import zero_block_masks
+
+EV_SAMPLE, EV_ZERO = 0.0, 3.0
+
+
+def trilinear(brick: np.ndarray, lc: np.ndarray, res: int) -> float:
+    """The kernel's software filter (render_sample.h) at lc in [0, 1]^3 of a (S, S, S) [z, y, x] brick."""
+    q = np.clip(lc, -0.5 / res, 1 + 0.5 / res) * res + 0.5
+    i0 = np.clip(np.floor(q).astype(int), 0, res)
+    f = q - i0
+    d = 0.0
+    for k in range(8):
+        o = np.array([k & 1, (k >> 1) & 1, (k >> 2) & 1])
+        w = np.prod(np.where(o == 1, f, 1 - f))
+        x, y, z = i0 + o
+        d += w * brick[z, y, x]
+    return d
+
+
+@pytest.mark.parametrize("res", [8, 16])
+def test_masks_follow_their_definition_and_bound_every_sample(res) -> None:
+    rng = np.random.default_rng(res)
+    side = res + 2
+    bricks = np.where(rng.random((6, side, side, side)) < 0.004, rng.random((6, side, side, side)), 0.0)
+    bricks[0] = 0.0  # all zero: every block
+    bricks[1, 5, 5, 5] = np.nan  # NaN is never skipped
+    bricks = bricks.astype(np.float32)
+    masks = zero_block_masks(bricks, res)
+    e = res // 4
+    some_set = some_clear = False
+    for n in range(len(bricks)):
+        word = int(masks[n, 0]) | int(masks[n, 1]) << 32
+        for b in range(64):
+            kz, ky, kx = b // 16, b // 4 % 4, b % 4
+            window = bricks[n, kz * e : kz * e + e + 2, ky * e : ky * e + e + 2, kx * e : kx * e + e + 2]
+            zero = bool((window <= 0).all())
+            assert bool(word >> b & 1) == zero, (n, b)
+            some_set |= zero
+            some_clear |= not zero
+            if zero:
+                for lc in (np.array([kx, ky, kz]) + rng.random((20, 3))) / 4:
+                    assert trilinear(bricks[n], lc, res) <= 0
+    assert masks[0, 0] == masks[0, 1] == 0xFFFFFFFF
+    assert some_set and some_clear
+
+
+def test_bricks_not_a_multiple_of_four_skip_nothing() -> None:
+    assert not zero_block_masks(np.zeros((2, 8, 8, 8), np.float32), 6).any()
+
+
+def ball(p: np.ndarray) -> np.ndarray:
+    """A soft ball of radius 0.18 at the centre: the bricks around it are mostly zero."""
+    r = np.linalg.norm(p - 0.5, axis=-1)
+    return np.clip((0.18 - r) * 30, 0, 1)
+
+
+@pytest.mark.parametrize("step_factor", [0.5, 4.0])
+def test_skipping_zero_blocks_keeps_the_error_and_saves_samples(ctx, tmp_path, step_factor) -> None:
+    path = build_full_tree(tmp_path / "ball.gvo", ball, depth=2, res=8)
+    cam = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=40)
+    s = RenderSettings(density_scale=25.0, light=(0.3, 0.8, 0.5), step_factor=step_factor)
+    w = h = 48
+    side, centre = (14, 14), (w // 2, h // 2)  # a ray by the ball's side, one through it
+    with Renderer(ctx, path, filter="sw") as r:
+        fine = r.render_until_converged(cam, w, h, replace(s, step_factor=0.05))
+        assert fine.stats.converged
+        skipped = r.render(cam, w, h, s)
+        traces = {p: r.render(cam, w, h, s, pixel=p).trace for p in (side, centre)}
+        # the same frame with every mask cleared: each zero sample is taken
+        cl.enqueue_fill_buffer(ctx.queue, r.cache.zero_masks, np.uint32(0), 0, r.cache.capacity * 8).wait()
+        full = r.render(cam, w, h, s)
+        assert full.stats.uploads == 0
+        traces_full = {p: r.render(cam, w, h, s, pixel=p).trace for p in (side, centre)}
+    for p in (side, centre):
+        assert (traces[p]["event"] == EV_ZERO).any(), p
+        assert not (traces_full[p]["event"] == EV_ZERO).any(), p
+        assert (traces[p]["event"] == EV_SAMPLE).sum() < (traces_full[p]["event"] == EV_SAMPLE).sum(), p
+    assert skipped.rgba[side[1], side[0], 3] == full.rgba[side[1], side[0], 3] == 0.0
+    assert full.rgba[centre[1], centre[0], 3] > 0.9
+    assert np.isfinite(skipped.rgba).all()
+    # steps start elsewhere after a jump, so samples land elsewhere: the image differs by the
+    # march's own error, which stays what it was (measured on PoCL, RMS against step 0.05:
+    # 0.00071 against 0.00079 at step 0.5, 0.0134 against 0.0106 at step 4)
+    rms = {k: float(np.sqrt(((im.rgba - fine.rgba) ** 2).mean())) for k, im in (("skip", skipped), ("full", full))}
+    assert rms["skip"] <= 1.5 * rms["full"] + 1e-4, rms
