@@ -4,7 +4,8 @@
  * distances t are in model units along a unit direction. At each step the cone diameter
  * picks a continuous level lf: the level whose voxel (size / (res * 2^l)) matches the
  * diameter times the LOD bias. The sample is trilinear in the brick of level floor(lf) and in
- * that of the next level, blended linearly by the fraction (quadrilinear: no popping).
+ * that of the next level, blended linearly by the fraction (quadrilinear: no popping), or, with
+ * level_filter "nearest", in the brick of the nearest level only.
  * Empty nodes are crossed in one step and terminal (constant) nodes in closed form; so are
  * the zero blocks of a brick (its cells two levels down where every sample is <= 0). Missing
  * bricks fall back to the deepest resident ancestor (else the node's mean) and are requested;
@@ -353,6 +354,8 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
         float diam = (P->diam0 + P->spread * tcam * sc) / sc;
         float lf = log2(size / (res * P->lod_bias * diam));
         lf = clamp(isnan(lf) ? (float)P->lod_max : lf, (float)P->lod_min, (float)P->lod_max);
+        if (P->lod_nearest)
+            lf = fmin(floor(lf + 0.5f), (float)P->lod_max); /* one brick per sample, not two */
         uint la = (uint)lf;
         float frac = lf - (float)la;
         uint lb = (frac > 0.0f && la < P->lod_max) ? la + 1u : la;

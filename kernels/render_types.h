@@ -29,6 +29,7 @@ typedef struct {
     uint n_bvh;       /* BVH nodes over them, 0: loop over every instance (the reference) */
     uint has_limit;   /* a per-pixel ray limit (occluder distance, world units) is given */
     uint has_color_in; /* a premultiplied colour behind the volume is given */
+    uint lod_nearest; /* 1: sample the nearest level only; 0: blend the two about lf */
 } gv_render_params;
 
 /* --pixel trace: one record of GV_TRACE_FIELDS floats per event, the count in element 0. */

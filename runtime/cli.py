@@ -22,7 +22,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.cli_tradeoff import add_tradeoff_parser
 from gv.runtime.presets import PRESETS, PresetAction
 from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
-from gv.runtime.settings import RenderSettings
+from gv.runtime.settings import LEVEL_FILTERS, RenderSettings
 
 COMMANDS = ("render", "devices", "tradeoff", "scene")
 
@@ -68,6 +68,7 @@ def settings_from(args: argparse.Namespace) -> RenderSettings:
     return RenderSettings(
         step_factor=args.step_factor,
         lod_bias=args.lod_bias,
+        level_filter=args.level_filter,
         opacity_cutoff=args.opacity_cutoff,
         density_scale=args.density_scale,
         depth_threshold=args.depth_threshold,
@@ -185,6 +186,9 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     d = RenderSettings()
     p.add_argument("--step-factor", type=float, default=d.step_factor, help="step / voxel size of the level")
     p.add_argument("--lod-bias", type=float, default=d.lod_bias, help="voxel size sought / cone diameter")
+    p.add_argument(
+        "--level-filter", choices=LEVEL_FILTERS, default=d.level_filter, help="blend two levels, or take the nearest"
+    )
     p.add_argument("--opacity-cutoff", type=float, default=d.opacity_cutoff, help="early ray termination")
     p.add_argument("--density-scale", type=float, default=d.density_scale, help="extinction per unit density, 1/units")
     p.add_argument("--depth-threshold", type=float, default=d.depth_threshold, help="opacity that defines depth")

@@ -66,7 +66,7 @@ def plot(result: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter
 
-    from gv.runtime.tradeoff import pareto_front
+    from gv.runtime.tradeoff import RENDER_KNOBS, pareto_front
 
     scenes = list(dict.fromkeys(r["scene"] for r in result["rows"]))
     fig, axes = plt.subplots(1, len(scenes), figsize=(6 * len(scenes), 4.5), squeeze=False)
@@ -74,13 +74,13 @@ def plot(result: dict, path: Path) -> None:
         groups: dict[tuple, list[dict]] = {}
         for r in result["rows"]:
             if r["group"] == "grid" and r["scene"] == scene:
-                groups.setdefault((r["step_factor"], r["lod_bias"], r["opacity_cutoff"]), []).append(r)
+                groups.setdefault(tuple(r[k] for k in RENDER_KNOBS), []).append(r)
         pts = [(1e3 * sum(r["seconds"] for r in g), max(r["rmse"] for r in g)) for g in groups.values()]
         ax.scatter(*zip(*pts, strict=True), s=14, c="0.6", label="grid (worst view)")
         front = sorted(pareto_front(pts), key=lambda i: pts[i][0])
         ax.plot([pts[i][0] for i in front], [pts[i][1] for i in front], "r.-", label="Pareto front")
         for name, p in result["presets"].items():
-            key = tuple(p["settings"][k] for k in ("step_factor", "lod_bias", "opacity_cutoff"))
+            key = tuple(p["settings"][k] for k in RENDER_KNOBS)
             g = groups.get(key)
             if g:
                 x, y = 1e3 * sum(r["seconds"] for r in g), max(r["rmse"] for r in g)
@@ -101,11 +101,13 @@ def plot(result: dict, path: Path) -> None:
 
 
 def preset_table(result: dict) -> str:
-    lines = [f"{'preset':<9} {'step':>6} {'lod':>6} {'cutoff':>7} {'filter':>6} {'ms':>9} {'worst dB':>9}"]
+    head = f"{'preset':<9} {'step':>6} {'lod':>6} {'cutoff':>7} {'levels':>7} {'filter':>6} {'ms':>9} {'worst dB':>9}"
+    lines = [head]
     for name, p in result["presets"].items():
         s = p["settings"]
         lines.append(
-            f"{name:<9} {s['step_factor']:6.3g} {s['lod_bias']:6.3g} {s['opacity_cutoff']:7.4g} {s['filter']:>6} "
+            f"{name:<9} {s['step_factor']:6.3g} {s['lod_bias']:6.3g} {s['opacity_cutoff']:7.4g} "
+            f"{s['level_filter']:>7} {s['filter']:>6} "
             f"{1e3 * p['seconds']:9.2f} {p['worst_psnr']:9.2f}"
         )
     lines.append("")

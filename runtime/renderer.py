@@ -172,6 +172,7 @@ class Renderer:
         p["lod_min"] = 0
         p["lod_max"] = depth if s.max_level is None else min(depth, s.max_level)
         p["n_instances"] = len(self.instances)
+        p["lod_nearest"] = s.level_filter == "nearest"
         return p
 
     def set_instances(self, instances: list[Instance], *, bvh: bool = True) -> None:

@@ -4,6 +4,7 @@
 |---|---|
 | step_factor | step over the voxel size of the level sampled (smaller: slower, more exact; above 2: crosses bricks) |
 | lod_bias | voxel size sought = cone diameter × lod_bias (> 1: coarser levels, faster, blurrier) |
+| level_filter | "linear": blend the two levels about that size (no popping); "nearest": the nearest (half the reads) |
 | opacity_cutoff | stop a ray once its opacity reaches this (1: never stop early) |
 | density_scale | extinction σ = density × density_scale, in 1 / model units |
 | depth_threshold | depth = first distance where the opacity reaches this |
@@ -21,11 +22,14 @@ from dataclasses import dataclass
 
 from gv.errors import GvInputError
 
+LEVEL_FILTERS = ("linear", "nearest")
+
 
 @dataclass(frozen=True)
 class RenderSettings:
     step_factor: float = 0.5
     lod_bias: float = 1.0
+    level_filter: str = "linear"
     opacity_cutoff: float = 0.995
     density_scale: float = 10.0
     depth_threshold: float = 0.5
@@ -43,6 +47,7 @@ class RenderSettings:
         finite = math.isfinite
         check("step_factor", finite(self.step_factor) and 1e-4 <= self.step_factor <= 64, "must be in [1e-4, 64]")
         check("lod_bias", finite(self.lod_bias) and 1e-6 <= self.lod_bias <= 1e6, "must be in [1e-6, 1e6]")
+        check("level_filter", self.level_filter in LEVEL_FILTERS, f"must be one of {', '.join(LEVEL_FILTERS)}")
         check("opacity_cutoff", 0 < self.opacity_cutoff <= 1, "must be in (0, 1]")
         check("density_scale", finite(self.density_scale) and self.density_scale >= 0, "must be finite, >= 0")
         check("depth_threshold", 0 < self.depth_threshold < 1, "must be in (0, 1)")

@@ -45,6 +45,7 @@ PARAMS_DTYPE = np.dtype(
         ("n_bvh", np.uint32),
         ("has_limit", np.uint32),
         ("has_color_in", np.uint32),
+        ("lod_nearest", np.uint32),
     ]
 )
 PARAMS = DeviceStruct("gv_render_params", "render_types.h", PARAMS_DTYPE)

@@ -9,6 +9,7 @@ the schema of tools/hypertexture.py; without scenes: the torus and nebula scenes
     step_factor = [0.25, 0.5, 1.0, 2.0]
     lod_bias = [0.25, 0.5, 1.0]
     opacity_cutoff = [0.98, 0.999]
+    level_filter = ["linear", "nearest"]
     filter = ["sw", "hw"]         # the first is the one the grid uses
     cache_mb = [256.0, 2.0]       # the first is the one the grid uses
     brick = [8, 16]               # bake knobs; the first value of each is the grid's bake
@@ -16,7 +17,7 @@ the schema of tools/hypertexture.py; without scenes: the torus and nebula scenes
     early_termination = [true, false]
 
 Method. Each scene is baked once per bake variant (brick, max depth, octave early termination).
-The grid is every (step factor, LOD bias, opacity cutoff) on the grid's bake, filter and
+The grid is every (step factor, LOD bias, opacity cutoff, level filter) on the grid's bake, filter and
 cache; the Pareto front and the presets come from it. Then each preset is measured again on
 every other value of the other knobs (one knob changed at a time; a brick size is compared at
 the same finest voxel size, its depth shifted), so each knob's effect is visible at three
@@ -48,9 +49,9 @@ import numpy as np
 from gv.errors import GvInputError
 from gv.runtime.camera import Camera, orbit
 from gv.runtime.reference import ReferenceImage, image_errors, reference_hypertexture
-from gv.runtime.settings import RenderSettings
+from gv.runtime.settings import LEVEL_FILTERS, RenderSettings
 
-RENDER_KNOBS = ("step_factor", "lod_bias", "opacity_cutoff")
+RENDER_KNOBS = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter")
 OTHER_KNOBS = ("filter", "cache_mb", "brick", "max_depth", "early_termination")
 BAKE_KNOBS = ("brick", "max_depth", "early_termination")
 
@@ -64,6 +65,7 @@ class SweepConfig:
     step_factor: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0)
     lod_bias: tuple[float, ...] = (0.25, 0.5, 1.0)
     opacity_cutoff: tuple[float, ...] = (0.98, 0.999)
+    level_filter: tuple[str, ...] = ("linear", "nearest")
     filter: tuple[str, ...] = ("sw", "hw")
     cache_mb: tuple[float, ...] = (256.0, 2.0)
     brick: tuple[int, ...] = (8, 16)
@@ -83,6 +85,8 @@ class SweepConfig:
                 raise GvInputError(f"sweep.{name} needs at least one value")
         if any(f not in ("hw", "sw") for f in self.filter):
             raise GvInputError(f"sweep.filter: each must be 'hw' or 'sw', got {self.filter}")
+        if any(f not in LEVEL_FILTERS for f in self.level_filter):
+            raise GvInputError(f"sweep.level_filter: each must be one of {LEVEL_FILTERS}, got {self.level_filter}")
         if any(b not in (8, 16) for b in self.brick):
             raise GvInputError(f"sweep.brick: each must be 8 or 16, got {self.brick}")
         if self.frames < 1:
