@@ -388,8 +388,14 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                          ds * sc);
             s += ds;
         } else {
-            float run = gv_zero_run(nodes, GV_POOL_ARGS, path, frac, ub, ud, inv_ud, s, eps, L, P->frame, slot_time,
-                                    &R->hits);
+            float run = 0.0f;
+#ifdef GV_ZERO_BLOCKS
+            /* only for steps no longer than a block: a longer step gains nothing from the jump
+             * (PoCL, step factor 8: 34 ms with steps alone, 42 ms with jumps) */
+            if (P->step_factor * shrink <= (float)(GV_RES / 4))
+                run = gv_zero_run(nodes, GV_POOL_ARGS, path, frac, ub, ud, inv_ud, s, eps, L, P->frame, slot_time,
+                                  &R->hits);
+#endif
             if (run > 0.0f) {
                 if (R->tracing)
                     gv_trace(trace, &R->n_trace, GV_EV_ZERO, tcam * sc, lf, path.level_b,

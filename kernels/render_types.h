@@ -30,6 +30,7 @@ typedef struct {
     uint has_limit;   /* a per-pixel ray limit (occluder distance, world units) is given */
     uint has_color_in; /* a premultiplied colour behind the volume is given */
     uint lod_nearest; /* 1: sample the nearest level only; 0: blend the two about lf */
+    uint pad0, pad1, pad2; /* the float4 members align the struct to 16 bytes on every device */
 } gv_render_params;
 
 /* --pixel trace: one record of GV_TRACE_FIELDS floats per event, the count in element 0. */

@@ -9,7 +9,7 @@ What lives on the device:
   1-voxel borders make that seamless) or, with ``filter="sw"``, one byte buffer of raw bricks
   the kernel filters itself (exact weights; no image support needed);
 - per slot, the zero-block mask of its brick (runtime/zero_blocks.py), computed on the host
-  from the brick's density as it is staged;
+  from the brick's density as it is staged (where rays use them: CPUs by default);
 - one timestamp per slot (the last frame that sampled it) and one request flag per node.
 
 Replacement: after a frame, the requested nodes (compacted on the device, ascending node id
@@ -116,8 +116,14 @@ class BrickCache:
         cache_bricks: int | None = None,
         filter: str = "hw",
         upload: str = "auto",
+        zero_blocks: bool | None = None,
     ) -> None:
-        """``upload``: "scatter" places each batch of bricks into its slots with one kernel
+        """``zero_blocks``: rays jump across the zero blocks of bricks (runtime/zero_blocks.py);
+        None: on CPUs only. On an H100 the test costs more than the samples it saves (the
+        presets at 1920x1080: 3.9 ms without, 5.1 ms with; a warp's rays jump and sample by
+        turns), on PoCL it saves them (one torus, 480x270: 177 ms without, 147 ms with).
+
+        ``upload``: "scatter" places each batch of bricks into its slots with one kernel
         launch (image pools need cl_khr_3d_image_writes), "copy" with one copy command per
         brick and channel, "auto" scatters buffer pools everywhere and image pools on GPUs
         only: PoCL writes images texel by texel in software, 2.7x slower than its copies
@@ -133,6 +139,7 @@ class BrickCache:
         if "density" not in names:
             raise GvInputError(f"{gvo.path}: no 'density' channel (channels: {names})")
         self.ctx, self.gvo, self.timer, self.filter = ctx, gvo, timer, filter
+        self.zero_blocks = ctx.info.kind == "cpu" if zero_blocks is None else bool(zero_blocks)
         self.side = layout.side
         self.density = layout.channel("density")
         self.color = layout.channel("color") if "color" in names and layout.channel("color").components == 4 else None
@@ -259,6 +266,8 @@ class BrickCache:
         }
         if self.ctx.info.kind == "gpu":
             d["GV_LOCAL_COUNTERS"] = 1
+        if self.zero_blocks:
+            d["GV_ZERO_BLOCKS"] = 1
         if self.filter == "sw":
             d.update(GV_FILTER_SW=1, GV_SLOT_STRIDE=self.stride, GV_COLOR_OFFSET=self.color_offset)
         else:
@@ -337,7 +346,8 @@ class BrickCache:
             n_bytes = len(chunk) * self.stride
             ev = cl.enqueue_copy(q, self._staging, self._staging_host[:n_bytes], is_blocking=True)
             self.timer.record("upload_bricks", ev)
-            self._set_zero_masks(chunk, slots[start : start + len(chunk)])
+            if self.zero_blocks:
+                self._set_zero_masks(chunk, slots[start : start + len(chunk)])
             if self.scatter:
                 self._scatter(slots[start : start + len(chunk)])
                 continue

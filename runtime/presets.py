@@ -2,15 +2,15 @@
 
 Chosen by measurement, not by guess: ``bench/bench_tradeoff.py`` (the sweep of
 runtime/tradeoff.py) on PoCL, 2-core AMD EPYC, 2026-12-13: torus and nebula hypertextures
-baked at depth 6 with 8^3 bricks, three 64x64 views each, a grid of 60 (step factor, LOD
-bias, opacity cutoff) with the software filter, error against the analytic reference. Each
+baked at depth 6 with 8^3 bricks, three 64x64 views each, a grid of 120 (step factor, LOD
+bias, opacity cutoff, level filter) with the software filter, error against the analytic reference. Each
 preset is the fastest configuration of the grid whose worst PSNR over both scenes and all
 views reaches its target (fast 31 dB, balanced 38 dB, accurate 45 dB); what the sweep
 measured for it (render kernel time summed over the 6 views, worst PSNR) is quoted on its
 line. The accuracy needs a bake deep enough for the view: at depth 5 the accurate preset
-gave 43.6 dB on the torus.
+gave 43.96 dB on the torus.
 
-A preset sets the step factor, LOD bias, opacity cutoff and filter; options given on the
+A preset sets the step factor, LOD bias, opacity cutoff, level filter and filter; options given on the
 command line before or after ``--preset`` keep their value (an option explicitly set to its
 default cannot be told apart from an unset one, and takes the preset's value).
 """
@@ -22,14 +22,26 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 51.2 ms, 31.02 dB (torus 31.02, nebula 34.89)
-    "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.98, "filter": "sw"},
-    # 106.0 ms, 39.72 dB (torus 39.72, nebula 41.72)
-    "balanced": {"step_factor": 8.0, "lod_bias": 0.25, "opacity_cutoff": 0.98, "filter": "sw"},
-    # 151.5 ms, 45.65 dB (torus 45.65, nebula 50.86): 3.0x the time of fast (torus 3.2x,
-    # nebula 2.8x), not the 5x hoped for: long steps refined at density jumps made this
-    # preset (step 4) cheaper by more than they made the fast one
-    "accurate": {"step_factor": 4.0, "lod_bias": 0.25, "opacity_cutoff": 0.995, "filter": "sw"},
+    # 41.4 ms, 31.16 dB (torus 31.16, nebula 34.90)
+    "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.98, "level_filter": "nearest", "filter": "sw"},
+    # 69.0 ms, 38.99 dB (torus 38.99, nebula 40.87)
+    "balanced": {
+        "step_factor": 4.0,
+        "lod_bias": 0.35,
+        "opacity_cutoff": 0.98,
+        "level_filter": "nearest",
+        "filter": "sw",
+    },
+    # 107.5 ms, 45.22 dB (torus 45.22, nebula 48.66): 2.6x the time of fast (torus 2.64x,
+    # nebula 2.56x), not the 5x hoped for: reading one level instead of two and refining long
+    # steps at density jumps made this preset cheaper by more than they made the fast one
+    "accurate": {
+        "step_factor": 2.0,
+        "lod_bias": 0.25,
+        "opacity_cutoff": 0.995,
+        "level_filter": "nearest",
+        "filter": "sw",
+    },
 }
 
 

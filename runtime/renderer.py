@@ -117,6 +117,7 @@ class Renderer:
         cache_bricks: int | None = None,
         filter: str = "hw",
         upload: str = "auto",
+        zero_blocks: bool | None = None,
     ) -> None:
         self.ctx = ctx or get_context()
         self.gvo = GvoFile(path)
@@ -130,6 +131,7 @@ class Renderer:
                 cache_bricks=cache_bricks,
                 filter=filter,
                 upload=upload,
+                zero_blocks=zero_blocks,
             )
         except BaseException:
             self.gvo.close()

@@ -46,6 +46,9 @@ PARAMS_DTYPE = np.dtype(
         ("has_limit", np.uint32),
         ("has_color_in", np.uint32),
         ("lod_nearest", np.uint32),
+        ("pad0", np.uint32),
+        ("pad1", np.uint32),
+        ("pad2", np.uint32),
     ]
 )
 PARAMS = DeviceStruct("gv_render_params", "render_types.h", PARAMS_DTYPE)

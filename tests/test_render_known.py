@@ -7,6 +7,7 @@ hardware filter weights get 2e-3 on the image path.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ import pytest
 from test_render_scenes import build_full_tree, build_level2_blocks, unit_cube_chords
 
 from gv.cl.device import POCL_PLATFORM
+from gv.errors import GvInputError
 from gv.runtime.camera import Camera
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
@@ -123,3 +125,31 @@ def test_linear_field_is_exact_across_bricks_and_levels(ctx, tmp_path, filter) -
     integral = lin(mid) * np.maximum(t1 - t0, 0)  # a linear function integrates to its midpoint value
     expected = 1 - np.exp(-2.0 * integral)
     assert np.abs(res.rgba[..., 3] - expected).max() < 10 * tol(ctx, filter)
+
+
+def test_nearest_level_filter_reads_one_level_and_stays_exact_on_a_linear_field(ctx, tmp_path) -> None:
+    """level_filter "nearest": each sample is the level nearest the cone's (the traced lod is
+    that level, a whole number, the blend's rounded), and a linear field, exact at every level,
+    stays exact."""
+    lin = lambda p: 0.3 + 0.4 * p[..., 0] + 0.2 * p[..., 1] + 0.1 * p[..., 2]  # noqa: E731
+    path = build_full_tree(tmp_path / "lin.gvo", lin, depth=2)
+    cam = Camera((1.4, 1.2, 1.6), (0.4, 0.45, 0.5), fov=60)
+    blend = RenderSettings(density_scale=2.0, opacity_cutoff=1.0, lod_bias=1.5, step_factor=0.7)
+    nearest = dataclasses.replace(blend, level_filter="nearest")
+    with Renderer(ctx, path, filter="sw") as r:
+        res = converged(r, cam, 32, 32, nearest)
+        t_near = r.render(cam, 32, 32, nearest, pixel=(16, 16)).trace
+        t_blend = r.render(cam, 32, 32, blend, pixel=(16, 16)).trace
+    lod_near = t_near["lod"][t_near["event"] == 0]
+    lod_blend = t_blend["lod"][t_blend["event"] == 0]
+    assert set(np.unique(lod_near)) == {1.0, 2.0}
+    assert np.any(lod_blend != np.round(lod_blend))
+    # the same steps (the step follows the level sampled): the rounded blend's levels
+    assert len(lod_near) > 5 and np.array_equal(lod_near[:3], np.round(lod_blend[:3]))
+    o, d = cam.rays(32, 32)
+    t0, t1 = unit_cube_chords(o, d)
+    mid = o + d * ((t0 + t1) / 2)[..., None]
+    expected = 1 - np.exp(-2.0 * lin(mid) * np.maximum(t1 - t0, 0))
+    assert np.abs(res.rgba[..., 3] - expected).max() < 10 * tol(ctx, "sw")
+    with pytest.raises(GvInputError, match="level-filter"):
+        RenderSettings(level_filter="cubic")

@@ -147,9 +147,9 @@ def test_preset_option() -> None:
     parse = build_parser().parse_args
     fast = PRESETS["fast"]
     a = parse(["render", "f.gvo", "--preset", "fast"])
-    assert (a.step_factor, a.lod_bias, a.opacity_cutoff, a.filter) == tuple(
-        fast[k] for k in ("step_factor", "lod_bias", "opacity_cutoff", "filter")
-    )
+    keys = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter", "filter")
+    assert set(fast) == set(keys)
+    assert tuple(getattr(a, k) for k in keys) == tuple(fast[k] for k in keys)
     b = parse(["render", "f.gvo", "--step-factor", "0.3", "--preset", "accurate", "--lod-bias", "3"])
     assert (b.step_factor, b.lod_bias) == (0.3, 3.0)
     assert b.opacity_cutoff == PRESETS["accurate"]["opacity_cutoff"]

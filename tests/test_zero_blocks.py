@@ -72,7 +72,7 @@ def ball(p: np.ndarray) -> np.ndarray:
     return np.clip((0.18 - r) * 30, 0, 1)
 
 
-@pytest.mark.parametrize("step_factor", [0.5, 4.0])
+@pytest.mark.parametrize("step_factor", [0.5, 2.0])
 def test_skipping_zero_blocks_keeps_the_error_and_saves_samples(ctx, tmp_path, step_factor) -> None:
     path = build_full_tree(tmp_path / "ball.gvo", ball, depth=2, res=8)
     cam = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=40)
@@ -98,6 +98,20 @@ def test_skipping_zero_blocks_keeps_the_error_and_saves_samples(ctx, tmp_path, s
     assert np.isfinite(skipped.rgba).all()
     # steps start elsewhere after a jump, so samples land elsewhere: the image differs by the
     # march's own error, which stays what it was (measured on PoCL, RMS against step 0.05:
-    # 0.00071 against 0.00079 at step 0.5, 0.0134 against 0.0106 at step 4)
+    # 0.00071 against 0.00079 at step 0.5)
     rms = {k: float(np.sqrt(((im.rgba - fine.rgba) ** 2).mean())) for k, im in (("skip", skipped), ("full", full))}
     assert rms["skip"] <= 1.5 * rms["full"] + 1e-4, rms
+
+
+def test_jumps_only_for_steps_up_to_a_block_and_only_where_asked(ctx, tmp_path) -> None:
+    """A step longer than a block (2 voxels in 8^3 bricks) gains nothing from a jump: none is
+    taken; and a cache built with zero_blocks=False never jumps."""
+    path = build_full_tree(tmp_path / "ball.gvo", ball, depth=2, res=8)
+    cam = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=40)
+    for factor, zero_blocks, jumps in ((8.0, True, False), (2.0, True, True), (0.5, False, False)):
+        s = RenderSettings(density_scale=25.0, step_factor=factor)
+        with Renderer(ctx, path, filter="sw", zero_blocks=zero_blocks) as r:
+            assert r.render_until_converged(cam, 48, 48, s).stats.converged
+            trace = r.render(cam, 48, 48, s, pixel=(14, 14)).trace
+        assert len(trace) > 0
+        assert bool((trace["event"] == EV_ZERO).any()) == jumps, (factor, zero_blocks)
