@@ -120,8 +120,9 @@ class BrickCache:
     ) -> None:
         """``zero_blocks``: rays jump across the zero blocks of bricks (runtime/zero_blocks.py);
         None: on CPUs only. On an H100 the test costs more than the samples it saves (the
-        presets at 1920x1080: 3.9 ms without, 5.1 ms with; a warp's rays jump and sample by
-        turns), on PoCL it saves them (one torus, 480x270: 177 ms without, 147 ms with).
+        torus at 1920x1080, step 2: 5.25 ms without, 6.71 ms with; a warp's rays jump and
+        sample by turns), on PoCL it saves them (the sweep's views at step 2: 138.7 ms
+        without, 108.4 ms with; docs/GUIDE.md).
 
         ``upload``: "scatter" places each batch of bricks into its slots with one kernel
         launch (image pools need cl_khr_3d_image_writes), "copy" with one copy command per

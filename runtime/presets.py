@@ -22,19 +22,20 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 41.4 ms, 31.16 dB (torus 31.16, nebula 34.90)
+    # 36.0 ms, 31.11 dB (torus 31.11, nebula 34.19)
     "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.98, "level_filter": "nearest", "filter": "sw"},
-    # 69.0 ms, 38.99 dB (torus 38.99, nebula 40.87)
+    # 69.8 ms, 38.60 dB (torus 38.60, nebula 41.37)
     "balanced": {
-        "step_factor": 4.0,
-        "lod_bias": 0.35,
+        "step_factor": 8.0,
+        "lod_bias": 0.25,
         "opacity_cutoff": 0.98,
         "level_filter": "nearest",
         "filter": "sw",
     },
-    # 107.5 ms, 45.22 dB (torus 45.22, nebula 48.66): 2.6x the time of fast (torus 2.64x,
-    # nebula 2.56x), not the 5x hoped for: reading one level instead of two and refining long
-    # steps at density jumps made this preset cheaper by more than they made the fast one
+    # 107.9 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.0x the time of fast (torus 3.13x,
+    # nebula 2.89x), not the 5x hoped for: reading one level instead of two, refining long
+    # steps at density jumps and jumping zero blocks made this preset cheaper by more than
+    # they made the fast one
     "accurate": {
         "step_factor": 2.0,
         "lod_bias": 0.25,

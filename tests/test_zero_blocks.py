@@ -79,7 +79,7 @@ def test_skipping_zero_blocks_keeps_the_error_and_saves_samples(ctx, tmp_path, s
     s = RenderSettings(density_scale=25.0, light=(0.3, 0.8, 0.5), step_factor=step_factor)
     w = h = 48
     side, centre = (14, 14), (w // 2, h // 2)  # a ray by the ball's side, one through it
-    with Renderer(ctx, path, filter="sw") as r:
+    with Renderer(ctx, path, filter="sw", zero_blocks=True) as r:
         fine = r.render_until_converged(cam, w, h, replace(s, step_factor=0.05))
         assert fine.stats.converged
         skipped = r.render(cam, w, h, s)
@@ -105,13 +105,15 @@ def test_skipping_zero_blocks_keeps_the_error_and_saves_samples(ctx, tmp_path, s
 
 def test_jumps_only_for_steps_up_to_a_block_and_only_where_asked(ctx, tmp_path) -> None:
     """A step longer than a block (2 voxels in 8^3 bricks) gains nothing from a jump: none is
-    taken; and a cache built with zero_blocks=False never jumps."""
+    taken; a cache built with zero_blocks=False never jumps; by default only CPUs jump."""
     path = build_full_tree(tmp_path / "ball.gvo", ball, depth=2, res=8)
     cam = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=40)
-    for factor, zero_blocks, jumps in ((8.0, True, False), (2.0, True, True), (0.5, False, False)):
+    for factor, zero_blocks, jumps in ((8.0, True, False), (2.0, True, True), (0.5, False, False)):  # fmt: skip
         s = RenderSettings(density_scale=25.0, step_factor=factor)
         with Renderer(ctx, path, filter="sw", zero_blocks=zero_blocks) as r:
             assert r.render_until_converged(cam, 48, 48, s).stats.converged
             trace = r.render(cam, 48, 48, s, pixel=(14, 14)).trace
         assert len(trace) > 0
         assert bool((trace["event"] == EV_ZERO).any()) == jumps, (factor, zero_blocks)
+    with Renderer(ctx, path, filter="sw") as r:
+        assert r.cache.zero_blocks == (ctx.info.kind == "cpu")
