@@ -25,7 +25,9 @@ slow spell of a shared machine weighs on all cases alike):
 the render kernel's device time (median, from profiling events) and the whole frame's wall
 time with the image left on the device (``download=False``; this includes rebuilding the
 camera-relative instance records and BVH boxes on the host). ``ratio`` is render time over
-the one-instance time of the same path. Goals: 27 instances <= 1.2x one instance,
+the one-instance time of the same path; ``ns/px`` is the render time per covered pixel (opacity
+above 0.05) and ``px ratio`` that over the one-instance figure: the cost of instancing itself,
+with the pixels each case covers divided out. Goals: 27 instances <= 1.2x one instance,
 10,000 at >= 60 fps at 1920x1080 on one H100/H200.
 """
 
@@ -226,25 +228,33 @@ def main(argv: list[str] | None = None) -> int:
                 for case in cases:
                     case.frame()
             base: dict[bool, float] = {}
+            base_px: dict[bool, float | None] = {}
             for case in cases:
                 row = case.row()
                 row["scene"] = object_name
                 if case.count == 1:
                     base[case.bvh] = row["seconds"]
                 row["ratio"] = row["seconds"] / base[case.bvh] if case.bvh in base else None
+                covered = row["coverage"] * w * h
+                row["ns_per_covered_pixel"] = 1e9 * row["seconds"] / covered if covered else None
+                if case.count == 1:
+                    base_px[case.bvh] = row["ns_per_covered_pixel"]
+                per, one = row["ns_per_covered_pixel"], base_px.get(case.bvh)
+                row["ratio_per_covered_pixel"] = per / one if per and one else None
                 rows.append(row)
                 print(f"  {row['case']:>11} {size}: {row['render_ms_median']:.2f} ms", flush=True)
         print(f"\ndevice: {ctx.info.label}\nobject: {object_name}\n")
         print(
             f"{'instances':>9} {'path':>5} {'size':>10} {'render ms':>10} {'fps':>8} {'ratio':>6} "
-            f"{'frame ms':>9} {'wall fps':>8} {'cold fr':>7} {'coverage':>8}"
+            f"{'frame ms':>9} {'wall fps':>8} {'cold fr':>7} {'coverage':>8} {'ns/px':>7} {'px ratio':>8}"
         )
         for r in rows:
             ratio = f"{r['ratio']:.2f}x" if r["ratio"] is not None else ""
+            px_ratio = f"{r['ratio_per_covered_pixel']:.2f}x" if r["ratio_per_covered_pixel"] else ""
             print(
                 f"{r['instances']:>9} {r['path']:>5} {r['size']:>10} {r['render_ms_median']:10.2f} {r['fps']:8.2f} "
                 f"{ratio:>6} {r['frame_wall_ms_median']:9.1f} {r['wall_fps']:8.2f} {r['cold_frames']:7d} "
-                f"{r['coverage']:8.3f}"
+                f"{r['coverage']:8.3f} {r['ns_per_covered_pixel'] or 0:7.2f} {px_ratio:>8}"
             )
         if args.json:
             doc = {"bench": "instancing", "device": ctx.info.label, "scene": object_name, "rows": rows}
