@@ -668,7 +668,6 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
 #endif
 }
 
-/* After uploads and evictions: point nodes at their new slots (GV_NONE when evicted). */
 /* After uploads: the zero-block masks of the slots filled. */
 __kernel void set_zero_masks(__global uint2 *zmask, __global const uint *slots, __global const uint2 *masks, uint n)
 {
@@ -677,6 +676,7 @@ __kernel void set_zero_masks(__global uint2 *zmask, __global const uint *slots, 
         zmask[slots[i]] = masks[i];
 }
 
+/* After uploads and evictions: point nodes at their new slots (GV_NONE when evicted). */
 __kernel void set_slots(__global gv_rnode *nodes, __global const uint *node_ids, __global const uint *slots, uint n)
 {
     uint i = get_global_id(0);

@@ -3,16 +3,19 @@
 Chosen by measurement, not by guess: ``bench/bench_tradeoff.py`` (the sweep of
 runtime/tradeoff.py) on PoCL, 2-core AMD EPYC, 2026-12-13: torus and nebula hypertextures
 baked at depth 6 with 8^3 bricks, three 64x64 views each, a grid of 120 (step factor, LOD
-bias, opacity cutoff, level filter) with the software filter, error against the analytic reference. Each
-preset is the fastest configuration of the grid whose worst PSNR over both scenes and all
-views reaches its target (fast 31 dB, balanced 38 dB, accurate 45 dB); what the sweep
-measured for it (render kernel time summed over the 6 views, worst PSNR) is quoted on its
-line. The accuracy needs a bake deep enough for the view: at depth 5 the accurate preset
+bias, opacity cutoff, level filter) with the software filter, error against the analytic
+reference. Each preset is the fastest configuration of the grid whose worst PSNR over both
+scenes and all views reaches its target (fast 31 dB, balanced 38 dB, accurate 45 dB); what
+the sweep measured for it (render kernel time summed over the 6 views, worst PSNR) is quoted
+on its line. The accuracy needs a bake deep enough for the view: at depth 5 the accurate preset
 gave 43.96 dB on the torus.
 
-A preset sets the step factor, LOD bias, opacity cutoff, level filter and filter; options given on the
-command line before or after ``--preset`` keep their value (an option explicitly set to its
-default cannot be told apart from an unset one, and takes the preset's value).
+A preset sets the step factor, LOD bias, opacity cutoff, level filter and filter; options
+given on the command line before or after ``--preset`` keep their value (an option explicitly
+set to its default cannot be told apart from an unset one, and takes the preset's value).
+The sweep ran on a CPU; the presets' times on GPUs are in bench/RESULTS.md (on an H200 the
+accurate preset is quicker than the previous one at 64x64 and 13-19 % slower at 512x512 and
+1920x1080, where every preset samples the finest level and its step of 2 voxels counts).
 """
 
 from __future__ import annotations
