@@ -117,3 +117,30 @@ def test_jumps_only_for_steps_up_to_a_block_and_only_where_asked(ctx, tmp_path) 
         assert bool((trace["event"] == EV_ZERO).any()) == jumps, (factor, zero_blocks)
     with Renderer(ctx, path, filter="sw") as r:
         assert r.cache.zero_blocks == (ctx.info.kind == "cpu")
+
+
+@pytest.mark.parametrize(
+    "eye, target, up",
+    [
+        ((0.5, 0.5, 3.0), (0.5, 0.5, 0.5), (0, 1, 0)),  # the centre ray along z, others near brick planes
+        ((0.25, 0.25, 0.25), (0.5, 0.5, 0.5), (0, 1, 0)),  # from a corner of eight level-2 bricks
+        ((0.1, 0.15, 0.2), (0.5, 0.55, 0.5), (0, 1, 0)),  # from inside a zero block
+        ((0.25, 0.25, 3.0), (0.25, 0.25, 0.0), (0, 1, 0)),  # along a line of brick edges
+    ],
+    ids=["axis", "corner", "inside", "edges"],
+)
+@pytest.mark.parametrize("level_filter", ["linear", "nearest"])
+def test_jumps_at_the_extremes_stay_finite_and_agree(ctx, tmp_path, eye, target, up, level_filter) -> None:
+    path = build_full_tree(tmp_path / "ball.gvo", ball, depth=2, res=8)
+    cam = Camera(eye, target, up, fov=50)
+    s = RenderSettings(density_scale=25.0, step_factor=0.5, level_filter=level_filter, opacity_cutoff=1.0)
+    images = []
+    for zero_blocks in (True, False):
+        with Renderer(ctx, path, filter="sw", zero_blocks=zero_blocks) as r:
+            res = r.render_until_converged(cam, 33, 33, s)
+        assert res.stats.converged and np.isfinite(res.rgba).all() and not np.isnan(res.depth).any()
+        images.append(res.rgba)
+    alpha = images[1][..., 3]
+    assert alpha.max() > 0.5 and alpha.min() == 0.0  # the ball is in view, and rays pass it by
+    # only where steps start moves (PoCL: 8e-6 to 0.0067 over these cases)
+    assert np.abs(images[0] - images[1]).max() < 0.01
