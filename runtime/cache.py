@@ -198,12 +198,13 @@ class BrickCache:
         program = build(ctx, "render.cl", self.defines())
         self.set_slots_kernel = cl.Kernel(program, "set_slots")
         self.set_zero_masks_kernel = cl.Kernel(program, "set_zero_masks")
-        self._mask_slots = cl.Buffer(context, mf.READ_ONLY, 4 * self._batch)
-        self._mask_values = cl.Buffer(context, mf.READ_ONLY, 8 * self._batch)
+        if self.scatter or self.zero_blocks:  # one batch's slots, read by both kernels
+            self._slot_ids = cl.Buffer(context, mf.READ_ONLY, 4 * self._batch)
+        if self.zero_blocks:
+            self._mask_values = cl.Buffer(context, mf.READ_ONLY, 8 * self._batch)
         if self.scatter:
             name = "scatter_buffer" if filter == "sw" else "scatter_images"
             self.scatter_kernel = cl.Kernel(build(ctx, "upload.cl", self.upload_defines()), name)
-            self._slot_ids = cl.Buffer(context, mf.READ_ONLY, 4 * self._batch)  # one batch's slots
 
     # -- sizing -------------------------------------------------------------------------------
     def brick_device_bytes(self) -> int:
@@ -347,10 +348,13 @@ class BrickCache:
             n_bytes = len(chunk) * self.stride
             ev = cl.enqueue_copy(q, self._staging, self._staging_host[:n_bytes], is_blocking=True)
             self.timer.record("upload_bricks", ev)
+            batch_slots = slots[start : start + len(chunk)]
+            if self.scatter or self.zero_blocks:
+                cl.enqueue_copy(q, self._slot_ids, batch_slots.astype(np.uint32), is_blocking=True)
             if self.zero_blocks:
-                self._set_zero_masks(chunk, slots[start : start + len(chunk)])
+                self._set_zero_masks(chunk)
             if self.scatter:
-                self._scatter(slots[start : start + len(chunk)])
+                self._scatter(len(chunk))
                 continue
             for i, slot in enumerate(slots[start : start + len(chunk)]):
                 slot = int(slot)
@@ -383,25 +387,23 @@ class BrickCache:
                     )
                     self.timer.record("pool_copy", ev)
 
-    def _scatter(self, slots: np.ndarray) -> None:
-        """The staged bricks into ``slots``, one launch: a work item per 16 bytes (buffer pool)
+    def _scatter(self, n: int) -> None:
+        """The n staged bricks into the slots in ``_slot_ids``, one launch: a work item per 16 bytes (buffer pool)
         or per voxel (image pool) along dimension 0, per brick along dimension 1."""
-        n = len(slots)
-        cl.enqueue_copy(self.ctx.queue, self._slot_ids, slots.astype(np.uint32), is_blocking=True)
         items = self.stride // 16 if self.filter == "sw" else self.side**3
         size = (-(-items // 64) * 64, n)
         args = (self._staging, self._slot_ids, np.uint32(n), *self.pool_args())
         self.timer.launch("pool_scatter", self.scatter_kernel, size, (64, 1), *args)
 
-    def _set_zero_masks(self, raws: list[bytes], slots: np.ndarray) -> None:
+    def _set_zero_masks(self, raws: list[bytes]) -> None:
+        """The masks of the staged bricks into the slots in ``_slot_ids``."""
         n_dens = self.gvo.layout.channel_bytes(self.density)
         dtype = self.density.ctype.dtype
         dens = self.density.dequantize(np.stack([np.frombuffer(raw, np.uint8, n_dens).view(dtype) for raw in raws]))
         masks = zero_block_masks(dens.reshape(len(raws), self.side, self.side, self.side), self.gvo.layout.brick_res)
-        q, n = self.ctx.queue, len(raws)
-        cl.enqueue_copy(q, self._mask_slots, slots.astype(np.uint32), is_blocking=True)
-        cl.enqueue_copy(q, self._mask_values, masks, is_blocking=True)
-        args = (self.zero_masks, self._mask_slots, self._mask_values, np.uint32(n))
+        n = len(raws)
+        cl.enqueue_copy(self.ctx.queue, self._mask_values, masks, is_blocking=True)
+        args = (self.zero_masks, self._slot_ids, self._mask_values, np.uint32(n))
         self.timer.launch("set_zero_masks", self.set_zero_masks_kernel, (-(-n // 64) * 64,), (64,), *args)
 
     def _stage(self, at: int, raw: bytes) -> None:
