@@ -23,4 +23,14 @@ typedef struct {
     float4 occupied_sphere; /* and to this sphere (xyz: centre, the box's; w: radius) */
 } gv_volume;
 
+/* IEEE half (its 16 bits) to float with integer operations, exact for every half; the same
+ * as vload_half where that is a hardware conversion (GPUs) and quicker where it is a call. */
+inline float gv_half_to_float(uint h)
+{
+    uint em = h & 0x7fffu;
+    float f = as_float(em << 13) * 0x1p112f; /* normal and subnormal halves: rebias the exponent */
+    uint bits = em >= 0x7c00u ? (em << 13) | 0x7f800000u : as_uint(f); /* infinities and NaNs */
+    return as_float(bits | ((h & 0x8000u) << 16));
+}
+
 #endif

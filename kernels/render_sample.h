@@ -30,17 +30,22 @@ typedef struct {
 #define GV_LOAD_D(b, i) ((float)(b)[i] * (1.0f / 255.0f))
 #elif GV_DENSITY_TYPE == 2
 #define GV_LOAD_D(b, i) fmax((float)((__global const char *)(b))[i] * (1.0f / 127.0f), -1.0f)
+#elif GV_DENSITY_TYPE == 3 && defined(GV_HALF_BITS)
+/* on CPUs (PoCL) vload_half is a call: 9 % of a frame at step 2 */
+#define GV_LOAD_D(b, i) gv_half_to_float(((__global const ushort *)(b))[i])
 #elif GV_DENSITY_TYPE == 3
 #define GV_LOAD_D(b, i) vload_half((i), (__global const half *)(b))
 #else
 #define GV_LOAD_D(b, i) (((__global const float *)(b))[i])
 #endif
 
+/* byte colours are read a byte at a time: PoCL makes vload3 a call (8 % of a frame) */
+#define GV_BYTES3(p) ((float3)((float)(p)[0], (float)(p)[1], (float)(p)[2]))
 #if GV_COLOR_TYPE == 1
-#define GV_LOAD_C(b, i) (convert_float3(vload3(0, (b) + GV_COLOR_OFFSET + 4 * (i))) * (1.0f / 255.0f))
+#define GV_LOAD_C(b, i) (GV_BYTES3((b) + GV_COLOR_OFFSET + 4 * (i)) * (1.0f / 255.0f))
 #elif GV_COLOR_TYPE == 2
 #define GV_LOAD_C(b, i) \
-    fmax(convert_float3(vload3(0, (__global const char *)(b) + GV_COLOR_OFFSET + 4 * (i))) * (1.0f / 127.0f), -1.0f)
+    fmax(GV_BYTES3((__global const char *)(b) + GV_COLOR_OFFSET + 4 * (i)) * (1.0f / 127.0f), -1.0f)
 #elif GV_COLOR_TYPE == 3
 #define GV_LOAD_C(b, i) vload_half4((i), (__global const half *)((b) + GV_COLOR_OFFSET)).xyz
 #elif GV_COLOR_TYPE == 4
@@ -54,7 +59,7 @@ inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
     __global const uchar *b = pool + (size_t)slot * GV_SLOT_STRIDE;
     /* index space: voxel index i (border included) has its centre at q = i */
     float3 q = clamp(lc, -0.5f / GV_RES, 1.0f + 0.5f / GV_RES) * (float)GV_RES + 0.5f;
-    int3 i0 = clamp(convert_int3(floor(q)), 0, GV_SIDE - 2);
+    int3 i0 = clamp(convert_int3(q), 0, GV_SIDE - 2);
     float3 f = q - convert_float3(i0);
     float d = 0.0f;
     float3 c = (float3)(0.0f);

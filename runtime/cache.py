@@ -268,6 +268,8 @@ class BrickCache:
         }
         if self.ctx.info.kind == "gpu":
             d["GV_LOCAL_COUNTERS"] = 1
+        else:
+            d["GV_HALF_BITS"] = 1  # halves decoded with integer operations (kernels/render_sample.h)
         if self.zero_blocks:
             d["GV_ZERO_BLOCKS"] = 1
         if self.filter == "sw":

@@ -123,3 +123,31 @@ def test_layout_mismatch_is_detected(ctx) -> None:
     REGISTRY.remove(wrong)
     with pytest.raises(GvDeviceError, match="gv_volume"):
         wrong.check(ctx)
+
+
+def test_half_decoding_is_exact_for_every_half(ctx) -> None:
+    """gv_half_to_float (kernels/gv_common.h, the CPUs' density loads) against NumPy's float16:
+    every one of the 65,536 halves, subnormals, signed zeros, infinities and NaNs included."""
+    import numpy as np
+    import pyopencl as cl
+
+    from gv.cl.programs import build_source
+
+    source = """#include "gv_common.h"
+__kernel void decode(__global const ushort *h, __global float *f)
+{
+    size_t i = get_global_id(0);
+    f[i] = gv_half_to_float(h[i]);
+}
+"""
+    halves = np.arange(1 << 16, dtype=np.uint32).astype(np.uint16)
+    out = np.empty(halves.size, np.float32)
+    mf = cl.mem_flags
+    h_buf = cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=halves)
+    f_buf = cl.Buffer(ctx.context, mf.WRITE_ONLY, out.nbytes)
+    build_source(ctx, source, "half-decode").decode(ctx.queue, (halves.size,), None, h_buf, f_buf)
+    cl.enqueue_copy(ctx.queue, out, f_buf)
+    want = halves.view(np.float16).astype(np.float32)
+    nan = np.isnan(want)
+    assert np.array_equal(np.isnan(out), nan)
+    assert np.array_equal(out[~nan].view(np.uint32), want[~nan].view(np.uint32))  # bits: -0 and subnormals too
