@@ -1,7 +1,7 @@
 """Frame time of each named preset on the trade-off sweep's scenes and views, without references.
 
     python bench/bench_presets.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--frames 5]
-                                  [--sizes WxH,WxH...]
+                                  [--sizes WxH,WxH...] [--filters auto,hw,sw]
 
 The sweep (bench/bench_tradeoff.py) measures time and error for every configuration and picks
 the presets; the error of a configuration does not depend on the device (the same kernels, the
@@ -11,12 +11,15 @@ the sweep does: the render kernel's device time, best of ``--frames`` warm frame
 the views; then the fast preset's speed-up over the accurate one per scene. ``--sizes`` times
 the same views at other image sizes too (on a GPU the sweep's 64x64 keeps only a few warps
 busy, so its times are the latency of the longest rays; larger images show the throughput).
+``--filters`` times each preset with each of these brick filters instead of its own ("auto":
+images on GPUs, software on CPUs).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import sys
 import tempfile
@@ -45,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="the quick sweep's bakes and views (a smoke run)")
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--sizes", default=None, help="image sizes WxH,... (default: the sweep's)")
+    ap.add_argument("--filters", default=None, help="brick filters to time each preset with (default: its own)")
     args = ap.parse_args(argv)
     from gv.tools.hypertexture import bake
 
@@ -52,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     sizes = [(cfg.width, cfg.height)]
     if args.sizes:
         sizes = [tuple(int(v) for v in wh.lower().split("x")) for wh in args.sizes.split(",")]
+    filters = args.filters.split(",") if args.filters else [None]
     ctx = get_context(args.device)
     cams = [orbit(d, az, el) for d, az, el in cfg.views]
     rows, speedups = [], {}
@@ -59,20 +64,25 @@ def main(argv: list[str] | None = None) -> int:
         for scene, params in default_scenes().items():
             path = Path(tmp) / f"{scene}.gvo"
             bake(ctx, dataclasses.replace(params, brick=cfg.brick[0], max_depth=cfg.max_depth[0]), path)
-            for width, height in sizes:
+            for (width, height), chosen in itertools.product(sizes, filters):
                 seconds = {}
                 size = f"{width}x{height}x{len(cams)} views"
+                tag = "" if chosen is None else f" {chosen}"
                 for name, preset in PRESETS.items():
                     knobs = {k: v for k, v in preset.items() if k != "filter"}
                     s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
+                    filter = str(preset["filter"] if chosen is None else chosen)
                     total = 0.0
                     for cam in cams:
-                        with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=str(preset["filter"])) as r:
+                        with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=filter) as r:
                             total += warm_render_time(r, cam, width, height, s, args.frames)[0]
+                            filter = r.cache.filter
                     seconds[name] = total
-                    rows.append({"case": f"{scene} {name}", "size": size, "seconds": total, "fps": len(cams) / total})
-                    print(f"{scene:>7} {width}x{height} {name:>9}: {total * 1e3:8.3f} ms", flush=True)
-                speedups[f"{scene} {width}x{height}"] = seconds["accurate"] / seconds["fast"]
+                    case = f"{scene} {name}{tag}"
+                    row = {"case": case, "size": size, "filter": filter, "seconds": total, "fps": len(cams) / total}
+                    rows.append(row)
+                    print(f"{scene:>7} {width}x{height} {name:>9}{tag} ({filter}): {total * 1e3:8.3f} ms", flush=True)
+                speedups[f"{scene} {width}x{height}{tag}"] = seconds["accurate"] / seconds["fast"]
     print(f"\ndevice: {ctx.info.label}")
     for case, x in speedups.items():
         print(f"{case}: fast is {x:.2f}x quicker than accurate (goal 5x)")

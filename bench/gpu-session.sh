@@ -37,7 +37,9 @@ step 30 instancing_torus python3 bench_instancing.py --device nvidia --object to
     --json "$res/instancing_torus.json"
 step 40 io_slots python3 bench_io_slots.py --device nvidia --json "$res/io_slots.json"
 step "${GV_TRADEOFF_S:-330}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
-step 120 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,1920x1080 --json "$res/presets.json"
+step 150 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,1920x1080 --filters auto,sw \
+    --json "$res/presets.json"
+step 120 filters python3 -m gv.runtime.cli tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"
 step 30 upload python3 bench_upload.py --device nvidia --json "$res/upload.json"
 # the grid that picks the presets, without the bake/filter/cache variants (a shorter call)
 step 250 tradeoff_grid python3 bench_tradeoff.py --device nvidia --grid-only --json "$res/tradeoff_grid.json"

@@ -57,8 +57,9 @@ class Pipeline:
 
     ``device``: as ``--device`` (``pocl``, ``nvidia``, ``P:D`` ...; default ``$GV_DEVICE`` or PoCL).
     ``cache_mb``: device memory for bricks, in MB. ``filter``: ``"hw"`` samples bricks through a
-    3D image with the device's trilinear filter (fast; 8-bit weights on NVIDIA), ``"sw"``
-    interpolates in software (exact). ``settings``: the default RenderSettings.
+    3D image with the device's trilinear filter (fast on GPUs; 8-bit weights on NVIDIA), ``"sw"``
+    interpolates in software (exact; the quicker on CPUs), ``"auto"`` (default) picks hw on GPUs
+    and sw on CPUs. ``settings``: the default RenderSettings.
     """
 
     def __init__(
@@ -67,7 +68,7 @@ class Pipeline:
         *,
         device: str | GvContext | None = None,
         cache_mb: float = 256.0,
-        filter: str = "hw",
+        filter: str = "auto",
         settings: RenderSettings | None = None,
     ) -> None:
         self.ctx = device if isinstance(device, GvContext) else get_context(device)

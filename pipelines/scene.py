@@ -144,14 +144,14 @@ class RenderSpec:
     height: int = 512
     frames: int | None = None  # None: until converged (at most max_frames)
     max_frames: int = 100
-    filter: str = "hw"
+    filter: str = "auto"  # images on GPUs, software on CPUs (runtime/cache.py resolve_filter)
     cache_mb: float = 256.0
     near: float = 0.01  # planes for the gl / reversed depth conventions
     far: float = 1000.0
 
     def __post_init__(self) -> None:
-        if self.filter not in ("hw", "sw"):
-            raise GvInputError(f"filter must be hw or sw, not {self.filter!r}")
+        if self.filter not in ("auto", "hw", "sw"):
+            raise GvInputError(f"filter must be auto, hw or sw, not {self.filter!r}")
         if self.frames is not None and self.frames < 1:
             raise GvInputError(f"frames must be >= 1, not {self.frames}")
 

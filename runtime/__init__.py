@@ -29,5 +29,6 @@ Choices and conventions:
 - Image size limit: 1..16384 pixels a side and 2^26 pixels in all.
 - Hardware filtering (``filter="hw"``) uses the device's 3D-image trilinear filter: exact on
   PoCL, 8-bit weights on NVIDIA (see docs/ENV notes); ``filter="sw"`` filters in the kernel
-  with float weights and needs no image support.
+  with float weights and needs no image support; ``filter="auto"`` (the default) is hw on
+  GPUs and sw on CPUs, the quicker on each.
 """

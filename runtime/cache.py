@@ -35,7 +35,7 @@ from gv.runtime.producer import Producer
 from gv.runtime.structs import RNODE_DTYPE, SLOT_BAD
 from gv.runtime.zero_blocks import zero_block_masks
 
-FILTERS = ("hw", "sw")
+FILTERS = ("auto", "hw", "sw")
 TYPE_CODES = {"u8": 1, "s8": 2, "f16": 3, "f32": 4}
 _IMAGE_TYPES = {
     "u8": cl.channel_type.UNORM_INT8,
@@ -80,6 +80,17 @@ def image_filters_correctly(ctx: GvContext, channel_type: int) -> bool:
     return _filter_ok[key]
 
 
+def resolve_filter(ctx: GvContext, filter: str) -> str:
+    """The brick filter a pool uses: "auto" is the 3D-image filter on GPUs and the software one
+    on CPUs, the quicker of the two on each (1920x1080 torus on an H200: 1.39 ms with images,
+    1.89 ms without; on PoCL images are 14-27 % slower, docs/GUIDE.md, and filter alike)."""
+    if filter not in FILTERS:
+        raise GvInputError(f"filter {filter!r} is not one of {FILTERS}")
+    if filter != "auto":
+        return filter
+    return "hw" if ctx.info.kind == "gpu" and ctx.supports_images else "sw"
+
+
 def node_records(gvo: GvoFile) -> np.ndarray:
     """The file's node table as gv_rnode records, every slot NONE."""
     nodes = gvo.nodes
@@ -114,7 +125,7 @@ class BrickCache:
         *,
         cache_mb: float | None = 256.0,
         cache_bricks: int | None = None,
-        filter: str = "hw",
+        filter: str = "auto",
         upload: str = "auto",
         zero_blocks: bool | None = None,
     ) -> None:
@@ -129,8 +140,7 @@ class BrickCache:
         brick and channel, "auto" scatters buffer pools everywhere and image pools on GPUs
         only: PoCL writes images texel by texel in software, 2.7x slower than its copies
         (bench/bench_upload.py), while its buffer scatter is 1.4x faster."""
-        if filter not in FILTERS:
-            raise GvInputError(f"filter {filter!r} is not one of {FILTERS}")
+        filter = resolve_filter(ctx, filter)
         if upload not in UPLOADS:
             raise GvInputError(f"upload {upload!r} is not one of {UPLOADS}")
         if filter == "hw" and not ctx.supports_images:

@@ -195,7 +195,12 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     p.add_argument("--light", default=None, help="direction towards a directional light, x,y,z (default: unlit)")
     p.add_argument("--max-level", type=int, default=None, help="deepest level used")
     p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")
-    p.add_argument("--filter", choices=("hw", "sw"), default="hw", help="3D-image trilinear filtering or software")
+    p.add_argument(
+        "--filter",
+        choices=("auto", "hw", "sw"),
+        default="auto",
+        help="3D-image trilinear filtering, software, or auto: images on GPUs, software on CPUs",
+    )
     p.add_argument("--cache-mb", type=float, default=256.0, help="brick pool size in MB")
     p.add_argument("--cache-bricks", type=int, default=None, help="brick pool size in bricks (overrides --cache-mb)")
     p.add_argument("--pixel", default=None, metavar="X,Y", help="print the cone's steps for this pixel")

@@ -26,14 +26,14 @@ from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
     # 36.0 ms, 31.11 dB (torus 31.11, nebula 34.19)
-    "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.98, "level_filter": "nearest", "filter": "sw"},
+    "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.98, "level_filter": "nearest", "filter": "auto"},
     # 69.8 ms, 38.60 dB (torus 38.60, nebula 41.37)
     "balanced": {
         "step_factor": 8.0,
         "lod_bias": 0.25,
         "opacity_cutoff": 0.98,
         "level_filter": "nearest",
-        "filter": "sw",
+        "filter": "auto",
     },
     # 107.9 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.0x the time of fast (torus 3.13x,
     # nebula 2.89x), not the 5x hoped for: reading one level instead of two, refining long
@@ -44,7 +44,7 @@ PRESETS: dict[str, dict[str, object]] = {
         "lod_bias": 0.25,
         "opacity_cutoff": 0.995,
         "level_filter": "nearest",
-        "filter": "sw",
+        "filter": "auto",
     },
 }
 

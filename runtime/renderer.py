@@ -115,7 +115,7 @@ class Renderer:
         *,
         cache_mb: float | None = 256.0,
         cache_bricks: int | None = None,
-        filter: str = "hw",
+        filter: str = "auto",
         upload: str = "auto",
         zero_blocks: bool | None = None,
     ) -> None:

@@ -183,3 +183,16 @@ def test_unknown_upload_method_is_refused(ctx, sphere) -> None:
 
     with pytest.raises(GvInputError, match="upload 'fast'"):
         Renderer(ctx, sphere, upload="fast")
+
+
+def test_auto_filter_is_the_software_one_on_cpus_and_images_on_gpus(ctx, sphere) -> None:
+    from gv.errors import GvInputError
+    from gv.runtime.cache import resolve_filter
+
+    want = "hw" if ctx.info.kind == "gpu" and ctx.supports_images else "sw"
+    assert resolve_filter(ctx, "auto") == want
+    assert [resolve_filter(ctx, f) for f in ("hw", "sw")] == ["hw", "sw"]
+    with Renderer(ctx, sphere) as r:  # the default
+        assert r.cache.filter == want
+    with pytest.raises(GvInputError, match="filter 'linear'"):
+        Renderer(ctx, sphere, filter="linear")
