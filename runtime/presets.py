@@ -10,6 +10,11 @@ the sweep measured for it (render kernel time summed over the 6 views, worst PSN
 on its line. The accuracy needs a bake deep enough for the view: at depth 5 the accurate preset
 gave 43.96 dB on the torus.
 
+The brick filter of every preset is "auto": the software filter the sweep used on CPUs, 3D
+images on GPUs, where the same settings measured the same errors to 0.01 dB with NVIDIA's 8-bit
+filter weights and took 4-14 % less time (H100, bench/tradeoff_filters.toml and
+bench/bench_presets.py --filters auto,sw; bench/RESULTS.md).
+
 A preset sets the step factor, LOD bias, opacity cutoff, level filter and filter; options
 given on the command line before or after ``--preset`` keep their value (an option explicitly
 set to its default cannot be told apart from an unset one, and takes the preset's value).
@@ -25,9 +30,9 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 36.0 ms, 31.11 dB (torus 31.11, nebula 34.19)
+    # 27.8 ms, 31.11 dB (torus 31.11, nebula 34.19)
     "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.98, "level_filter": "nearest", "filter": "auto"},
-    # 69.8 ms, 38.60 dB (torus 38.60, nebula 41.37)
+    # 54.3 ms, 38.60 dB (torus 38.60, nebula 41.37)
     "balanced": {
         "step_factor": 8.0,
         "lod_bias": 0.25,
@@ -35,8 +40,8 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "filter": "auto",
     },
-    # 107.9 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.0x the time of fast (torus 3.13x,
-    # nebula 2.89x), not the 5x hoped for: reading one level instead of two, refining long
+    # 85.9 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.1x the time of fast (torus 3.14x,
+    # nebula 3.05x), not the 5x hoped for: reading one level instead of two, refining long
     # steps at density jumps and jumping zero blocks made this preset cheaper by more than
     # they made the fast one
     "accurate": {
