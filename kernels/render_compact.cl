@@ -70,14 +70,22 @@ __kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_scan(__
         *total = part[GV_WG - 1];
 }
 
+/* Writes the ids of each work group's set flags from its offset on; a group whose chunk has
+ * none (its offset equals the next one) leaves at once, every work item alike. */
 __kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_write(__global uchar *flags, uint n,
+                                                                                uint n_groups,
                                                                                 __global const uint *group_offsets,
+                                                                                __global const uint *total,
                                                                                 __global uint *out)
 {
     __local uint scan[GV_WG];
     uint lid = get_local_id(0);
-    uint base = get_group_id(0) * (GV_WG * GV_ITEMS);
-    uint run = group_offsets[get_group_id(0)];
+    uint group = get_group_id(0);
+    uint base = group * (GV_WG * GV_ITEMS);
+    uint run = group_offsets[group];
+    uint next = group + 1u < n_groups ? group_offsets[group + 1u] : *total;
+    if (next == run)
+        return;
     for (uint k = 0; k < GV_ITEMS; ++k) {
         uint i = base + k * GV_WG + lid;
         uint f = (i < n && flags[i]) ? 1u : 0u;
