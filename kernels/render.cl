@@ -24,6 +24,9 @@ typedef struct {
     uint level_b; /* level of nb (of region when region is set) */
 } gv_path;
 
+/* Cell indices here are truncations clamped at 0, which equal the floors for every u (the
+ * clamp takes the negatives where they differ): PoCL makes floor a function call. */
+
 /* Index 0..7 of the child of a level-`level` node that contains u (x fastest). */
 inline uint gv_child_index(float3 u, uint level)
 {

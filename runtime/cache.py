@@ -83,7 +83,7 @@ def image_filters_correctly(ctx: GvContext, channel_type: int) -> bool:
 def resolve_filter(ctx: GvContext, filter: str) -> str:
     """The brick filter a pool uses: "auto" is the 3D-image filter on GPUs and the software one
     on CPUs, the quicker of the two on each (1920x1080 torus on an H200: 1.39 ms with images,
-    1.89 ms without; on PoCL images are 14-27 % slower, docs/GUIDE.md, and filter alike)."""
+    1.89 ms without; on PoCL images are 29-53 % slower, docs/GUIDE.md, and filter alike)."""
     if filter not in FILTERS:
         raise GvInputError(f"filter {filter!r} is not one of {FILTERS}")
     if filter != "auto":
