@@ -44,13 +44,15 @@ class Compactor:
         self.timer.launch(
             "compact_scan", self._scan, (WG,), (WG,), self._group_counts, np.uint32(self.groups), self._total
         )
+        # enqueued before the count is read back (no round trip in between); its work groups
+        # with no flag leave at once, so a frame that asked for nothing costs little more
+        self.timer.launch(
+            "compact_write", self._write, g, (WG,), flags, n, np.uint32(self.groups), self._group_counts,
+            self._total, self.out,
+        )  # fmt: skip
         total = np.zeros(1, dtype=np.uint32)
         self.timer.record("read_request_count", cl.enqueue_copy(self.ctx.queue, total, self._total))
         ids = np.zeros(int(total[0]), dtype=np.uint32)
-        if len(ids):  # a warm frame asks for nothing: no write pass (on PoCL 15 % of such a frame)
-            self.timer.launch(
-                "compact_write", self._write, g, (WG,), flags, n, np.uint32(self.groups), self._group_counts,
-                self._total, self.out,
-            )  # fmt: skip
+        if len(ids):
             self.timer.record("read_requests", cl.enqueue_copy(self.ctx.queue, ids, self.out))
         return ids

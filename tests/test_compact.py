@@ -29,6 +29,4 @@ def test_compaction_lists_the_set_flags_in_order_and_clears_them(ctx, n: int, de
     after = np.empty_like(flags)
     cl.enqueue_copy(ctx.queue, after, buf)
     assert not after.any()
-    names = {name for name, _, _ in timer.report()}
-    assert ("compact_write" in names) == bool(flags.any())  # nothing to write: no write pass
     assert len(compactor.run(buf)) == 0  # the flags were cleared: a second run finds none
