@@ -34,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/: the sweep's 
 from bench_tradeoff import FULL, QUICK  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
+from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
@@ -71,12 +72,11 @@ def main(argv: list[str] | None = None) -> int:
                 for name, preset in PRESETS.items():
                     knobs = {k: v for k, v in preset.items() if k != "filter"}
                     s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
-                    filter = str(preset["filter"] if chosen is None else chosen)
+                    filter = resolve_filter(ctx, str(preset["filter"] if chosen is None else chosen))
                     total = 0.0
                     for cam in cams:
                         with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=filter) as r:
                             total += warm_render_time(r, cam, width, height, s, args.frames)[0]
-                            filter = r.cache.filter
                     seconds[name] = total
                     case = f"{scene} {name}{tag}"
                     row = {"case": case, "size": size, "filter": filter, "seconds": total, "fps": len(cams) / total}

@@ -52,7 +52,7 @@ import numpy as np
 from gv.errors import GvInputError
 from gv.params import from_dict, line_of, read_toml
 from gv.runtime.depth import CONVENTIONS
-from gv.runtime.settings import RenderSettings
+from gv.runtime.settings import FILTERS, RenderSettings
 
 Vec3 = tuple[float, float, float]
 PRIMITIVES = ("cube", "sphere", "cylinder")
@@ -150,8 +150,8 @@ class RenderSpec:
     far: float = 1000.0
 
     def __post_init__(self) -> None:
-        if self.filter not in ("auto", "hw", "sw"):
-            raise GvInputError(f"filter must be auto, hw or sw, not {self.filter!r}")
+        if self.filter not in FILTERS:
+            raise GvInputError(f"filter must be one of {', '.join(FILTERS)}, not {self.filter!r}")
         if self.frames is not None and self.frames < 1:
             raise GvInputError(f"frames must be >= 1, not {self.frames}")
 

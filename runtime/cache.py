@@ -32,10 +32,10 @@ from gv.errors import GvInputError
 from gv.format.layout import BRICK, NONE, TERMINAL
 from gv.format.reader import GvoFile
 from gv.runtime.producer import Producer
+from gv.runtime.settings import FILTERS
 from gv.runtime.structs import RNODE_DTYPE, SLOT_BAD
 from gv.runtime.zero_blocks import zero_block_masks
 
-FILTERS = ("auto", "hw", "sw")
 TYPE_CODES = {"u8": 1, "s8": 2, "f16": 3, "f32": 4}
 _IMAGE_TYPES = {
     "u8": cl.channel_type.UNORM_INT8,

@@ -22,7 +22,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.cli_tradeoff import add_tradeoff_parser
 from gv.runtime.presets import PRESETS, PresetAction
 from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
-from gv.runtime.settings import LEVEL_FILTERS, RenderSettings
+from gv.runtime.settings import FILTERS, LEVEL_FILTERS, RenderSettings
 
 COMMANDS = ("render", "devices", "tradeoff", "scene")
 
@@ -197,7 +197,7 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")
     p.add_argument(
         "--filter",
-        choices=("auto", "hw", "sw"),
+        choices=FILTERS,
         default="auto",
         help="3D-image trilinear filtering, software, or auto: images on GPUs, software on CPUs",
     )

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from gv.errors import GvInputError
 
 LEVEL_FILTERS = ("linear", "nearest")
+FILTERS = ("auto", "hw", "sw")  # brick filters: runtime/cache.py resolve_filter
 
 
 @dataclass(frozen=True)
