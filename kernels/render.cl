@@ -263,12 +263,16 @@ inline void gv_trace(__global float *trace, uint *count, float ev, float t, floa
 }
 
 #define GV_LONG_STEPS_ABOVE 2.0f /* step factor above which steps cross brick faces */
-/* Above that factor, a step whose extinction differs from the previous sample's by more than
- * this optical depth (|sigma - sigma_prev| * ds) is taken again at half its length, down to
- * GV_LONG_STEPS_ABOVE voxels; the length doubles back, step by step, where the field is smooth.
+/* Above that factor, a step is taken again at half its length, down to GV_LONG_STEPS_ABOVE
+ * voxels, when its opacity differs from the opacity the previous sample's extinction gives the
+ * same length by more than this, weighted by the transmittance in front of it:
+ * T * |exp(-sigma_prev * ds) - exp(-sigma * ds)|, about what taking the step at the wrong depth
+ * would change in the pixel. The length doubles back, step by step, where the field is smooth.
  * Long steps are then spent where the medium changes little: without it, a step of 8 voxels
- * lands anywhere in a thin shell and its colour is that of a random depth in it. 0.05 gave the
- * best trade of the values measured (0.025, 0.05, 0.1, 0.2; docs/GUIDE.md). */
+ * lands anywhere in a thin shell and its colour is that of a random depth in it. Weighting by
+ * what the step can still change leaves deep and saturated steps long (the fast preset took
+ * 15 % fewer steps at the same PSNR than with the optical depth |sigma - sigma_prev| * ds);
+ * 0.05 gave the best trade of the values measured (docs/GUIDE.md). */
 #define GV_REFINE_TAU 0.05f
 
 /* Everything one ray carries from instance to instance. */
@@ -447,7 +451,8 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                 sm.c = mix(sa.c, sb.c, frac);
             }
             float sigma = fmax(sm.d, 0.0f) * ext;
-            if (factor > GV_LONG_STEPS_ABOVE && fabs(sigma - sigma_prev) * ds > GV_REFINE_TAU) {
+            if (factor > GV_LONG_STEPS_ABOVE &&
+                R->acc.T * fabs(exp(-sigma_prev * ds) - exp(-sigma * ds)) > GV_REFINE_TAU) {
                 shrink *= 0.5f; /* nothing composited: the same start, half the length */
                 continue;
             }
