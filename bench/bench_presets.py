@@ -1,7 +1,7 @@
 """Frame time of each named preset on the trade-off sweep's scenes and views, without references.
 
     python bench/bench_presets.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--frames 5]
-                                  [--sizes WxH,WxH...] [--filters auto,hw,sw]
+                                  [--sizes WxH,WxH...] [--filters auto,hw,sw] [--empty-runs on,off]
 
 The sweep (bench/bench_tradeoff.py) measures time and error for every configuration and picks
 the presets; the error of a configuration does not depend on the device (the same kernels, the
@@ -12,7 +12,8 @@ the views; then the fast preset's speed-up over the accurate one per scene. ``--
 the same views at other image sizes too (on a GPU the sweep's 64x64 keeps only a few warps
 busy, so its times are the latency of the longest rays; larger images show the throughput).
 ``--filters`` times each preset with each of these brick filters instead of its own ("auto":
-images on GPUs, software on CPUs).
+images on GPUs, software on CPUs). ``--empty-runs on,off`` times each with and without the
+empty runs (runtime/empty_runs.py: empty nodes crossed a cube at a time, or one by one).
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--sizes", default=None, help="image sizes WxH,... (default: the sweep's)")
     ap.add_argument("--filters", default=None, help="brick filters to time each preset with (default: its own)")
+    ap.add_argument("--empty-runs", default="on", help="on, off or on,off: empty runs in the node table")
     args = ap.parse_args(argv)
     from gv.tools.hypertexture import bake
 
@@ -58,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.sizes:
         sizes = [tuple(int(v) for v in wh.lower().split("x")) for wh in args.sizes.split(",")]
     filters = args.filters.split(",") if args.filters else [None]
+    runs = [{"on": True, "off": False}[v] for v in args.empty_runs.split(",")]
     ctx = get_context(args.device)
     cams = [orbit(d, az, el) for d, az, el in cfg.views]
     rows, speedups = [], {}
@@ -65,21 +68,22 @@ def main(argv: list[str] | None = None) -> int:
         for scene, params in default_scenes().items():
             path = Path(tmp) / f"{scene}.gvo"
             bake(ctx, dataclasses.replace(params, brick=cfg.brick[0], max_depth=cfg.max_depth[0]), path)
-            for (width, height), chosen in itertools.product(sizes, filters):
+            for (width, height), chosen, empty_runs in itertools.product(sizes, filters, runs):
                 seconds = {}
                 size = f"{width}x{height}x{len(cams)} views"
-                tag = "" if chosen is None else f" {chosen}"
+                tag = ("" if chosen is None else f" {chosen}") + ("" if empty_runs else " no-runs")
                 for name, preset in PRESETS.items():
                     knobs = {k: v for k, v in preset.items() if k != "filter"}
                     s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
                     filter = resolve_filter(ctx, str(preset["filter"] if chosen is None else chosen))
                     total = 0.0
                     for cam in cams:
-                        with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=filter) as r:
+                        with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=filter, empty_runs=empty_runs) as r:
                             total += warm_render_time(r, cam, width, height, s, args.frames)[0]
                     seconds[name] = total
                     case = f"{scene} {name}{tag}"
-                    row = {"case": case, "size": size, "filter": filter, "seconds": total, "fps": len(cams) / total}
+                    row = {"case": case, "size": size, "filter": filter, "empty_runs": empty_runs}
+                    row |= {"seconds": total, "fps": len(cams) / total}
                     rows.append(row)
                     print(f"{scene:>7} {width}x{height} {name:>9}{tag} ({filter}): {total * 1e3:8.3f} ms", flush=True)
                 speedups[f"{scene} {width}x{height}{tag}"] = seconds["accurate"] / seconds["fast"]

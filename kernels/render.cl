@@ -119,6 +119,18 @@ inline float gv_exit(float3 u, float3 inv_ud, uint level)
     return fmax(fmin(fmin(t.x, t.y), t.z), 0.0f);
 }
 
+/* Distance along the ray from u to the exit of the cube of (run + 1)^3 level-`level` cells
+ * that starts at u's cell and extends run cells along the ray's direction on each axis (the
+ * run of an empty node, GV_NODE_RUN): only its far faces can be where the ray leaves it. */
+inline float gv_exit_run(float3 u, float3 ud, float3 inv_ud, uint level, float run)
+{
+    float n = (float)(1u << level);
+    float3 c = convert_float3(convert_int3(clamp(u * n, 0.0f, n - 1.0f)));
+    float3 far = select(c - run, c + 1.0f + run, ud > 0.0f) / n;
+    float3 t = (far - u) * inv_ud;
+    return fmax(fmin(fmin(t.x, t.y), t.z), 0.0f);
+}
+
 inline gv_samp gv_const(gv_rnode n)
 {
     gv_samp s;
@@ -335,6 +347,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
     if (!(t0 < t1))
         return;
     float3 inv_ud = 1.0f / ud;
+    uint octant = (ud.x < 0.0f ? 1u : 0u) | (ud.y < 0.0f ? 2u : 0u) | (ud.z < 0.0f ? 4u : 0u);
     float size = V->size;
     float res = (float)V->brick_res;
     float ext = P->density_scale * I->color.w * sc; /* extinction per model unit per unit density */
@@ -382,7 +395,11 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
         if (path.region != GV_NONE) {
             gv_rnode n = nodes[path.region];
             sigma_prev = GV_NODE_KIND(n) == GV_TERMINAL ? fmax(n.density, 0.0f) * ext : 0.0f;
-            float ds = fmin(eps + gv_exit(u, inv_ud, path.level_b), L - s);
+            /* an empty node crosses the empty cube ahead of it in one step */
+            uint run = GV_NODE_KIND(n) == GV_TERMINAL ? 0u : GV_NODE_RUN(n, octant);
+            float ds = fmin(eps + (run > 0u ? gv_exit_run(u, ud, inv_ud, path.level_b, (float)run)
+                                            : gv_exit(u, inv_ud, path.level_b)),
+                            L - s);
             float dens = 0.0f;
             if (GV_NODE_KIND(n) == GV_TERMINAL) {
                 gv_samp c = gv_const(n);

@@ -31,6 +31,7 @@ from gv.cl.timing import KernelTimer
 from gv.errors import GvInputError
 from gv.format.layout import BRICK, NONE, TERMINAL
 from gv.format.reader import GvoFile
+from gv.runtime.empty_runs import octant_runs, pack_runs
 from gv.runtime.producer import Producer
 from gv.runtime.settings import FILTERS
 from gv.runtime.structs import RNODE_DTYPE, SLOT_BAD
@@ -91,8 +92,9 @@ def resolve_filter(ctx: GvContext, filter: str) -> str:
     return "hw" if ctx.info.kind == "gpu" and ctx.supports_images else "sw"
 
 
-def node_records(gvo: GvoFile) -> np.ndarray:
-    """The file's node table as gv_rnode records, every slot NONE."""
+def node_records(gvo: GvoFile, runs: bool = True) -> np.ndarray:
+    """The file's node table as gv_rnode records, every slot NONE; empty nodes with their runs
+    (runtime/empty_runs.py), or none when ``runs`` is off."""
     nodes = gvo.nodes
     out = np.zeros(len(nodes), dtype=RNODE_DTYPE)
     sl = gvo.layout.component_slices()
@@ -110,6 +112,8 @@ def node_records(gvo: GvoFile) -> np.ndarray:
     empty = (kinds != BRICK) & (kinds != TERMINAL)
     out["density"][empty] = 0.0
     out["color"][empty] = 0.0
+    # an empty node's child field holds its runs (0: crossed one node at a time)
+    out["child"][empty] = pack_runs(octant_runs(kinds, nodes["child"])[empty]) if runs else 0
     return out
 
 
@@ -128,8 +132,12 @@ class BrickCache:
         filter: str = "auto",
         upload: str = "auto",
         zero_blocks: bool | None = None,
+        empty_runs: bool = True,
     ) -> None:
-        """``zero_blocks``: rays jump across the zero blocks of bricks (runtime/zero_blocks.py);
+        """``empty_runs``: rays cross the empty cube ahead of an empty node in one step
+        (runtime/empty_runs.py); off, one node at a time (the same image, more steps).
+
+        ``zero_blocks``: rays jump across the zero blocks of bricks (runtime/zero_blocks.py);
         None: on CPUs only. On an H100 the test costs more than the samples it saves (the
         torus at 1920x1080, step 2: 5.25 ms without, 6.71 ms with; a warp's rays jump and
         sample by turns), on PoCL it saves them (the sweep's views at step 2: 138.7 ms
@@ -177,7 +185,7 @@ class BrickCache:
         self.n_nodes = len(gvo.nodes)
         mf = cl.mem_flags
         context = ctx.context
-        self.host_nodes = node_records(gvo)
+        self.host_nodes = node_records(gvo, empty_runs)
         self.nodes = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=self.host_nodes)
         zeros = np.zeros(self.n_nodes, np.uint8)
         self.requests = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros)

@@ -118,6 +118,7 @@ class Renderer:
         filter: str = "auto",
         upload: str = "auto",
         zero_blocks: bool | None = None,
+        empty_runs: bool = True,
     ) -> None:
         self.ctx = ctx or get_context()
         self.gvo = GvoFile(path)
@@ -132,6 +133,7 @@ class Renderer:
                 filter=filter,
                 upload=upload,
                 zero_blocks=zero_blocks,
+                empty_runs=empty_runs,
             )
         except BaseException:
             self.gvo.close()

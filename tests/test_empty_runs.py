@@ -1,0 +1,139 @@
+"""Empty runs: an empty node's runs are checked against their definition on random trees, and a
+render that crosses whole empty cubes in one step against the same render node by node."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from gv.format.layout import BRICK, EMPTY, NONE, TERMINAL
+from gv.runtime.camera import orbit
+from gv.runtime.empty_runs import MAX_RUN, OCTANTS, forward_runs, octant_runs, pack_runs
+from gv.runtime.renderer import Renderer
+from gv.runtime.settings import RenderSettings
+from gv.tools.hypertexture import HypertextureParams, bake
+
+EV_EMPTY = 1.0  # GV_EV_EMPTY, kernels/render_types.h
+
+
+def random_tree(rng: np.random.Generator, depth: int, shape: str):
+    """(kind, child, level, cell) of an octree, children at child + 0..7 (x fastest): about a
+    random sphere shell (nodes away from it empty or terminal, a few random ones by it empty too)
+    or, for "field", bricks down to the last level whose nodes are empty where an anisotropic
+    random field is positive (radii of several sizes that tell the axes apart)."""
+    phase, freq = rng.uniform(0, 6, 3), rng.uniform(4, 9, 3)
+    centre, radius = rng.uniform(0.3, 0.7, 3), rng.uniform(0.15, 0.35)
+    kind, child, level, cell = [BRICK], [NONE], [0], [(0, 0, 0)]
+    frontier = [0]
+    while frontier:
+        node = frontier.pop()
+        if level[node] == depth:
+            continue
+        child[node] = len(kind)
+        for k in range(8):
+            lv, c = level[node] + 1, 2 * np.array(cell[node]) + [k & 1, k >> 1 & 1, k >> 2 & 1]
+            half = 0.5 / (1 << lv)
+            p = (c + 0.5) * 2 * half
+            d = np.linalg.norm(p - centre) - radius
+            if shape == "field":
+                last = lv == depth and np.sin(freq * p + phase).sum() + 0.4 * p[0] > 0.3
+                kind.append(EMPTY if last else BRICK)
+            elif abs(d) > half * np.sqrt(3):
+                kind.append(EMPTY if d > 0 else TERMINAL)
+            else:
+                kind.append(int(rng.choice([EMPTY, BRICK], p=[0.2, 0.8])))
+            child.append(NONE)
+            level.append(lv)
+            cell.append(tuple(int(v) for v in c))
+            if kind[-1] == BRICK:
+                frontier.append(len(kind) - 1)
+    return np.array(kind, np.uint32), np.array(child, np.uint32), level, cell
+
+
+def empty_at(kind, child, cell_xyz, level) -> bool:
+    """Whether the level-`level` cell is covered by an empty node of that level or above (descent)."""
+    node = 0
+    for lv in range(level + 1):
+        if kind[node] != BRICK or child[node] == NONE:
+            return kind[node] not in (BRICK, TERMINAL)
+        if lv == level:
+            return False
+        shift = level - lv - 1
+        x, y, z = (c >> shift & 1 for c in cell_xyz)
+        node = int(child[node]) + (x | y << 1 | z << 2)
+    return False
+
+
+@pytest.mark.parametrize("seed, shape", [(1, "sphere"), (2, "sphere"), (3, "field"), (4, "field")])
+def test_runs_follow_their_definition(seed, shape) -> None:
+    rng = np.random.default_rng(seed)
+    kind, child, level, cell = random_tree(rng, 4, shape)
+    runs = octant_runs(kind, child)
+    assert runs[(kind == BRICK) | (kind == TERMINAL)].max() == 0
+    grids = {}  # per level, [x, y, z] cells covered by an empty node, by descent from the root
+    for lv in range(5):
+        n = 1 << lv
+        grids[lv] = np.array([empty_at(kind, child, c, lv) for c in itertools.product(range(n), repeat=3)]).reshape(n, n, n)
+    seen = set()
+    for node in np.flatnonzero(kind == EMPTY):
+        grid = grids[level[node]]
+        for o, signs in enumerate(OCTANTS):
+
+            def cube_empty(k: int) -> bool:  # cells outside the volume count as empty
+                box = tuple(slice(max(min(c, c + k * d), 0), max(c, c + k * d) + 1) for c, d in zip(cell[node], signs))
+                return bool(grid[box].all())
+
+            r = int(runs[node, o])
+            assert cube_empty(r), (node, o, r)
+            assert r == MAX_RUN or not cube_empty(r + 1), (node, o, r)
+            seen.add(r)
+    assert 0 in seen and len(seen) > (2 if shape == "field" else 1), seen  # runs of several lengths
+
+
+def test_runs_are_capped_and_packed_four_bits_each() -> None:
+    assert (forward_runs(np.ones((4, 4, 4), bool), (1, 1, 1), cap=3) == 3).all()
+    grid = np.ones((9, 9, 9), bool)  # [z, y, x]
+    grid[0, 0, 8] = False  # x = 8, y = z = 0
+    towards_x = forward_runs(grid, (1, 1, 1))
+    assert towards_x[0, 0, 8] == 0 and towards_x[0, 0, 7] == 0 and towards_x[0, 0, 0] == 7
+    assert towards_x[0, 0, 8 - 3] == 2 and towards_x[1, 0, 0] == towards_x[0, 1, 7] == MAX_RUN  # cubes past the hole
+    away = forward_runs(grid, (-1, 1, 1))
+    assert away[0, 0, 7] == MAX_RUN and away[0, 0, 8] == 0  # the hole is behind
+    runs = np.array([[1, 2, 3, 4, 5, 6, 7, 15]], np.uint8)
+    assert pack_runs(runs)[0] == 0xF7654321
+
+
+def test_a_root_that_is_empty_or_a_leaf() -> None:
+    assert (octant_runs(np.array([EMPTY], np.uint32), np.array([NONE], np.uint32)) == MAX_RUN).all()
+    assert (octant_runs(np.array([TERMINAL], np.uint32), np.array([NONE], np.uint32)) == 0).all()
+
+
+@pytest.fixture(scope="module")
+def torus(ctx, tmp_path_factory):
+    path = tmp_path_factory.mktemp("runs") / "torus.gvo"
+    bake(ctx, HypertextureParams(max_depth=4), path)
+    return path
+
+
+@pytest.mark.parametrize("step_factor", [1.0, 8.0])
+def test_runs_keep_the_image_and_cross_fewer_nodes(ctx, torus, step_factor) -> None:
+    cam = orbit(2.6, 30.0, 35.0)
+    s = RenderSettings(step_factor=step_factor, lod_bias=0.25, light=(0.3, 0.8, 0.5))
+    w = h = 64
+    images, empties = {}, {}
+    for runs in (True, False):
+        with Renderer(ctx, torus, filter="sw", empty_runs=runs) as r:
+            nodes = r.cache.host_nodes
+            assert (nodes["child"][(nodes["kind_level"] & 0xFF) == EMPTY] != 0).any() == runs
+            images[runs] = r.render_until_converged(cam, w, h, s)
+            assert images[runs].stats.converged
+            # rays through the hole and past the rim cross many empty nodes
+            empties[runs] = sum(
+                int((r.render(cam, w, h, s, pixel=p).trace["event"] == EV_EMPTY).sum()) for p in ((32, 32), (6, 40))
+            )
+    # the same samples at the same places, up to the rounding of where a step starts
+    assert np.abs(images[True].rgba - images[False].rgba).max() < 2e-3
+    assert np.isfinite(images[True].rgba).all()
+    assert 0 < empties[True] < empties[False], empties
