@@ -66,6 +66,12 @@ def empty_at(kind, child, cell_xyz, level) -> bool:
     return False
 
 
+def cube_empty(grid: np.ndarray, cell, signs, k: int) -> bool:
+    """Whether the cube of (k + 1)^3 cells from `cell` towards `signs` is empty (outside: empty)."""
+    box = tuple(slice(max(min(c, c + k * d), 0), max(c, c + k * d) + 1) for c, d in zip(cell, signs, strict=True))
+    return bool(grid[box].all())
+
+
 @pytest.mark.parametrize("seed, shape", [(1, "sphere"), (2, "sphere"), (3, "field"), (4, "field")])
 def test_runs_follow_their_definition(seed, shape) -> None:
     rng = np.random.default_rng(seed)
@@ -75,19 +81,15 @@ def test_runs_follow_their_definition(seed, shape) -> None:
     grids = {}  # per level, [x, y, z] cells covered by an empty node, by descent from the root
     for lv in range(5):
         n = 1 << lv
-        grids[lv] = np.array([empty_at(kind, child, c, lv) for c in itertools.product(range(n), repeat=3)]).reshape(n, n, n)
+        cells = itertools.product(range(n), repeat=3)
+        grids[lv] = np.array([empty_at(kind, child, c, lv) for c in cells]).reshape(n, n, n)
     seen = set()
     for node in np.flatnonzero(kind == EMPTY):
         grid = grids[level[node]]
         for o, signs in enumerate(OCTANTS):
-
-            def cube_empty(k: int) -> bool:  # cells outside the volume count as empty
-                box = tuple(slice(max(min(c, c + k * d), 0), max(c, c + k * d) + 1) for c, d in zip(cell[node], signs))
-                return bool(grid[box].all())
-
             r = int(runs[node, o])
-            assert cube_empty(r), (node, o, r)
-            assert r == MAX_RUN or not cube_empty(r + 1), (node, o, r)
+            assert cube_empty(grid, cell[node], signs, r), (node, o, r)
+            assert r == MAX_RUN or not cube_empty(grid, cell[node], signs, r + 1), (node, o, r)
             seen.add(r)
     assert 0 in seen and len(seen) > (2 if shape == "field" else 1), seen  # runs of several lengths
 
