@@ -24,7 +24,7 @@ step() {  # step SECONDS NAME COMMAND...
 {
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$res/gpu.txt"
 python3 -m gv.runtime.cli devices
-tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_zero_blocks.py tests/test_compact.py"}
+tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_zero_blocks.py tests/test_compact.py tests/test_empty_runs.py"}
 # shellcheck disable=SC2086
 step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -p no:cacheprovider \
     -k "not gl_textures and not default_is_pocl and not cli_reports_missing and not no_platform" $tests
@@ -37,7 +37,7 @@ step 30 instancing_torus python3 bench_instancing.py --device nvidia --object to
     --json "$res/instancing_torus.json"
 step 40 io_slots python3 bench_io_slots.py --device nvidia --json "$res/io_slots.json"
 step "${GV_TRADEOFF_S:-330}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
-step 150 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,1920x1080 --filters auto,sw \
+step 150 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,1920x1080 --empty-runs on,off \
     --json "$res/presets.json"
 step 120 filters python3 -m gv.runtime.cli tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"
 step 30 upload python3 bench_upload.py --device nvidia --json "$res/upload.json"

@@ -1,8 +1,8 @@
 """Named render presets: ``gv-render --preset fast|balanced|accurate``.
 
 Chosen by measurement, not by guess: ``bench/bench_tradeoff.py`` (the sweep of
-runtime/tradeoff.py) on PoCL, 2-core AMD EPYC, 2026-12-13: torus and nebula hypertextures
-baked at depth 6 with 8^3 bricks, three 64x64 views each, a grid of 120 (step factor, LOD
+runtime/tradeoff.py) on PoCL, 2-core AMD EPYC, 2026-12-14: torus and nebula hypertextures
+baked at depth 6 with 8^3 bricks, three 64x64 views each, a grid of 180 (step factor, LOD
 bias, opacity cutoff, level filter) with the software filter, error against the analytic
 reference. Each preset is the fastest configuration of the grid whose worst PSNR over both
 scenes and all views reaches its target (fast 31 dB, balanced 38 dB, accurate 45 dB); what
@@ -30,9 +30,9 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 27.8 ms, 31.11 dB (torus 31.11, nebula 34.19)
-    "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.98, "level_filter": "nearest", "filter": "auto"},
-    # 54.3 ms, 38.60 dB (torus 38.60, nebula 41.37)
+    # 24.9 ms, 31.15 dB (torus 31.15, nebula 33.78)
+    "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.95, "level_filter": "nearest", "filter": "auto"},
+    # 52.3 ms, 38.19 dB (torus 38.19, nebula 41.20)
     "balanced": {
         "step_factor": 8.0,
         "lod_bias": 0.25,
@@ -40,8 +40,8 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "filter": "auto",
     },
-    # 85.9 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.1x the time of fast (torus 3.14x,
-    # nebula 3.05x), not the 5x hoped for: reading one level instead of two, refining long
+    # 86.3 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.5x the time of fast (torus 3.52x,
+    # nebula 3.42x), not the 5x hoped for: reading one level instead of two, refining long
     # steps at density jumps and jumping zero blocks made this preset cheaper by more than
     # they made the fast one
     "accurate": {
