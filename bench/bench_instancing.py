@@ -2,7 +2,7 @@
 
     python bench/bench_instancing.py [--device pocl|nvidia|P:D] [--json OUT] [--quick]
                                      [--sizes 1920x1080] [--counts 1,27,10000] [--frames 10]
-                                     [--object sphere|torus] [--depth N] [--loop-max 27]
+                                     [--object sphere|torus] [--depth N] [--loop-max 27] [--empty-runs on|off]
 
 One object is baked once (the sample sphere, or the torus hypertexture with ``--object
 torus``), by default at the depth whose finest voxel matches the one-instance view's pixels
@@ -144,7 +144,7 @@ class Case:
     def __init__(self, ctx, path: Path, count: int, bvh: bool, w: int, h: int, args) -> None:
         self.count, self.bvh, self.w, self.h = count, bvh, w, h
         self.settings = RenderSettings(density_scale=args.density_scale, light=(0.5, 0.8, 0.3))
-        self.renderer = Renderer(ctx, path, cache_mb=args.cache_mb)
+        self.renderer = Renderer(ctx, path, cache_mb=args.cache_mb, empty_runs=args.empty_runs == "on")
         r = self.renderer
         centre = np.asarray(r.gvo.origin, dtype=np.float64) + r.gvo.size / 2
         t = time.perf_counter()
@@ -201,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--loop-max", type=int, default=27, help="largest count also drawn with the reference loop")
     ap.add_argument("--density-scale", type=float, default=20.0)
     ap.add_argument("--cache-mb", type=float, default=256.0)
+    ap.add_argument("--empty-runs", choices=("on", "off"), default="on", help="empty nodes a cube at a time or one by one")
     args = ap.parse_args(argv)
     if args.quick:
         args.sizes, args.frames = "96x54", 2
