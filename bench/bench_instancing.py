@@ -201,7 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--loop-max", type=int, default=27, help="largest count also drawn with the reference loop")
     ap.add_argument("--density-scale", type=float, default=20.0)
     ap.add_argument("--cache-mb", type=float, default=256.0)
-    ap.add_argument("--empty-runs", choices=("on", "off"), default="on", help="empty nodes a cube at a time or one by one")
+    ap.add_argument(
+        "--empty-runs", choices=("on", "off"), default="on", help="empty nodes a cube at a time, or one by one"
+    )
     args = ap.parse_args(argv)
     if args.quick:
         args.sizes, args.frames = "96x54", 2
