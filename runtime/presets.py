@@ -18,9 +18,9 @@ bench/bench_presets.py --filters auto,sw; bench/RESULTS.md).
 A preset sets the step factor, LOD bias, opacity cutoff, level filter and filter; options
 given on the command line before or after ``--preset`` keep their value (an option explicitly
 set to its default cannot be told apart from an unset one, and takes the preset's value).
-The sweep ran on a CPU; the presets' times on GPUs are in bench/RESULTS.md (on an H200 the
-accurate preset is quicker than the previous one at 64x64 and 13-19 % slower at 512x512 and
-1920x1080, where every preset samples the finest level and its step of 2 voxels counts).
+The sweep ran on a CPU; the presets' times on GPUs are in bench/RESULTS.md (on an H100 the
+fast preset is 2.9-3.2x quicker than the accurate one at 64x64 and 1.6-1.8x at 1920x1080,
+where every preset samples the finest level and only the step and cutoff differ).
 """
 
 from __future__ import annotations
