@@ -282,9 +282,9 @@ inline void gv_trace(__global float *trace, uint *count, float ev, float t, floa
  * would change in the pixel. The length doubles back, step by step, where the field is smooth.
  * Long steps are then spent where the medium changes little: without it, a step of 8 voxels
  * lands anywhere in a thin shell and its colour is that of a random depth in it. Weighting by
- * what the step can still change leaves deep and saturated steps long (the fast preset took
- * 15 % fewer steps at the same PSNR than with the optical depth |sigma - sigma_prev| * ds);
- * 0.05 gave the best trade of the values measured (docs/GUIDE.md). */
+ * what the step can still change leaves deep and saturated steps long (the fast settings took
+ * 15 % fewer steps, at 31.00 against 31.11 dB, than with the optical depth jump
+ * |sigma - sigma_prev| * ds); 0.05 gave the best trade of the values measured (docs/GUIDE.md). */
 #define GV_REFINE_TAU 0.05f
 
 /* Everything one ray carries from instance to instance. */
