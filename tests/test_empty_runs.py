@@ -8,9 +8,12 @@ import itertools
 import numpy as np
 import pytest
 
+from gv.format.builder import OctreeBuilder
+from gv.format.channels import BrickLayout, Channel
 from gv.format.layout import BRICK, EMPTY, NONE, TERMINAL
-from gv.runtime.camera import orbit
+from gv.runtime.camera import Camera, orbit
 from gv.runtime.empty_runs import MAX_RUN, OCTANTS, forward_runs, octant_runs, pack_runs
+from gv.runtime.instances import Instance
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.tools.hypertexture import HypertextureParams, bake
@@ -112,6 +115,55 @@ def test_a_root_that_is_empty_or_a_leaf() -> None:
     assert (octant_runs(np.array([TERMINAL], np.uint32), np.array([NONE], np.uint32)) == 0).all()
 
 
+def build_level3_cells(path, occupied: set, *, res: int = 4):
+    """A depth-3 tree whose level-3 nodes are terminal (density 6) in `occupied` (i, j, k) cells
+    and empty elsewhere; levels 0 to 2 are bricks of that field sampled at their voxel centres."""
+
+    def field(pts: np.ndarray) -> np.ndarray:
+        ijk = np.clip(np.floor(pts * 8), 0, 7).astype(int).reshape(-1, 3)
+        return np.array([6.0 if tuple(c) in occupied else 0.0 for c in ijk], np.float32).reshape(pts.shape[:-1])
+
+    with OctreeBuilder(
+        path, BrickLayout(res, 1, (Channel("density", "f32", 1),)), origin=(0.0, 0.0, 0.0), size=1.0
+    ) as b:
+        frontier = [b.root]
+        for _ in range(3):
+            nxt = []
+            for node in frontier:
+                b.set_brick(node, {"density": field(b.voxel_centers(node))})
+                nxt.extend(b.subdivide(node))
+            frontier = nxt
+        for leaf in frontier:
+            if tuple(b.coords(leaf)) in occupied:
+                b.set_terminal(leaf, {"density": 6.0})
+            else:
+                b.set_empty(leaf)
+        return b.finish({"tool": "test"})
+
+
+def test_runs_lead_every_octant_past_scattered_cells(ctx, tmp_path) -> None:
+    """Scattered dense cells in empty space: a run taken towards the wrong octant, or too long,
+    would step over a cell and change the image."""
+    rng = np.random.default_rng(7)
+    occupied = {tuple(int(v) for v in c) for c in rng.integers(0, 8, (28, 3))}
+    path = build_level3_cells(tmp_path / "cells.gvo", occupied)
+    s = RenderSettings(step_factor=0.5, lod_bias=0.25)
+    images, empties = {}, {}
+    for runs in (True, False):
+        with Renderer(ctx, path, filter="sw", empty_runs=runs) as r:
+            for k, (az, el) in enumerate([(30.0, 35.0), (210.0, -40.0), (120.0, 20.0), (300.0, -15.0)]):
+                cam = Camera(tuple(0.5 + 1.7 * np.array(orbit(1.0, az, el).position)), (0.5, 0.5, 0.5), fov=45)
+                images[runs, k] = r.render_until_converged(cam, 48, 48, s).rgba
+                traces = [
+                    r.render(cam, 48, 48, s, pixel=(x, y)).trace for x in range(4, 48, 8) for y in range(4, 48, 8)
+                ]
+                empties[runs, k] = sum(int((t["event"] == EV_EMPTY).sum()) for t in traces)
+    for k in range(4):
+        assert np.abs(images[True, k] - images[False, k]).max() < 2e-3, k
+        assert (images[True, k][..., 3] > 0.5).any(), k  # the cells are in view
+        assert 0 < empties[True, k] < empties[False, k], (k, empties)
+
+
 @pytest.fixture(scope="module")
 def torus(ctx, tmp_path_factory):
     path = tmp_path_factory.mktemp("runs") / "torus.gvo"
@@ -119,23 +171,38 @@ def torus(ctx, tmp_path_factory):
     return path
 
 
+def rotated(axis, degrees: float) -> np.ndarray:
+    """A model matrix rotating about the origin (Rodrigues)."""
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    a = np.radians(degrees)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    m = np.eye(4)
+    m[:3, :3] = np.eye(3) + np.sin(a) * kx + (1 - np.cos(a)) * kx @ kx
+    return m
+
+
 @pytest.mark.parametrize("step_factor", [1.0, 8.0])
 def test_runs_keep_the_image_and_cross_fewer_nodes(ctx, torus, step_factor) -> None:
-    cam = orbit(2.6, 30.0, 35.0)
+    """Views from above and below and a rotated instance: rays head into every octant."""
     s = RenderSettings(step_factor=step_factor, lod_bias=0.25, light=(0.3, 0.8, 0.5))
     w = h = 64
-    images, empties = {}, {}
-    for runs in (True, False):
-        with Renderer(ctx, torus, filter="sw", empty_runs=runs) as r:
-            nodes = r.cache.host_nodes
-            assert (nodes["child"][(nodes["kind_level"] & 0xFF) == EMPTY] != 0).any() == runs
-            images[runs] = r.render_until_converged(cam, w, h, s)
-            assert images[runs].stats.converged
-            # rays through the hole and past the rim cross many empty nodes
-            empties[runs] = sum(
-                int((r.render(cam, w, h, s, pixel=p).trace["event"] == EV_EMPTY).sum()) for p in ((32, 32), (6, 40))
-            )
-    # the same samples at the same places, up to the rounding of where a step starts
-    assert np.abs(images[True].rgba - images[False].rgba).max() < 2e-3
-    assert np.isfinite(images[True].rgba).all()
-    assert 0 < empties[True] < empties[False], empties
+    views = [(orbit(2.6, 30.0, 35.0), None), (orbit(2.6, 210.0, -40.0), None), (orbit(2.6, 120.0, 10.0), 130.0)]
+    for cam, turn in views:
+        images, empties = {}, {}
+        for runs in (True, False):
+            with Renderer(ctx, torus, filter="sw", empty_runs=runs) as r:
+                nodes = r.cache.host_nodes
+                assert (nodes["child"][(nodes["kind_level"] & 0xFF) == EMPTY] != 0).any() == runs
+                if turn is not None:
+                    r.set_instances([Instance(rotated((1.0, 2.0, 0.5), turn))])
+                images[runs] = r.render_until_converged(cam, w, h, s)
+                assert images[runs].stats.converged
+                # rays through the hole and past the rim cross many empty nodes
+                traced = [(x, y) for x in range(4, w, 12) for y in range(4, h, 12)]
+                empties[runs] = sum(
+                    int((r.render(cam, w, h, s, pixel=p).trace["event"] == EV_EMPTY).sum()) for p in traced
+                )
+        # the same samples at the same places, up to the rounding of where a step starts
+        assert np.abs(images[True].rgba - images[False].rgba).max() < 2e-3, turn
+        assert np.isfinite(images[True].rgba).all()
+        assert 0 < empties[True] < empties[False], (turn, empties)
