@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Everything the GPU machine is needed for, in one call of under 10 minutes: kernels checked on
-# the NVIDIA device by the tests that need no OpenVDB/Embree/OpenGL, then every benchmark at its
-# full size, each under its own time limit so that a slow one cannot eat the others' share.
+# Everything the GPU machine is needed for: kernels checked on the NVIDIA device by the tests
+# that need no OpenVDB/Embree/OpenGL, then every benchmark at its full size, each under its own
+# time limit so that a slow one cannot eat the others' share. All steps take longer than one
+# 10-minute device call: name the steps of each call (H100, 2026-12-14: tests 25 s, presets 71 s,
+# instancing 25 s, filters ~140 s, the 180-point grid 306 s).
 # The log and a tarball of the JSON results go to $OUT (or ./gpu-results).
 #   bash bench/gpu-session.sh [step names...]   (default: all; names as in the log)
 here=$(cd "$(dirname "$0")/.." && pwd)
@@ -36,11 +38,11 @@ step 60 instancing python3 bench_instancing.py --device nvidia --json "$res/inst
 step 30 instancing_torus python3 bench_instancing.py --device nvidia --object torus --counts 1,27 \
     --json "$res/instancing_torus.json"
 step 40 io_slots python3 bench_io_slots.py --device nvidia --json "$res/io_slots.json"
-step "${GV_TRADEOFF_S:-330}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
+step "${GV_TRADEOFF_S:-550}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
 step 150 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,1920x1080 --empty-runs on,off \
     --json "$res/presets.json"
-step 120 filters python3 -m gv.runtime.cli tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"
+step 240 filters python3 -m gv.runtime.cli tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"
 step 30 upload python3 bench_upload.py --device nvidia --json "$res/upload.json"
 # the grid that picks the presets, without the bake/filter/cache variants (a shorter call)
-step 250 tradeoff_grid python3 bench_tradeoff.py --device nvidia --grid-only --json "$res/tradeoff_grid.json"
+step 420 tradeoff_grid python3 bench_tradeoff.py --device nvidia --grid-only --json "$res/tradeoff_grid.json"
 } 2>&1 | tee "$out/log.txt"
