@@ -60,7 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.sizes:
         sizes = [tuple(int(v) for v in wh.lower().split("x")) for wh in args.sizes.split(",")]
     filters = args.filters.split(",") if args.filters else [None]
-    runs = [{"on": True, "off": False}[v] for v in args.empty_runs.split(",")]
+    runs = [v == "on" for v in args.empty_runs.split(",")]
+    if not set(args.empty_runs.split(",")) <= {"on", "off"}:
+        ap.error(f"--empty-runs {args.empty_runs}: a list of on and off")
     ctx = get_context(args.device)
     cams = [orbit(d, az, el) for d, az, el in cfg.views]
     rows, speedups = [], {}

@@ -6,7 +6,8 @@
  * diameter times the LOD bias. The sample is trilinear in the brick of level floor(lf) and in
  * that of the next level, blended linearly by the fraction (quadrilinear: no popping), or, with
  * level_filter "nearest", in the brick of the nearest level only.
- * Empty nodes are crossed in one step and terminal (constant) nodes in closed form; so are
+ * Empty nodes are crossed in one step, with the empty cube ahead of them where the host found
+ * one (GV_NODE_RUN), and terminal (constant) nodes in closed form; so are
  * the zero blocks of a brick (its cells two levels down where every sample is <= 0). Missing
  * bricks fall back to the deepest resident ancestor (else the node's mean) and are requested;
  * every slot sampled gets this frame's timestamp, which drives the LRU replacement.
