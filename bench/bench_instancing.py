@@ -3,6 +3,7 @@
     python bench/bench_instancing.py [--device pocl|nvidia|P:D] [--json OUT] [--quick]
                                      [--sizes 1920x1080] [--counts 1,27,10000] [--frames 10]
                                      [--object sphere|torus] [--depth N] [--loop-max 27] [--empty-runs on|off]
+                                     [--preset fast|balanced|accurate]
 
 One object is baked once (the sample sphere, or the torus hypertexture with ``--object
 torus``), by default at the depth whose finest voxel matches the one-instance view's pixels
@@ -15,6 +16,8 @@ sharing one cache:
 - 10,000 instances: a "forest", a 100x100 grid on the plane y = 0 with random rotations
   about y, small tilts and scales 0.7-1.3, seen from above one corner looking across it.
 Model matrices are rotation . uniform scale . translation (4x4, column vectors).
+Every case renders with the default settings (step factor 0.5, LOD bias 1, levels blended),
+or with a named preset (``--preset``, runtime/presets.py, its brick filter included).
 Each count is drawn with the BVH over instance bounds (``bvh=True``) and with the seed's
 reference loop over every instance per ray (``bvh=False``, only up to ``--loop-max``
 instances: each ray scans the whole list once per instance it marches, far too slow at
@@ -53,6 +56,7 @@ except ImportError:
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.camera import Camera  # noqa: E402
 from gv.runtime.instances import Instance  # noqa: E402
+from gv.runtime.presets import PRESETS, preset  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
 
@@ -143,8 +147,10 @@ class Case:
 
     def __init__(self, ctx, path: Path, count: int, bvh: bool, w: int, h: int, args) -> None:
         self.count, self.bvh, self.w, self.h = count, bvh, w, h
-        self.settings = RenderSettings(density_scale=args.density_scale, light=(0.5, 0.8, 0.3))
-        self.renderer = Renderer(ctx, path, cache_mb=args.cache_mb, empty_runs=args.empty_runs == "on")
+        knobs = preset(args.preset) if args.preset else {"filter": "auto"}
+        filter = str(knobs.pop("filter"))
+        self.settings = RenderSettings(density_scale=args.density_scale, light=(0.5, 0.8, 0.3), **knobs)
+        self.renderer = Renderer(ctx, path, cache_mb=args.cache_mb, filter=filter, empty_runs=args.empty_runs == "on")
         r = self.renderer
         centre = np.asarray(r.gvo.origin, dtype=np.float64) + r.gvo.size / 2
         t = time.perf_counter()
@@ -203,6 +209,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache-mb", type=float, default=256.0)
     ap.add_argument(
         "--empty-runs", choices=("on", "off"), default="on", help="empty nodes a cube at a time, or one by one"
+    )
+    ap.add_argument(
+        "--preset", choices=tuple(PRESETS), default=None, help="render with a named preset (default: the defaults)"
     )
     args = ap.parse_args(argv)
     if args.quick:

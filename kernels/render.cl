@@ -244,16 +244,22 @@ typedef struct {
     float depth;  /* distance where 1 - T first reached the threshold, or +inf */
 } gv_accum;
 
-/* Composite a segment of constant extinction: exact for the segment, whatever its length. */
-inline void gv_composite(gv_accum *acc, float sigma, float ds, float3 c, float t_start, float thr)
+/* Composite a segment of constant extinction sigma and transmittance trans = exp(-sigma ds):
+ * exact for the segment, whatever its length. */
+inline void gv_composite_seg(gv_accum *acc, float sigma, float ds, float trans, float3 c, float t_start, float thr)
 {
-    float alpha = 1.0f - exp(-sigma * ds);
+    float alpha = 1.0f - trans;
     if (isinf(acc->depth) && 1.0f - acc->T * (1.0f - alpha) >= thr) {
         float x = sigma > 0.0f ? log(acc->T / (1.0f - thr)) / sigma : 0.0f;
         acc->depth = t_start + clamp(x, 0.0f, ds);
     }
     acc->C += acc->T * alpha * c;
     acc->T *= 1.0f - alpha;
+}
+
+inline void gv_composite(gv_accum *acc, float sigma, float ds, float3 c, float t_start, float thr)
+{
+    gv_composite_seg(acc, sigma, ds, exp(-sigma * ds), c, t_start, thr);
 }
 
 inline void gv_trace(__global float *trace, uint *count, float ev, float t, float lf, uint level, float3 x,
@@ -369,6 +375,9 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
     int3 path_cell = (int3)(-1);
     float shrink = 1.0f;     /* this step's length over the step factor's (refinement) */
     float sigma_prev = 0.0f; /* extinction of the last step composited (0 before the box: empty) */
+    /* exp(-sigma_prev * ds_prev) of the last sample composited, ds_prev < 0 when the last step
+     * was not a sample: a step as long as the last one reuses it in the refinement test */
+    float trans_prev = 1.0f, ds_prev = -1.0f;
     for (uint step = 0u; s < L && step < P->max_steps; ++step) {
         float tcam = t0 + s;
         /* the cone's diameter is a world length; in model units it shrinks with the scale */
@@ -396,6 +405,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
         if (path.region != GV_NONE) {
             gv_rnode n = nodes[path.region];
             sigma_prev = GV_NODE_KIND(n) == GV_TERMINAL ? fmax(n.density, 0.0f) * ext : 0.0f;
+            ds_prev = -1.0f;
             /* an empty node crosses the empty cube ahead of it in one step */
             uint run = GV_NODE_KIND(n) == GV_TERMINAL ? 0u : GV_NODE_RUN(n, octant);
             float ds = fmin(eps + (run > 0u ? gv_exit_run(u, ud, inv_ud, path.level_b, (float)run)
@@ -427,6 +437,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                              V->origin.xyz + (ub + ud * s) * size, 0.0f, 1.0f - R->acc.T, run * sc);
                 s += run;
                 sigma_prev = 0.0f;
+                ds_prev = -1.0f;
                 continue;
             }
             /* step from the voxel size of the finest level actually sampled */
@@ -469,20 +480,25 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                 sm.c = mix(sa.c, sb.c, frac);
             }
             float sigma = fmax(sm.d, 0.0f) * ext;
-            if (factor > GV_LONG_STEPS_ABOVE &&
-                R->acc.T * fabs(exp(-sigma_prev * ds) - exp(-sigma * ds)) > GV_REFINE_TAU) {
-                shrink *= 0.5f; /* nothing composited: the same start, half the length */
-                continue;
+            float trans = sigma > 0.0f ? exp(-sigma * ds) : 1.0f;
+            if (factor > GV_LONG_STEPS_ABOVE) {
+                float trans_was = sigma_prev > 0.0f ? (ds == ds_prev ? trans_prev : exp(-sigma_prev * ds)) : 1.0f;
+                if (R->acc.T * fabs(trans_was - trans) > GV_REFINE_TAU) {
+                    shrink *= 0.5f; /* nothing composited: the same start, half the length */
+                    continue;
+                }
             }
             shrink = fmin(1.0f, 2.0f * shrink);
             sigma_prev = sigma;
+            trans_prev = trans;
+            ds_prev = ds;
             float3 c = sm.c * tint;
             if (lit && slot_a != GV_NONE && sigma > 0.0f) {
                 uint lvl = GV_NODE_LEVEL(nodes[nodes[sp.na].slot == slot_a ? sp.na : sp.ba]);
                 c *= gv_shade(GV_POOL_ARGS, slot_a, gv_local(um, lvl), light, P->ambient);
             }
             /* composited in world units: the depth found is a world distance */
-            gv_composite(&R->acc, sigma / sc, ds * sc, c, tcam * sc, thr);
+            gv_composite_seg(&R->acc, sigma / sc, ds * sc, trans, c, tcam * sc, thr);
             if (R->tracing)
                 gv_trace(trace, &R->n_trace, GV_EV_SAMPLE, (tcam + 0.5f * ds) * sc, lf, path.level_b,
                          V->origin.xyz + um * size, sm.d, 1.0f - R->acc.T, ds * sc);
