@@ -37,6 +37,10 @@ step 60 bake python3 bench_bake.py --device nvidia --json "$res/bake.json"
 step 60 instancing python3 bench_instancing.py --device nvidia --json "$res/instancing.json"
 step 30 instancing_torus python3 bench_instancing.py --device nvidia --object torus --counts 1,27 \
     --json "$res/instancing_torus.json"
+for name in fast accurate; do
+    step 30 "instancing_torus_$name" python3 bench_instancing.py --device nvidia --object torus --counts 1,27 \
+        --preset "$name" --json "$res/instancing_torus_$name.json"
+done
 step 40 io_slots python3 bench_io_slots.py --device nvidia --json "$res/io_slots.json"
 step "${GV_TRADEOFF_S:-550}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
 step 150 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,1920x1080 --empty-runs on,off \

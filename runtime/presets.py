@@ -30,9 +30,9 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 26.3 ms, 31.15 dB (torus 31.15, nebula 33.78)
+    # 26.0 ms, 31.15 dB (torus 31.15, nebula 33.78)
     "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.95, "level_filter": "nearest", "filter": "auto"},
-    # 50.9 ms, 38.20 dB (torus 38.20, nebula 41.22)
+    # 48.1 ms, 38.20 dB (torus 38.20, nebula 41.22)
     "balanced": {
         "step_factor": 8.0,
         "lod_bias": 0.25,
@@ -40,8 +40,8 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "filter": "auto",
     },
-    # 85.3 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.2x the time of fast (torus 3.28x,
-    # nebula 3.20x), not the 5x hoped for: reading one level instead of two, refining long
+    # 84.5 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.3x the time of fast (torus 3.43x,
+    # nebula 3.11x), not the 5x hoped for: reading one level instead of two, refining long
     # steps at density jumps and jumping zero blocks made this preset cheaper by more than
     # they made the fast one
     "accurate": {
