@@ -7,6 +7,7 @@ import itertools
 
 import numpy as np
 import pytest
+from test_render_scenes import bricks_above
 
 from gv.format.builder import OctreeBuilder
 from gv.format.channels import BrickLayout, Channel
@@ -126,14 +127,7 @@ def build_level3_cells(path, occupied: set, *, res: int = 4):
     with OctreeBuilder(
         path, BrickLayout(res, 1, (Channel("density", "f32", 1),)), origin=(0.0, 0.0, 0.0), size=1.0
     ) as b:
-        frontier = [b.root]
-        for _ in range(3):
-            nxt = []
-            for node in frontier:
-                b.set_brick(node, {"density": field(b.voxel_centers(node))})
-                nxt.extend(b.subdivide(node))
-            frontier = nxt
-        for leaf in frontier:
+        for leaf in bricks_above(b, field, 3):
             if tuple(b.coords(leaf)) in occupied:
                 b.set_terminal(leaf, {"density": 6.0})
             else:

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from test_render_scenes import bricks_above
 
 from gv.format.builder import OctreeBuilder
 from gv.format.channels import BrickLayout, Channel
@@ -88,14 +89,7 @@ def build_terminal_checkerboard(path):
         )
 
     with OctreeBuilder(path, BrickLayout(8, 1, (Channel("density", "f32", 1),)), origin=(0.0, 0.0, 0.0), size=1.0) as b:
-        frontier = [b.root]
-        for _ in range(2):
-            nxt = []
-            for node in frontier:
-                b.set_brick(node, {"density": wavy(b.voxel_centers(node))})
-                nxt.extend(b.subdivide(node))
-            frontier = nxt
-        for leaf in frontier:
+        for leaf in bricks_above(b, wavy, 2):
             if sum(b.coords(leaf)) % 2:
                 b.set_terminal(leaf, {"density": 0.1})
             else:

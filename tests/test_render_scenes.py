@@ -22,6 +22,19 @@ DENSITY32 = Channel("density", "f32", 1)
 Field = Callable[[np.ndarray], np.ndarray]  # (..., 3) positions -> (...) density
 
 
+def bricks_above(b: OctreeBuilder, field: Field, levels: int) -> list[int]:
+    """Bricks of ``field`` (sampled at voxel centres) at levels 0 .. levels - 1 of builder ``b``;
+    returns the nodes of level ``levels``, left for the caller to fill."""
+    frontier = [b.root]
+    for _ in range(levels):
+        nxt = []
+        for node in frontier:
+            b.set_brick(node, {"density": field(b.voxel_centers(node)).astype(np.float32)})
+            nxt.extend(b.subdivide(node))
+        frontier = nxt
+    return frontier
+
+
 def build_full_tree(path: Path, field: Field, *, depth: int, res: int = 4, color: bool = False) -> Path:
     """Every node a brick down to ``depth``: each level is the field sampled at its voxel centres."""
     channels = (DENSITY32, COLOR) if color else (DENSITY32,)
