@@ -22,6 +22,7 @@ TAU = 0.05  # GV_REFINE_TAU
 LONG_ABOVE = 2.0  # GV_LONG_STEPS_ABOVE: steps of more voxels than this are refined
 EV_SAMPLE, EV_EMPTY, EV_TERMINAL, EV_ZERO = 0.0, 1.0, 2.0, 3.0  # GV_EV_*, kernels/render_types.h
 DENSITY_SCALE = 10.0
+STEP = 8.0  # the step factor of every render here: long steps
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +46,7 @@ def check_trace(trace: np.ndarray, voxel0: float) -> tuple[int, int]:
                 change = transmittance * abs(math.exp(-sigma_prev * ds) - math.exp(-sigma * ds))
                 assert change <= TAU + 1e-4, (e, sigma_prev, transmittance, change)
                 checked += 1
-            if ds < 0.75 * 8.0 * voxel:
+            if ds < 0.75 * STEP * voxel:
                 shortened += 1
         elif e["event"] == EV_TERMINAL:
             sigma = max(float(e["density"]), 0.0) * DENSITY_SCALE
@@ -60,7 +61,7 @@ def check_trace(trace: np.ndarray, voxel0: float) -> tuple[int, int]:
 @pytest.mark.parametrize("lod_bias, cutoff", [(0.7, 0.95), (0.25, 0.98)])
 def test_kept_long_steps_obey_the_refinement_rule(ctx, torus, lod_bias, cutoff) -> None:
     s = RenderSettings(
-        density_scale=DENSITY_SCALE, step_factor=8.0, lod_bias=lod_bias, opacity_cutoff=cutoff, level_filter="nearest"
+        density_scale=DENSITY_SCALE, step_factor=STEP, lod_bias=lod_bias, opacity_cutoff=cutoff, level_filter="nearest"
     )
     checked = shortened = rays = 0
     with Renderer(ctx, torus, filter="sw") as r:
@@ -102,7 +103,7 @@ def test_long_steps_after_terminal_nodes_obey_the_rule(ctx, tmp_path) -> None:
     the sample before it (which a step of the same length could otherwise reuse)."""
     path = build_terminal_checkerboard(tmp_path / "checker.gvo")
     s = RenderSettings(
-        density_scale=DENSITY_SCALE, step_factor=8.0, lod_bias=0.25, opacity_cutoff=1.0, level_filter="nearest"
+        density_scale=DENSITY_SCALE, step_factor=STEP, lod_bias=0.25, opacity_cutoff=1.0, level_filter="nearest"
     )
     checked = terminals = 0
     with Renderer(ctx, path, filter="sw") as r:
