@@ -33,4 +33,13 @@ inline float gv_half_to_float(uint h)
     return as_float(bits | ((h & 0x8000u) << 16));
 }
 
+/* log2(x) rounded to the nearest integer, read off the float's exponent and mantissa (the
+ * halfway point is a mantissa of sqrt 2); +inf and NaN give 128 or more, 0 and denormals -127: callers
+ * clamp. The render kernel's nearest level; PoCL makes log2 and floor calls. */
+inline int gv_round_log2(float x)
+{
+    uint b = as_uint(x);
+    return (int)((b >> 23) & 0xffu) - 127 + ((b & 0x7fffffu) >= 0x3504f4u ? 1 : 0);
+}
+
 #endif

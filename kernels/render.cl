@@ -51,6 +51,12 @@ inline int3 gv_cell(float3 u, uint level)
     return clamp(convert_int3(u * (float)n), 0, n - 1);
 }
 
+/* Component by component: PoCL makes all() and any() calls. */
+inline bool gv_same_cell(int3 a, int3 b)
+{
+    return a.x == b.x && a.y == b.y && a.z == b.z;
+}
+
 /* The nodes sampled at u for levels la <= lb: from the anchor when u is in its cell and it is
  * no deeper than la (every node above it is then a brick node that is neither at la nor the
  * last one), else from the root. Leaves the anchor at level la - 1 when it passes there. */
@@ -59,7 +65,7 @@ inline gv_path gv_descend(__global const gv_rnode *nodes, float3 u, uint la, uin
     gv_path p;
     p.region = p.na = p.nb = p.ba = p.bb = GV_NONE;
     uint node = 0u, best = GV_NONE, level = 0u;
-    if (A->node != GV_NONE && A->level <= la && all(gv_cell(u, A->level) == A->cell)) {
+    if (A->node != GV_NONE && A->level <= la && gv_same_cell(gv_cell(u, A->level), A->cell)) {
         node = A->node;
         best = A->best;
         level = A->level;
@@ -202,7 +208,7 @@ inline float gv_zero_run(__global const gv_rnode *nodes, GV_POOL_PARAMS, gv_path
     /* a ray crosses at most 10 of a node's 4 x 4 x 4 blocks */
     for (uint i = 0u; i < 12u && s + run < L; ++i) {
         float3 u = ub + ud * (s + run + eps);
-        if (any(gv_cell(u, lvb) != node_cell) || !gv_in_zero_block(GV_POOL_ARGS, na.slot, u, lva) ||
+        if (!gv_same_cell(gv_cell(u, lvb), node_cell) || !gv_in_zero_block(GV_POOL_ARGS, na.slot, u, lva) ||
             (two && !gv_in_zero_block(GV_POOL_ARGS, nb.slot, u, lvb)))
             break;
         /* the blocks of the finer level lie inside those of the coarser */
@@ -382,10 +388,13 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
         float tcam = t0 + s;
         /* the cone's diameter is a world length; in model units it shrinks with the scale */
         float diam = (P->diam0 + P->spread * tcam * sc) / sc;
-        float lf = log2(size / (res * P->lod_bias * diam));
-        lf = clamp(isnan(lf) ? (float)P->lod_max : lf, (float)P->lod_min, (float)P->lod_max);
-        if (P->lod_nearest)
-            lf = fmin(floor(lf + 0.5f), (float)P->lod_max); /* one brick per sample, not two */
+        float lf, x = size / (res * P->lod_bias * diam);
+        if (P->lod_nearest) { /* one brick per sample, not two */
+            lf = (float)clamp(gv_round_log2(x), (int)P->lod_min, (int)P->lod_max);
+        } else {
+            lf = log2(x);
+            lf = clamp(isnan(lf) ? (float)P->lod_max : lf, (float)P->lod_min, (float)P->lod_max);
+        }
         uint la = (uint)lf;
         float frac = lf - (float)la;
         uint lb = (frac > 0.0f && la < P->lod_max) ? la + 1u : la;
@@ -395,7 +404,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
          * face finds the next node while segments still start and end exactly on faces */
         float eps = fmax(1e-4f * size / (float)(1u << lb), 2.4e-7f * (s + size));
         float3 u = ub + ud * (s + eps);
-        if (la != path_la || lb != path_lb || any(gv_cell(u, path.level_b) != path_cell)) {
+        if (la != path_la || lb != path_lb || !gv_same_cell(gv_cell(u, path.level_b), path_cell)) {
             path = gv_descend(nodes, u, la, lb, &R->anchor);
             path_la = la;
             path_lb = lb;
@@ -443,7 +452,11 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
             /* step from the voxel size of the finest level actually sampled */
             float lev = fmin(lf, (float)path.level_b);
             float factor = P->step_factor * shrink;
-            float ds_want = factor * size / (res * exp2(lev));
+            /* lev is a whole level unless it is lf unclamped, whose voxel is the LOD-biased
+             * cone diameter: no exp2 (a call on PoCL) */
+            uint lev_i = (uint)lev;
+            float voxel = (float)lev_i == lev ? size / (res * (float)(1u << lev_i)) : P->lod_bias * diam;
+            float ds_want = factor * voxel;
             /* a step ends at the latest on the face of the finest node sampled */
             float ds_face = eps + gv_exit(u, inv_ud, path.level_b);
             float ds = fmin(fmin(ds_want, ds_face), L - s);
@@ -458,7 +471,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                 float dl = fmin(ds_want, L - s);
                 float3 um2 = ub + ud * (s + 0.5f * dl);
                 /* a midpoint still in the cell of the start has the same nodes */
-                bool same = all(gv_cell(um2, path.level_b) == path_cell);
+                bool same = gv_same_cell(gv_cell(um2, path.level_b), path_cell);
                 gv_path pm = same ? path : gv_descend(nodes, um2, la, lb, &R->anchor);
                 if (pm.region == GV_NONE) {
                     sp = pm;

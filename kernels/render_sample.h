@@ -54,6 +54,8 @@ typedef struct {
 #define GV_LOAD_C(b, i) ((float3)(1.0f))
 #endif
 
+#define GV_LERP(a, b, t) ((a) + ((b) - (a)) * (t))
+
 inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
 {
     __global const uchar *b = pool + (size_t)slot * GV_SLOT_STRIDE;
@@ -61,18 +63,21 @@ inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
     float3 q = clamp(lc, -0.5f / GV_RES, 1.0f + 0.5f / GV_RES) * (float)GV_RES + 0.5f;
     int3 i0 = clamp(convert_int3(q), 0, GV_SIDE - 2);
     float3 f = q - convert_float3(i0);
-    float d = 0.0f;
-    float3 c = (float3)(0.0f);
-    for (int k = 0; k < 8; ++k) {
-        int3 o = (int3)(k & 1, (k >> 1) & 1, (k >> 2) & 1);
-        float w = (o.x ? f.x : 1.0f - f.x) * (o.y ? f.y : 1.0f - f.y) * (o.z ? f.z : 1.0f - f.z);
-        int idx = ((i0.z + o.z) * GV_SIDE + (i0.y + o.y)) * GV_SIDE + (i0.x + o.x);
-        d += w * GV_LOAD_D(b, idx);
-        c += w * GV_LOAD_C(b, idx);
-    }
+    /* seven linear interpolations (x, then y, then z) rather than eight weights of three
+     * factors: a quarter of the arithmetic, and mix() is a call on PoCL */
+    const int dy = GV_SIDE, dz = GV_SIDE * GV_SIDE;
+    int i = (i0.z * GV_SIDE + i0.y) * GV_SIDE + i0.x;
+    float d00 = GV_LERP(GV_LOAD_D(b, i), GV_LOAD_D(b, i + 1), f.x);
+    float d10 = GV_LERP(GV_LOAD_D(b, i + dy), GV_LOAD_D(b, i + dy + 1), f.x);
+    float d01 = GV_LERP(GV_LOAD_D(b, i + dz), GV_LOAD_D(b, i + dz + 1), f.x);
+    float d11 = GV_LERP(GV_LOAD_D(b, i + dz + dy), GV_LOAD_D(b, i + dz + dy + 1), f.x);
+    float3 c00 = GV_LERP(GV_LOAD_C(b, i), GV_LOAD_C(b, i + 1), f.x);
+    float3 c10 = GV_LERP(GV_LOAD_C(b, i + dy), GV_LOAD_C(b, i + dy + 1), f.x);
+    float3 c01 = GV_LERP(GV_LOAD_C(b, i + dz), GV_LOAD_C(b, i + dz + 1), f.x);
+    float3 c11 = GV_LERP(GV_LOAD_C(b, i + dz + dy), GV_LOAD_C(b, i + dz + dy + 1), f.x);
     gv_samp s;
-    s.d = d;
-    s.c = c;
+    s.d = GV_LERP(GV_LERP(d00, d10, f.y), GV_LERP(d01, d11, f.y), f.z);
+    s.c = GV_LERP(GV_LERP(c00, c10, f.y), GV_LERP(c01, c11, f.y), f.z);
     return s;
 }
 

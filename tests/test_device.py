@@ -151,3 +151,38 @@ __kernel void decode(__global const ushort *h, __global float *f)
     nan = np.isnan(want)
     assert np.array_equal(np.isnan(out), nan)
     assert np.array_equal(out[~nan].view(np.uint32), want[~nan].view(np.uint32))  # bits: -0 and subnormals too
+
+
+def test_round_log2_is_log2_rounded(ctx) -> None:
+    """gv_round_log2 (kernels/gv_common.h, the render kernel's nearest level) against float64
+    floor(log2(x) + 1/2): powers of two, the floats either side of every sqrt(2) * 2^e (the
+    halfway points) and random normal floats; +inf and NaN give 128 or more, zero -127."""
+    import numpy as np
+    import pyopencl as cl
+
+    from gv.cl.programs import build_source
+
+    source = """#include "gv_common.h"
+__kernel void round_log2(__global const float *x, __global int *k)
+{
+    size_t i = get_global_id(0);
+    k[i] = gv_round_log2(x[i]);
+}
+"""
+    e = np.arange(-125, 127, dtype=np.float64)
+    halfway = (np.sqrt(2.0) * 2.0**e).astype(np.float32)
+    near = np.concatenate([np.nextafter(halfway, np.float32(0)), halfway, np.nextafter(halfway, np.float32(np.inf))])
+    rng = np.random.default_rng(7)
+    random = (2.0 ** rng.uniform(-125, 127, 4096)).astype(np.float32)
+    normal = np.concatenate([(2.0**e).astype(np.float32), near, random])
+    x = np.concatenate([normal, np.float32([np.inf, np.nan, 0.0])]).astype(np.float32)
+    out = np.empty(x.size, np.int32)
+    mf = cl.mem_flags
+    x_buf = cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x)
+    k_buf = cl.Buffer(ctx.context, mf.WRITE_ONLY, out.nbytes)
+    build_source(ctx, source, "round-log2").round_log2(ctx.queue, (x.size,), None, x_buf, k_buf)
+    cl.enqueue_copy(ctx.queue, out, k_buf)
+    want = np.floor(np.log2(normal.astype(np.float64)) + 0.5).astype(np.int32)
+    assert np.array_equal(out[: normal.size], want)
+    inf, nan, zero = out[normal.size :]
+    assert inf == 128 and nan >= 128 and zero == -127
