@@ -19,7 +19,7 @@ A preset sets the step factor, LOD bias, opacity cutoff, level filter and filter
 given on the command line before or after ``--preset`` keep their value (an option explicitly
 set to its default cannot be told apart from an unset one, and takes the preset's value).
 The sweep ran on a CPU; the presets' times on GPUs are in bench/RESULTS.md (on an H100 the
-fast preset is 2.9-3.2x quicker than the accurate one at 64x64 and 1.6-1.8x at 1920x1080,
+fast preset is 2.8-3.1x quicker than the accurate one at 64x64 and 1.6-1.8x at 1920x1080,
 where every preset samples the finest level and only the step and cutoff differ).
 """
 
@@ -30,9 +30,9 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 26.0 ms, 31.15 dB (torus 31.15, nebula 33.78)
+    # 22.6 ms, 31.15 dB (torus 31.15, nebula 33.78)
     "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.95, "level_filter": "nearest", "filter": "auto"},
-    # 48.1 ms, 38.20 dB (torus 38.20, nebula 41.22)
+    # 44.7 ms, 38.20 dB (torus 38.20, nebula 41.22)
     "balanced": {
         "step_factor": 8.0,
         "lod_bias": 0.25,
@@ -40,10 +40,10 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "filter": "auto",
     },
-    # 84.5 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.3x the time of fast (torus 3.43x,
-    # nebula 3.11x), not the 5x hoped for: reading one level instead of two, refining long
-    # steps at density jumps and jumping zero blocks made this preset cheaper by more than
-    # they made the fast one
+    # 71.1 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.1x the time of fast (torus 3.34x,
+    # nebula 2.99x), not the 5x hoped for: reading one level instead of two, refining long
+    # steps at density jumps, jumping zero blocks and cheaper steps on CPUs made this preset
+    # cheaper by more than they made the fast one
     "accurate": {
         "step_factor": 2.0,
         "lod_bias": 0.25,

@@ -192,8 +192,9 @@ def test_clipping_rays_to_the_occupied_box_changes_no_pixel(ctx, tmp_path, monke
     for a, b in zip(clipped, whole, strict=True):
         assert (b.rgba[..., 3] > 0.5).mean() > 0.05  # the sphere is in view
         # the marches start from different points, so positions round differently: up to
-        # 1e-6 on PoCL, 8.6e-6 on an H100 (NVIDIA's exp and log are not PoCL's)
-        np.testing.assert_allclose(a.rgba, b.rgba, atol=2e-5)
+        # 1.4e-6 on PoCL; 2.9e-5 in 2 of 9216 values on an H100, whose hardware filter has
+        # 8-bit weights (a position rounded the other way can take the next weight)
+        np.testing.assert_allclose(a.rgba, b.rgba, atol=1e-4)
         assert np.array_equal(np.isfinite(a.depth), np.isfinite(b.depth))
     # and the comparison can fail: a sphere 30% smaller cuts the object (the leaves' far
     # corners reach beyond the visible density, so 15-25% smaller still cut nothing seen)
