@@ -231,12 +231,12 @@ inline float gv_shade(GV_POOL_PARAMS, uint slot, float3 lc, float3 light, float 
 {
     float h = 0.5f / (float)GV_RES;
     float3 g;
-    g.x = gv_sample_brick(GV_POOL_ARGS, slot, lc + (float3)(h, 0, 0)).d -
-          gv_sample_brick(GV_POOL_ARGS, slot, lc - (float3)(h, 0, 0)).d;
-    g.y = gv_sample_brick(GV_POOL_ARGS, slot, lc + (float3)(0, h, 0)).d -
-          gv_sample_brick(GV_POOL_ARGS, slot, lc - (float3)(0, h, 0)).d;
-    g.z = gv_sample_brick(GV_POOL_ARGS, slot, lc + (float3)(0, 0, h)).d -
-          gv_sample_brick(GV_POOL_ARGS, slot, lc - (float3)(0, 0, h)).d;
+    g.x = gv_sample_density(GV_POOL_ARGS, slot, lc + (float3)(h, 0, 0)) -
+          gv_sample_density(GV_POOL_ARGS, slot, lc - (float3)(h, 0, 0));
+    g.y = gv_sample_density(GV_POOL_ARGS, slot, lc + (float3)(0, h, 0)) -
+          gv_sample_density(GV_POOL_ARGS, slot, lc - (float3)(0, h, 0));
+    g.z = gv_sample_density(GV_POOL_ARGS, slot, lc + (float3)(0, 0, h)) -
+          gv_sample_density(GV_POOL_ARGS, slot, lc - (float3)(0, 0, h));
     /* a flat field has no normal: fade the lighting out below a density step of 0.02 per
      * voxel, or rounding noise in near-constant regions would flip normals into speckle */
     float len = length(g);

@@ -55,30 +55,47 @@ typedef struct {
 #endif
 
 #define GV_LERP(a, b, t) ((a) + ((b) - (a)) * (t))
+/* Trilinear from the 8 voxels LOAD(b, i + ...) about a point: seven linear interpolations (x,
+ * then y, then z) rather than eight weights of three factors, a quarter of the arithmetic;
+ * mix() is a call on PoCL. */
+#define GV_DY GV_SIDE
+#define GV_DZ (GV_SIDE * GV_SIDE)
+#define GV_TRILERP(LOAD, b, i, f)                                                                               \
+    GV_LERP(GV_LERP(GV_LERP(LOAD(b, i), LOAD(b, i + 1), f.x), GV_LERP(LOAD(b, i + GV_DY), LOAD(b, i + GV_DY + 1), f.x), \
+                    f.y),                                                                                         \
+            GV_LERP(GV_LERP(LOAD(b, i + GV_DZ), LOAD(b, i + GV_DZ + 1), f.x),                                     \
+                    GV_LERP(LOAD(b, i + GV_DZ + GV_DY), LOAD(b, i + GV_DZ + GV_DY + 1), f.x), f.y),               \
+            f.z)
+
+/* Index of the first of the 8 voxels about lc in a slot, and the fractions towards the others. */
+inline int gv_voxel_corner(float3 lc, float3 *f)
+{
+    /* index space: voxel index i (border included) has its centre at q = i */
+    float3 q = clamp(lc, -0.5f / GV_RES, 1.0f + 0.5f / GV_RES) * (float)GV_RES + 0.5f;
+    int3 i0 = clamp(convert_int3(q), 0, GV_SIDE - 2);
+    *f = q - convert_float3(i0);
+    return (i0.z * GV_SIDE + i0.y) * GV_SIDE + i0.x;
+}
 
 inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
 {
     __global const uchar *b = pool + (size_t)slot * GV_SLOT_STRIDE;
-    /* index space: voxel index i (border included) has its centre at q = i */
-    float3 q = clamp(lc, -0.5f / GV_RES, 1.0f + 0.5f / GV_RES) * (float)GV_RES + 0.5f;
-    int3 i0 = clamp(convert_int3(q), 0, GV_SIDE - 2);
-    float3 f = q - convert_float3(i0);
-    /* seven linear interpolations (x, then y, then z) rather than eight weights of three
-     * factors: a quarter of the arithmetic, and mix() is a call on PoCL */
-    const int dy = GV_SIDE, dz = GV_SIDE * GV_SIDE;
-    int i = (i0.z * GV_SIDE + i0.y) * GV_SIDE + i0.x;
-    float d00 = GV_LERP(GV_LOAD_D(b, i), GV_LOAD_D(b, i + 1), f.x);
-    float d10 = GV_LERP(GV_LOAD_D(b, i + dy), GV_LOAD_D(b, i + dy + 1), f.x);
-    float d01 = GV_LERP(GV_LOAD_D(b, i + dz), GV_LOAD_D(b, i + dz + 1), f.x);
-    float d11 = GV_LERP(GV_LOAD_D(b, i + dz + dy), GV_LOAD_D(b, i + dz + dy + 1), f.x);
-    float3 c00 = GV_LERP(GV_LOAD_C(b, i), GV_LOAD_C(b, i + 1), f.x);
-    float3 c10 = GV_LERP(GV_LOAD_C(b, i + dy), GV_LOAD_C(b, i + dy + 1), f.x);
-    float3 c01 = GV_LERP(GV_LOAD_C(b, i + dz), GV_LOAD_C(b, i + dz + 1), f.x);
-    float3 c11 = GV_LERP(GV_LOAD_C(b, i + dz + dy), GV_LOAD_C(b, i + dz + dy + 1), f.x);
+    float3 f;
+    int i = gv_voxel_corner(lc, &f);
     gv_samp s;
-    s.d = GV_LERP(GV_LERP(d00, d10, f.y), GV_LERP(d01, d11, f.y), f.z);
-    s.c = GV_LERP(GV_LERP(c00, c10, f.y), GV_LERP(c01, c11, f.y), f.z);
+    s.d = GV_TRILERP(GV_LOAD_D, b, i, f);
+    s.c = GV_TRILERP(GV_LOAD_C, b, i, f);
     return s;
+}
+
+/* The density alone (gradients for shading): PoCL does not drop the unused colour reads of
+ * gv_sample_brick, which it keeps as a call. */
+inline float gv_sample_density(GV_POOL_PARAMS, uint slot, float3 lc)
+{
+    __global const uchar *b = pool + (size_t)slot * GV_SLOT_STRIDE;
+    float3 f;
+    int i = gv_voxel_corner(lc, &f);
+    return GV_TRILERP(GV_LOAD_D, b, i, f);
 }
 
 #else /* hardware trilinear filtering of 3D images */
@@ -88,13 +105,18 @@ inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
 
 __constant sampler_t gv_linear = CLK_NORMALIZED_COORDS_FALSE | CLK_ADDRESS_CLAMP_TO_EDGE | CLK_FILTER_LINEAR;
 
-inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
+/* Image coordinates of lc in a slot: texel i holds voxel i - 1 and has its centre at i + 1/2. */
+inline float4 gv_image_coord(uint slot, float3 lc)
 {
     float3 base = (float3)((float)(slot % GV_POOL_GX), (float)((slot / GV_POOL_GX) % GV_POOL_GY),
                            (float)(slot / (GV_POOL_GX * GV_POOL_GY))) * (float)GV_SIDE;
-    /* texel i holds voxel i - 1 and has its centre at i + 1/2 */
     float3 p = base + clamp(lc, -0.5f / GV_RES, 1.0f + 0.5f / GV_RES) * (float)GV_RES + 1.0f;
-    float4 coord = (float4)(p, 0.0f);
+    return (float4)(p, 0.0f);
+}
+
+inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
+{
+    float4 coord = gv_image_coord(slot, lc);
     gv_samp s;
     s.d = read_imagef(dens_img, gv_linear, coord).x;
 #if GV_COLOR_TYPE != 0
@@ -103,6 +125,11 @@ inline gv_samp gv_sample_brick(GV_POOL_PARAMS, uint slot, float3 lc)
     s.c = (float3)(1.0f);
 #endif
     return s;
+}
+
+inline float gv_sample_density(GV_POOL_PARAMS, uint slot, float3 lc)
+{
+    return read_imagef(dens_img, gv_linear, gv_image_coord(slot, lc)).x;
 }
 
 #endif
