@@ -148,6 +148,7 @@ class RenderSpec:
     cache_mb: float = 256.0
     near: float = 0.01  # planes for the gl / reversed depth conventions
     far: float = 1000.0
+    allow_bad_bricks: bool = False  # write the image even if bricks fail to read (drawn as missing)
 
     def __post_init__(self) -> None:
         if self.filter not in FILTERS:

@@ -101,6 +101,8 @@ def render_scene(
                 for _ in range(scene.render.frames):
                     result = r.render(camera, w, h, scene.settings, **inputs)
                 count = scene.render.frames
+            if not scene.render.allow_bad_bricks:
+                r.check_bricks_read("; nothing written (render.allow_bad_bricks = true draws such bricks as missing)")
         frames.append(count)
         if progress:
             progress(f"{path.name}: {len(instances)} instance(s), {count} frames, {result.stats.line()}")

@@ -25,6 +25,8 @@ from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, R
 from gv.runtime.settings import FILTERS, LEVEL_FILTERS, RenderSettings
 
 COMMANDS = ("render", "devices", "tradeoff", "scene")
+# a brick that fails to read is drawn as missing: a job refuses to write such an image
+BAD_BRICKS_HINT = "; nothing written (--allow-bad-bricks writes the image with such bricks drawn as missing)"
 
 
 def run_list_devices(args: argparse.Namespace) -> int:
@@ -159,6 +161,8 @@ def run_render(args: argparse.Namespace) -> int:
                 camera, args.width, args.height, settings, max_frames=args.max_frames, progress=progress
             )
             history = result.history
+        if not args.allow_bad_bricks:
+            r.check_bricks_read(BAD_BRICKS_HINT)
         if pixel is not None:  # trace on the final cache state
             traced = r.render(camera, args.width, args.height, settings, pixel=pixel)
             print_trace(traced, pixel)
@@ -203,6 +207,11 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--cache-mb", type=float, default=256.0, help="brick pool size in MB")
     p.add_argument("--cache-bricks", type=int, default=None, help="brick pool size in bricks (overrides --cache-mb)")
+    p.add_argument(
+        "--allow-bad-bricks",
+        action="store_true",
+        help="write the image even if bricks of the file fail to read (drawn as missing); default: exit 2",
+    )
     p.add_argument("--pixel", default=None, metavar="X,Y", help="print the cone's steps for this pixel")
     p.add_argument(
         "--preset", action=PresetAction, choices=sorted(PRESETS), help="measured settings (runtime/presets.py)"

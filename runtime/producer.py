@@ -3,6 +3,7 @@
 A brick whose checksum or codec fails is reported once (logging, with the reader's
 message) and marked bad for good: the renderer draws it as missing (its coarser fallback)
 and never asks for it again, so a damaged file degrades an image instead of crashing it.
+Commands that write images refuse to write one drawn so (Renderer.check_bricks_read).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ class Producer:
         self.gvo = gvo
         self._brick_of = np.asarray(gvo.nodes["brick"], dtype=np.int64)
         self.bad_nodes: set[int] = set()
+        self.first_error: GvoFormatError | None = None  # the reader's message for the first bad brick
 
     def read(self, node_ids: np.ndarray) -> Batch:
         batch = Batch()
@@ -44,6 +46,7 @@ class Producer:
             except GvoFormatError as exc:
                 log.warning("gv-render: brick %d (node %d) is unreadable, rendered as missing: %s", brick, node, exc)
                 self.bad_nodes.add(node)
+                self.first_error = self.first_error or exc
                 batch.bad.append(node)
                 continue
             batch.bytes_read += int(self.gvo.bricks["stored_size"][brick])

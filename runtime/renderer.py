@@ -26,7 +26,7 @@ from gv.cl.device import GvContext, get_context
 from gv.cl.programs import build
 from gv.cl.timing import KernelTimer
 from gv.cl.volume import VOLUME_DTYPE, volume_record
-from gv.errors import GvInputError
+from gv.errors import GvInputError, GvoFormatError
 from gv.format.layout import NONE
 from gv.format.occupancy import occupied_bounds
 from gv.format.reader import GvoFile
@@ -305,6 +305,19 @@ class Renderer:
         )
         stats.wall_s = time.perf_counter() - start
         return FrameResult(rgba, depth, stats, trace)
+
+    def check_bricks_read(self, hint: str = "") -> None:
+        """Raise GvoFormatError (exit code 2) if a brick of the file failed to read so far.
+
+        Such bricks are drawn as missing (their coarser fallback): right for a viewer, wrong
+        for a job whose image would silently lack them. The error names how many and the
+        first one's field and offset, then ``hint``.
+        """
+        bad = self.producer.bad_nodes
+        first = self.producer.first_error
+        if bad and first is not None:
+            more = f" ({len(bad)} unreadable bricks in all)" if len(bad) > 1 else ""
+            raise GvoFormatError(first.path, first.field, first.offset, first.detail + more + hint)
 
     def device_images(self) -> tuple[cl.Buffer, cl.Buffer]:
         """The last frame's (RGBA float4, depth float) buffers on the device, row-major."""

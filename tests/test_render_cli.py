@@ -106,3 +106,31 @@ def test_missing_and_corrupt_files_exit_2(sphere, tmp_path) -> None:
     bad.write_bytes(bytes(data))
     res = gv_render(str(bad))
     assert res.returncode == 2 and "header_crc" in res.stderr and res.stderr.count("\n") == 1
+
+
+def damage_root_brick(src, dst) -> None:
+    """A copy of src whose root brick (read by every view) fails its checksum."""
+    from gv.format.reader import GvoFile
+
+    with GvoFile(src) as f:
+        offset = int(f.bricks["offset"][int(f.nodes["brick"][0])])
+    data = bytearray(src.read_bytes())
+    data[offset] ^= 0xFF
+    dst.write_bytes(bytes(data))
+
+
+def test_unreadable_brick_exits_2_and_writes_nothing(sphere, tmp_path) -> None:
+    """A brick found damaged while streaming fails the job (the image would lack it) and
+    leaves the output as it was; --allow-bad-bricks writes the image with it drawn as missing."""
+    bad = tmp_path / "bad_brick.gvo"
+    damage_root_brick(sphere, bad)
+    out = tmp_path / "o.png"
+    out.write_bytes(b"an earlier image")
+    res = gv_render(str(bad), "-o", str(out), "--width", "16", "--height", "16", "-q")
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.count("\n") == 1 and "checksum mismatch" in res.stderr and "nothing written" in res.stderr
+    assert out.read_bytes() == b"an earlier image"
+    res = gv_render(str(bad), "-o", str(out), "--width", "16", "--height", "16", "-q", "--allow-bad-bricks")
+    assert res.returncode == 0, res.stderr
+    pixels, _ = read_image(out)
+    assert pixels.shape == (16, 16, 4)

@@ -95,3 +95,18 @@ def test_bad_scene_exit_2_with_file_and_line(scene_dir: Path) -> None:
     assert out.returncode == 2 and "missing.gvo" in out.stderr
     out = gv_render(str(scene_dir / "scene.toml"), "-D", "volume.0.instance.0.transform.scale=[1.0, 2.0, 1.0]")
     assert out.returncode == 2 and "non-uniform scale" in out.stderr
+
+
+def test_unreadable_brick_fails_the_scene_unless_allowed(scene_dir: Path) -> None:
+    from test_render_cli import damage_root_brick
+
+    good = scene_dir / "good.gvo"
+    (scene_dir / "v.gvo").rename(good)
+    damage_root_brick(good, scene_dir / "v.gvo")
+    res = gv_render(str(scene_dir / "scene.toml"), "-q")
+    assert res.returncode == 2, res.stderr
+    assert "checksum mismatch" in res.stderr and "render.allow_bad_bricks" in res.stderr
+    assert not (scene_dir / "out" / "s.exr").exists()
+    res = gv_render(str(scene_dir / "scene.toml"), "-q", "-D", "render.allow_bad_bricks=true")
+    assert res.returncode == 0, res.stderr
+    assert (scene_dir / "out" / "s.exr").exists()
