@@ -247,3 +247,45 @@ def test_not_a_file(tmp_path: Path) -> None:
         GvoFile(tmp_path / "missing.gvo")
     with pytest.raises(GvoFormatError, match="directory"):
         GvoFile(tmp_path)
+
+
+def test_table_damage_the_reader_accepts_renders_finite(good: Path, tmp_path: Path, ctx) -> None:
+    """Random node and brick fields set to extreme values, checksums recomputed so that the
+    reader's own checks decide: each file is refused with a GvInputError (at open or when its
+    brick is read) or renders a frame of finite pixels; nothing else (an index error, a
+    crash of the kernel) may come out. Seeded: the same 24 damages every run."""
+    from gv.errors import GvInputError
+    from gv.runtime.camera import orbit
+    from gv.runtime.renderer import Renderer
+    from gv.runtime.settings import RenderSettings
+
+    extremes = {"u": [0, 1, 7, 8, 255, 2**31, 2**32 - 1], "i": [0, -1, 2**31 - 1], "f": [0.0, -1.0, np.nan, np.inf]}
+    rng = np.random.default_rng(11)
+    outcomes = {"refused": 0, "rendered": 0}
+    for trial in range(24):
+        name, dtype = [("node_table", _node_dtype(good)), ("brick_table", BRICK_RECORD_DTYPE)][trial % 2]
+        data = bytearray(good.read_bytes())
+        off, size = sections(good)[name]
+        table = np.frombuffer(bytes(data[off : off + size]), dtype=dtype).copy()
+        field = str(rng.choice([f for f in dtype.names if f != "reserved"]))
+        record = int(rng.integers(len(table)))
+        values = table[field][record : record + 1].reshape(-1)
+        choices = extremes.get(values.dtype.kind, [0])
+        with np.errstate(all="ignore"):
+            values[int(rng.integers(values.size))] = np.asarray(choices[int(rng.integers(len(choices)))]).astype(
+                values.dtype
+            )
+        table[field][record] = values.reshape(table[field][record].shape)
+        data[off : off + size] = table.tobytes()
+        fix_table_crc(data, name)
+        path = write_variant(tmp_path, bytes(data), f"damaged_{trial}.gvo")
+        try:
+            with Renderer(ctx, path, cache_mb=16) as r:
+                frame = r.render_until_converged(orbit(2.5, 30.0, 20.0), 16, 16, RenderSettings(), max_frames=8)
+                r.check_bricks_read()
+        except GvInputError:
+            outcomes["refused"] += 1
+            continue
+        assert np.all(np.isfinite(frame.rgba)), f"{name}[{record}].{field}"
+        outcomes["rendered"] += 1
+    assert outcomes["refused"] > 0 and outcomes["rendered"] > 0  # both kinds of damage were drawn
