@@ -239,9 +239,9 @@ inline float gv_shade(GV_POOL_PARAMS, uint slot, float3 lc, float3 light, float 
           gv_sample_density(GV_POOL_ARGS, slot, lc - (float3)(0, 0, h));
     /* a flat field has no normal: fade the lighting out below a density step of 0.02 per
      * voxel, or rounding noise in near-constant regions would flip normals into speckle */
-    float len = length(g);
+    float len = sqrt(g.x * g.x + g.y * g.y + g.z * g.z); /* length() and dot() are calls on PoCL */
     float lambert = len > 0.0f ? fmax(dot(-g / len, light), 0.0f) : 1.0f;
-    return mix(1.0f, ambient + (1.0f - ambient) * lambert, clamp(len / 0.02f, 0.0f, 1.0f));
+    return GV_LERP(1.0f, ambient + (1.0f - ambient) * lambert, clamp(len / 0.02f, 0.0f, 1.0f));
 }
 
 typedef struct {
@@ -489,8 +489,8 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
             if (frac > 0.0f && sp.nb != sp.na) {
                 gv_samp sb = gv_node_sample(nodes, GV_POOL_ARGS, sp.nb, sp.bb, um, P->frame, slot_time,
                                             requests, &R->hits, &R->misses, &slot_b);
-                sm.d = mix(sa.d, sb.d, frac);
-                sm.c = mix(sa.c, sb.c, frac);
+                sm.d = GV_LERP(sa.d, sb.d, frac);
+                sm.c = GV_LERP(sa.c, sb.c, frac);
             }
             float sigma = fmax(sm.d, 0.0f) * ext;
             float trans = sigma > 0.0f ? exp(-sigma * ds) : 1.0f;

@@ -21,6 +21,9 @@ typedef struct {
     float3 c; /* emission colour (linear RGB) */
 } gv_samp;
 
+/* mix(a, b, t) by its definition: PoCL makes mix() a call */
+#define GV_LERP(a, b, t) ((a) + ((b) - (a)) * (t))
+
 #ifdef GV_FILTER_SW
 
 #define GV_POOL_PARAMS __global const uchar *pool, __global const uint2 *zmask
@@ -54,7 +57,6 @@ typedef struct {
 #define GV_LOAD_C(b, i) ((float3)(1.0f))
 #endif
 
-#define GV_LERP(a, b, t) ((a) + ((b) - (a)) * (t))
 /* Trilinear from the 8 voxels LOAD(b, i + ...) about a point: seven linear interpolations (x,
  * then y, then z) rather than eight weights of three factors, a quarter of the arithmetic;
  * mix() is a call on PoCL. */
