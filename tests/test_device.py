@@ -125,28 +125,36 @@ def test_layout_mismatch_is_detected(ctx) -> None:
         wrong.check(ctx)
 
 
-def test_half_decoding_is_exact_for_every_half(ctx) -> None:
-    """gv_half_to_float (kernels/gv_common.h, the CPUs' density loads) against NumPy's float16:
-    every one of the 65,536 halves, subnormals, signed zeros, infinities and NaNs included."""
+def gv_common_map(ctx, function: str, x, in_type: str, out_type: str, out_dtype):
+    """``function`` of kernels/gv_common.h applied on the device to every element of ``x``."""
     import numpy as np
     import pyopencl as cl
 
     from gv.cl.programs import build_source
 
-    source = """#include "gv_common.h"
-__kernel void decode(__global const ushort *h, __global float *f)
-{
+    source = f"""#include "gv_common.h"
+__kernel void apply(__global const {in_type} *x, __global {out_type} *y)
+{{
     size_t i = get_global_id(0);
-    f[i] = gv_half_to_float(h[i]);
-}
+    y[i] = {function}(x[i]);
+}}
 """
-    halves = np.arange(1 << 16, dtype=np.uint32).astype(np.uint16)
-    out = np.empty(halves.size, np.float32)
+    out = np.empty(x.size, out_dtype)
     mf = cl.mem_flags
-    h_buf = cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=halves)
-    f_buf = cl.Buffer(ctx.context, mf.WRITE_ONLY, out.nbytes)
-    build_source(ctx, source, "half-decode").decode(ctx.queue, (halves.size,), None, h_buf, f_buf)
-    cl.enqueue_copy(ctx.queue, out, f_buf)
+    x_buf = cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x)
+    y_buf = cl.Buffer(ctx.context, mf.WRITE_ONLY, out.nbytes)
+    build_source(ctx, source, function).apply(ctx.queue, (x.size,), None, x_buf, y_buf)
+    cl.enqueue_copy(ctx.queue, out, y_buf)
+    return out
+
+
+def test_half_decoding_is_exact_for_every_half(ctx) -> None:
+    """gv_half_to_float (kernels/gv_common.h, the CPUs' density loads) against NumPy's float16:
+    every one of the 65,536 halves, subnormals, signed zeros, infinities and NaNs included."""
+    import numpy as np
+
+    halves = np.arange(1 << 16, dtype=np.uint32).astype(np.uint16)
+    out = gv_common_map(ctx, "gv_half_to_float", halves, "ushort", "float", np.float32)
     want = halves.view(np.float16).astype(np.float32)
     nan = np.isnan(want)
     assert np.array_equal(np.isnan(out), nan)
@@ -158,17 +166,7 @@ def test_round_log2_is_log2_rounded(ctx) -> None:
     floor(log2(x) + 1/2): powers of two, the floats either side of every sqrt(2) * 2^e (the
     halfway points) and random normal floats; +inf and NaN give 128 or more, zero -127."""
     import numpy as np
-    import pyopencl as cl
 
-    from gv.cl.programs import build_source
-
-    source = """#include "gv_common.h"
-__kernel void round_log2(__global const float *x, __global int *k)
-{
-    size_t i = get_global_id(0);
-    k[i] = gv_round_log2(x[i]);
-}
-"""
     e = np.arange(-125, 127, dtype=np.float64)
     halfway = (np.sqrt(2.0) * 2.0**e).astype(np.float32)
     near = np.concatenate([np.nextafter(halfway, np.float32(0)), halfway, np.nextafter(halfway, np.float32(np.inf))])
@@ -176,12 +174,7 @@ __kernel void round_log2(__global const float *x, __global int *k)
     random = (2.0 ** rng.uniform(-125, 127, 4096)).astype(np.float32)
     normal = np.concatenate([(2.0**e).astype(np.float32), near, random])
     x = np.concatenate([normal, np.float32([np.inf, np.nan, 0.0])]).astype(np.float32)
-    out = np.empty(x.size, np.int32)
-    mf = cl.mem_flags
-    x_buf = cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x)
-    k_buf = cl.Buffer(ctx.context, mf.WRITE_ONLY, out.nbytes)
-    build_source(ctx, source, "round-log2").round_log2(ctx.queue, (x.size,), None, x_buf, k_buf)
-    cl.enqueue_copy(ctx.queue, out, k_buf)
+    out = gv_common_map(ctx, "gv_round_log2", x, "float", "int", np.int32)
     want = np.floor(np.log2(normal.astype(np.float64)) + 0.5).astype(np.int32)
     assert np.array_equal(out[: normal.size], want)
     inf, nan, zero = out[normal.size :]
