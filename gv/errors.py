@@ -1,6 +1,6 @@
 """The exceptions gv raises, and the exit code each one maps to on the command line.
 
-Exit codes (documented in README and docs/CLI.md):
+Exit codes (documented in the README):
     0  ok
     1  the job failed (a device error, a failed bake, a failed render)
     2  bad usage or bad input (arguments, parameter files, a corrupt or unsupported .gvo file)
