@@ -42,4 +42,17 @@ inline int gv_round_log2(float x)
     return (int)((b >> 23) & 0xffu) - 127 + ((b & 0x7fffffu) >= 0x3504f4u ? 1 : 0);
 }
 
+/* clamp() component by component with comparisons: PoCL makes the vector clamp() a call. */
+inline float3 gv_clamp3f(float3 v, float lo, float hi)
+{
+    return (float3)(v.x < lo ? lo : (v.x > hi ? hi : v.x), v.y < lo ? lo : (v.y > hi ? hi : v.y),
+                    v.z < lo ? lo : (v.z > hi ? hi : v.z));
+}
+
+inline int3 gv_clamp3i(int3 v, int lo, int hi)
+{
+    return (int3)(v.x < lo ? lo : (v.x > hi ? hi : v.x), v.y < lo ? lo : (v.y > hi ? hi : v.y),
+                  v.z < lo ? lo : (v.z > hi ? hi : v.z));
+}
+
 #endif

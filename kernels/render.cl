@@ -32,7 +32,7 @@ typedef struct {
 inline uint gv_child_index(float3 u, uint level)
 {
     int n = 1 << (level + 1);
-    int3 c = clamp(convert_int3(u * (float)n), 0, n - 1);
+    int3 c = gv_clamp3i(convert_int3(u * (float)n), 0, n - 1);
     return (uint)((c.x & 1) | ((c.y & 1) << 1) | ((c.z & 1) << 2));
 }
 
@@ -48,7 +48,7 @@ typedef struct {
 inline int3 gv_cell(float3 u, uint level)
 {
     int n = 1 << level;
-    return clamp(convert_int3(u * (float)n), 0, n - 1);
+    return gv_clamp3i(convert_int3(u * (float)n), 0, n - 1);
 }
 
 /* Component by component: PoCL makes all() and any() calls. */
@@ -112,7 +112,7 @@ inline gv_path gv_descend(__global const gv_rnode *nodes, float3 u, uint la, uin
 inline float3 gv_local(float3 u, uint level)
 {
     float n = (float)(1u << level);
-    float3 c = convert_float3(convert_int3(clamp(u * n, 0.0f, n - 1.0f)));
+    float3 c = convert_float3(convert_int3(gv_clamp3f(u * n, 0.0f, n - 1.0f)));
     return u * n - c;
 }
 
@@ -120,7 +120,7 @@ inline float3 gv_local(float3 u, uint level)
 inline float gv_exit(float3 u, float3 inv_ud, uint level)
 {
     float n = (float)(1u << level);
-    float3 lo = convert_float3(convert_int3(clamp(u * n, 0.0f, n - 1.0f))) / n;
+    float3 lo = convert_float3(convert_int3(gv_clamp3f(u * n, 0.0f, n - 1.0f))) / n;
     float3 hi = lo + 1.0f / n;
     float3 t = fmax((lo - u) * inv_ud, (hi - u) * inv_ud);
     return fmax(fmin(fmin(t.x, t.y), t.z), 0.0f);
@@ -132,7 +132,7 @@ inline float gv_exit(float3 u, float3 inv_ud, uint level)
 inline float gv_exit_run(float3 u, float3 ud, float3 inv_ud, uint level, float run)
 {
     float n = (float)(1u << level);
-    float3 c = convert_float3(convert_int3(clamp(u * n, 0.0f, n - 1.0f)));
+    float3 c = convert_float3(convert_int3(gv_clamp3f(u * n, 0.0f, n - 1.0f)));
     float3 far = select(c - run, c + 1.0f + run, ud > 0.0f) / n;
     float3 t = (far - u) * inv_ud;
     return fmax(fmin(fmin(t.x, t.y), t.z), 0.0f);

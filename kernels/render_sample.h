@@ -73,8 +73,8 @@ typedef struct {
 inline int gv_voxel_corner(float3 lc, float3 *f)
 {
     /* index space: voxel index i (border included) has its centre at q = i */
-    float3 q = clamp(lc, -0.5f / GV_RES, 1.0f + 0.5f / GV_RES) * (float)GV_RES + 0.5f;
-    int3 i0 = clamp(convert_int3(q), 0, GV_SIDE - 2);
+    float3 q = gv_clamp3f(lc, -0.5f / GV_RES, 1.0f + 0.5f / GV_RES) * (float)GV_RES + 0.5f;
+    int3 i0 = gv_clamp3i(convert_int3(q), 0, GV_SIDE - 2);
     *f = q - convert_float3(i0);
     return (i0.z * GV_SIDE + i0.y) * GV_SIDE + i0.x;
 }
