@@ -30,9 +30,9 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 22.6 ms, 31.15 dB (torus 31.15, nebula 33.78)
+    # 21.4 ms, 31.15 dB (torus 31.15, nebula 33.78)
     "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.95, "level_filter": "nearest", "filter": "auto"},
-    # 44.7 ms, 38.20 dB (torus 38.20, nebula 41.22)
+    # 42.7 ms, 38.20 dB (torus 38.20, nebula 41.22)
     "balanced": {
         "step_factor": 8.0,
         "lod_bias": 0.25,
@@ -40,8 +40,8 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "filter": "auto",
     },
-    # 71.1 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.1x the time of fast (torus 3.34x,
-    # nebula 2.99x), not the 5x hoped for: reading one level instead of two, refining long
+    # 69.2 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.2x the time of fast (torus 3.52x,
+    # nebula 3.02x), not the 5x hoped for: reading one level instead of two, refining long
     # steps at density jumps, jumping zero blocks and cheaper steps on CPUs made this preset
     # cheaper by more than they made the fast one
     "accurate": {
