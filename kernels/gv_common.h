@@ -34,8 +34,8 @@ inline float gv_half_to_float(uint h)
 }
 
 /* log2(x) rounded to the nearest integer, read off the float's exponent and mantissa (the
- * halfway point is a mantissa of sqrt 2); +inf and NaN give 128 or more, 0 and denormals -127: callers
- * clamp. The render kernel's nearest level; PoCL makes log2 and floor calls. */
+ * halfway point is a mantissa of sqrt 2); +inf and NaN give 128 or more, 0 and denormals
+ * -127: callers clamp. The render kernel's nearest level; PoCL makes log2 and floor calls. */
 inline int gv_round_log2(float x)
 {
     uint b = as_uint(x);

@@ -9,9 +9,10 @@
  *
  * Both pools come with `zmask`, the zero-block mask of each slot (gv.runtime.zero_blocks).
  *
- * `lc` is the position inside the node's cube, [0, 1]^3 (up to half a voxel beyond, for gradients). Voxel v of the brick has its
- * centre at lc (v + 1/2) / GV_RES and the border voxels v = -1 and v = GV_RES continue the
- * neighbour's lattice, so reading only this brick is seamless across brick faces.
+ * `lc` is the position inside the node's cube, [0, 1]^3 (up to half a voxel beyond, for
+ * gradients). Voxel v of the brick has its centre at lc (v + 1/2) / GV_RES and the border
+ * voxels v = -1 and v = GV_RES continue the neighbour's lattice, so reading only this brick
+ * is seamless across brick faces.
  */
 #ifndef GV_RENDER_SAMPLE_H
 #define GV_RENDER_SAMPLE_H
@@ -58,15 +59,14 @@ typedef struct {
 #endif
 
 /* Trilinear from the 8 voxels LOAD(b, i + ...) about a point: seven linear interpolations (x,
- * then y, then z) rather than eight weights of three factors, a quarter of the arithmetic;
- * mix() is a call on PoCL. */
+ * then y, then z) rather than eight weights of three factors, a quarter of the arithmetic. */
 #define GV_DY GV_SIDE
 #define GV_DZ (GV_SIDE * GV_SIDE)
-#define GV_TRILERP(LOAD, b, i, f)                                                                               \
-    GV_LERP(GV_LERP(GV_LERP(LOAD(b, i), LOAD(b, i + 1), f.x), GV_LERP(LOAD(b, i + GV_DY), LOAD(b, i + GV_DY + 1), f.x), \
-                    f.y),                                                                                         \
-            GV_LERP(GV_LERP(LOAD(b, i + GV_DZ), LOAD(b, i + GV_DZ + 1), f.x),                                     \
-                    GV_LERP(LOAD(b, i + GV_DZ + GV_DY), LOAD(b, i + GV_DZ + GV_DY + 1), f.x), f.y),               \
+#define GV_TRILERP(LOAD, b, i, f)                                                                \
+    GV_LERP(GV_LERP(GV_LERP(LOAD(b, i), LOAD(b, i + 1), f.x),                                      \
+                    GV_LERP(LOAD(b, i + GV_DY), LOAD(b, i + GV_DY + 1), f.x), f.y),                \
+            GV_LERP(GV_LERP(LOAD(b, i + GV_DZ), LOAD(b, i + GV_DZ + 1), f.x),                      \
+                    GV_LERP(LOAD(b, i + GV_DZ + GV_DY), LOAD(b, i + GV_DZ + GV_DY + 1), f.x), f.y), \
             f.z)
 
 /* Index of the first of the 8 voxels about lc in a slot, and the fractions towards the others. */
