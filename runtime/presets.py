@@ -7,8 +7,11 @@ bias, opacity cutoff, level filter) with the software filter, error against the 
 reference. Each preset is the fastest configuration of the grid whose worst PSNR over both
 scenes and all views reaches its target (fast 31 dB, balanced 38 dB, accurate 45 dB); what
 the sweep measured for it (render kernel time summed over the 6 views, worst PSNR) is quoted
-on its line. The accuracy needs a bake deep enough for the view: at depth 5 the accurate preset
-gave 43.96 dB on the torus.
+on its line. Where the quickest few are closer than the sweep's run-to-run spread (about 5 %
+on this machine) the preset keeps its settings: in the last sweep (8, 0.7, 0.98) took 20.5 ms
+at 31.00 dB and (8, 0.6, 0.95) 21.0 ms at 31.17 dB against the fast preset's 21.6 ms at
+31.15 dB, which was the quickest of the three sweeps before. The accuracy needs a bake deep
+enough for the view: at depth 5 the accurate preset gave 43.96 dB on the torus.
 
 The brick filter of every preset is "auto": the software filter the sweep used on CPUs, 3D
 images on GPUs, where the same settings measured the same errors to 0.01 dB with NVIDIA's 8-bit
@@ -30,9 +33,9 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 21.4 ms, 31.15 dB (torus 31.15, nebula 33.78)
+    # 21.6 ms, 31.15 dB (torus 31.15, nebula 33.78)
     "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.95, "level_filter": "nearest", "filter": "auto"},
-    # 42.7 ms, 38.20 dB (torus 38.20, nebula 41.22)
+    # 42.5 ms, 38.20 dB (torus 38.20, nebula 41.22)
     "balanced": {
         "step_factor": 8.0,
         "lod_bias": 0.25,
@@ -40,8 +43,8 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "filter": "auto",
     },
-    # 69.2 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.2x the time of fast (torus 3.52x,
-    # nebula 3.02x), not the 5x hoped for: reading one level instead of two, refining long
+    # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.1x the time of fast (torus 3.32x,
+    # nebula 2.94x), not the 5x hoped for: reading one level instead of two, refining long
     # steps at density jumps, jumping zero blocks and cheaper steps on CPUs made this preset
     # cheaper by more than they made the fast one
     "accurate": {
