@@ -2,6 +2,7 @@
 
     python bench/bench_render.py [FILE.gvo] [--device pocl|nvidia|P:D] [--json OUT] [--quick]
                                  [--sizes 512x512,1920x1080] [--frames 20] [--vdb-render]
+                                 [--local 8x8,16x8,...]
 
 Without a file it bakes the torus hypertexture (tools/hypertexture.py, default parameters,
 ``--depth``) or, where that baker is unavailable, the sample sphere. For each image size:
@@ -13,6 +14,8 @@ Without a file it bakes the torus hypertexture (tools/hypertexture.py, default p
   device (``download=False``: read-back is an I/O-slot cost, timed by itself: the RGBA and
   depth buffers copied to the host, median of 3);
 - where the time of a warm frame goes, per kernel; the same for the software filter.
+``--local`` times each of these work-group shapes of the render kernel (pixels; default the
+renderer's 8x8), a case each.
 ``--vdb-render`` also exports the finest level as a .vdb fog volume and times OpenVDB's
 ``vdb_render`` on the same view (CPU), for a side-by-side ratio.
 """
@@ -40,7 +43,7 @@ import pyopencl as cl  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
-from gv.runtime.renderer import Renderer  # noqa: E402
+from gv.runtime.renderer import LOCAL, Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
 
 UPLOAD_KERNELS = ("upload_bricks", "pool_copy", "pool_scatter", "set_slots")
@@ -64,10 +67,10 @@ def parse_sizes(text: str) -> list[tuple[int, int]]:
     return [tuple(int(v) for v in s.split("x")) for s in text.split(",")]  # type: ignore[misc]
 
 
-def bench_size(ctx, path: Path, w: int, h: int, args, filter: str) -> dict:
+def bench_size(ctx, path: Path, w: int, h: int, args, filter: str, local: tuple[int, int] = LOCAL) -> dict:
     light = None if args.light == "none" else tuple(float(v) for v in args.light.split(","))
     settings = RenderSettings(density_scale=args.density_scale, light=light)  # type: ignore[arg-type]
-    with Renderer(ctx, path, cache_mb=args.cache_mb, filter=filter) as r:
+    with Renderer(ctx, path, cache_mb=args.cache_mb, filter=filter, local_size=local) as r:
         cam = orbit(args.distance * r.gvo.size / 2, 30.0, 25.0)
         t0 = time.perf_counter()
         cold = r.render_until_converged(cam, w, h, settings, max_frames=50, download=False)
@@ -97,8 +100,10 @@ def bench_size(ctx, path: Path, w: int, h: int, args, filter: str) -> dict:
             copies.append(1e3 * (time.perf_counter() - t))
         readback_ms = statistics.median(copies)
         coverage = float(full.rgba[..., 3].mean())
+        shape = "" if local == LOCAL else f" {local[0]}x{local[1]}"
         return {
-            "case": f"warm {filter}" + ("" if light else " unlit"),
+            "case": f"warm {filter}" + ("" if light else " unlit") + shape,
+            "local_size": list(local),
             "size": f"{w}x{h}",
             "frame_s": statistics.median(render_ms) / 1e3,
             "fps": 1e3 / statistics.median(render_ms),
@@ -178,6 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--filters", default="hw,sw")
     ap.add_argument("--light", default="0.5,0.8,0.3", help="direction towards the light, or none (emission only)")
     ap.add_argument("--vdb-render", action="store_true", help="time OpenVDB's vdb_render on the same view")
+    ap.add_argument("--local", default=None, help="work-group shapes WxH,... (default: the renderer's)")
     args = ap.parse_args(argv)
     if args.quick:
         args.sizes, args.frames, args.depth = "128x128", 3, min(args.depth, 3)
@@ -192,15 +198,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f"baked {scene} in {time.perf_counter() - t:.1f} s ({path.stat().st_size / 1e6:.1f} MB)")
         rows = []
         for w, h in parse_sizes(args.sizes):
+            locals_ = parse_sizes(args.local) if args.local else [LOCAL]
             for filter in args.filters.split(","):
-                row = bench_size(ctx, path, w, h, args, filter)
-                row["scene"] = scene
-                rows.append(row)
+                for local in locals_:
+                    row = bench_size(ctx, path, w, h, args, filter, local)
+                    row["scene"] = scene
+                    rows.append(row)
             if args.vdb_render:
                 vdb = vdb_side_by_side(path, w, h, args, tmp)
                 if vdb is not None:
                     vdb["scene"] = scene
-                    vdb["ratio_vs_gv_hw"] = vdb["frame_s"] / rows[-len(args.filters.split(","))]["frame_s"]
+                    first_case = -len(args.filters.split(",")) * len(locals_)
+                    vdb["ratio_vs_gv_hw"] = vdb["frame_s"] / rows[first_case]["frame_s"]
                     rows.append(vdb)
         device = f"{ctx.info.platform} / {ctx.info.name}"
         print(f"\ndevice: {device}\nscene: {scene}\n")

@@ -32,6 +32,9 @@ step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -p no:cacheprovider \
     -k "not gl_textures and not default_is_pocl and not cli_reports_missing and not no_platform" $tests
 cd "$here/bench" || exit 1
 step 40 render python3 bench_render.py --device nvidia --frames 20 --json "$res/render.json"
+# work-group shapes of the render kernel (the renderer's default is 8x8)
+step 60 local python3 bench_render.py --device nvidia --frames 10 --filters hw --sizes 512x512,1920x1080 \
+    --local 8x8,16x8,8x16,32x4,16x16 --json "$res/local.json"
 step 45 noise python3 bench_noise.py --device nvidia --json "$res/noise.json"
 step 60 bake python3 bench_bake.py --device nvidia --json "$res/bake.json"
 step 60 instancing python3 bench_instancing.py --device nvidia --json "$res/instancing.json"

@@ -40,7 +40,7 @@ from gv.runtime.structs import PARAMS_DTYPE, TRACE_FIELDS, TRACE_MAX
 
 MAX_SIDE = 16384  # pixels per image side
 MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
-LOCAL = (8, 8)
+LOCAL = (8, 8)  # work-group shape of the render kernel: a warp is 8 x 4 pixels (bench/RESULTS.md)
 
 TRACE_DTYPE = np.dtype(
     [
@@ -119,7 +119,10 @@ class Renderer:
         upload: str = "auto",
         zero_blocks: bool | None = None,
         empty_runs: bool = True,
+        local_size: tuple[int, int] = LOCAL,
     ) -> None:
+        if len(local_size) != 2 or min(int(v) for v in local_size) < 1:
+            raise GvInputError(f"local size {local_size}: two work-group sides of at least 1 pixel")
         self.ctx = ctx or get_context()
         self.gvo = GvoFile(path)
         self.timer = KernelTimer(self.ctx.queue)
@@ -142,6 +145,7 @@ class Renderer:
         self.compactor = Compactor(self.ctx, self.cache.n_nodes, self.timer)
         self.program = build(self.ctx, "render.cl", self.cache.defines())
         self.kernel = cl.Kernel(self.program, "render")
+        self.local_size = self._checked_local_size(local_size)
         c, mf = self.ctx.context, cl.mem_flags
         layout = self.gvo.layout
         ox, oy, oz = self.gvo.origin
@@ -157,6 +161,16 @@ class Renderer:
         self.frame = 0
         self.instances = InstanceSet(self.ctx, self.gvo.origin, self.gvo.size, self.occupied[:2])
         self._none = cl.Buffer(c, mf.READ_ONLY, 16)  # stands for an absent depth limit or colour input
+
+    def _checked_local_size(self, local_size: tuple[int, int]) -> tuple[int, int]:
+        """The work-group shape of the render kernel (pixels x, y): a tuning knob of the device
+        (a warp of 32 or a wavefront of 64 pixels), which changes no pixel."""
+        w, h = (int(v) for v in local_size)
+        most = self.kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, self.ctx.device)
+        if w * h > most:
+            self.gvo.close()
+            raise GvInputError(f"local size {w}x{h}: needs 1 to {most} work items on {self.ctx.info.name}")
+        return (w, h)
 
     # -- frame -----------------------------------------------------------------------------
     def _params_record(self, camera: Camera, width: int, height: int, s: RenderSettings, pixel: int) -> np.ndarray:
@@ -251,13 +265,14 @@ class Renderer:
         params["n_bvh"] = n_bvh
         self.timer.record("write_params", cl.enqueue_copy(q, self._params, params.tobytes()))
         self.timer.record("clear_counters", cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 8))
-        gsize = (-(-width // LOCAL[0]) * LOCAL[0], -(-height // LOCAL[1]) * LOCAL[1])
+        lw, lh = self.local_size
+        gsize = (-(-width // lw) * lw, -(-height // lh) * lh)
         cache = self.cache
         self.timer.launch(
             "render",
             self.kernel,
             gsize,
-            LOCAL,
+            self.local_size,
             self._params,
             self._volume,
             cache.nodes,
