@@ -591,11 +591,7 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
             tlim = (isnan(l) || l <= 0.0f) ? INFINITY : l;
         }
         bool done = false;
-        if (P->n_instances == 1u) {
-            /* nothing to order: the march finds its own span (the BVH would compute it twice
-             * more, for the batch and for the pass that finds nothing after it) */
-            gv_march(P, V, nodes, GV_POOL_ARGS, instances, o, d, tlim, slot_time, requests, trace, &R);
-        } else if (P->n_bvh == 0u) {
+        if (P->n_bvh == 0u) {
             /* the seed's prototype: every instance for every ray (the reference), front to
              * back by entry distance, ties in index order */
             float last_t = -1.0f;
@@ -694,6 +690,10 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
                     gv_march(P, V, nodes, GV_POOL_ARGS, instances + il[k], o, d, tlim, slot_time, requests, trace, &R);
                     done = 1.0f - R.acc.T >= P->opacity_cutoff;
                 }
+                /* a batch left short holds every instance entered after the last one: no
+                 * pass would find more */
+                if (m < GV_BATCH)
+                    break;
                 last_t = tl[m - 1u];
                 last_i = il[m - 1u];
             }
