@@ -121,7 +121,8 @@ class Renderer:
         empty_runs: bool = True,
         local_size: tuple[int, int] = LOCAL,
     ) -> None:
-        if len(local_size) != 2 or min(int(v) for v in local_size) < 1:
+        shape = tuple(int(v) for v in local_size)
+        if len(shape) != 2 or min(shape) < 1:
             raise GvInputError(f"local size {local_size}: two work-group sides of at least 1 pixel")
         self.ctx = ctx or get_context()
         self.gvo = GvoFile(path)
@@ -145,7 +146,7 @@ class Renderer:
         self.compactor = Compactor(self.ctx, self.cache.n_nodes, self.timer)
         self.program = build(self.ctx, "render.cl", self.cache.defines())
         self.kernel = cl.Kernel(self.program, "render")
-        self.local_size = self._checked_local_size(local_size)
+        self.local_size = self._within_device_limit(shape[0], shape[1])
         c, mf = self.ctx.context, cl.mem_flags
         layout = self.gvo.layout
         ox, oy, oz = self.gvo.origin
@@ -162,10 +163,9 @@ class Renderer:
         self.instances = InstanceSet(self.ctx, self.gvo.origin, self.gvo.size, self.occupied[:2])
         self._none = cl.Buffer(c, mf.READ_ONLY, 16)  # stands for an absent depth limit or colour input
 
-    def _checked_local_size(self, local_size: tuple[int, int]) -> tuple[int, int]:
+    def _within_device_limit(self, w: int, h: int) -> tuple[int, int]:
         """The work-group shape of the render kernel (pixels x, y): a tuning knob of the device
         (a warp of 32 or a wavefront of 64 pixels), which changes no pixel."""
-        w, h = (int(v) for v in local_size)
         most = self.kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, self.ctx.device)
         if w * h > most:
             self.gvo.close()
