@@ -89,7 +89,7 @@ def storages(ctx, w: int, h: int, tmp: Path, gl) -> list[tuple[str, str, object]
     out.append(
         ("CL buffer float32 (GL depth)", "depth", CLBuffer(cl.Buffer(c, mf.READ_WRITE, 4 * w * h), depth=GL_DEPTH))
     )
-    out.append(("CL image", "depth", "images hold colour only: give depth as a buffer, array or file"))
+    out.append(("CL image R float (GL depth)", "depth", CLImage.new_depth(ctx, w, h, depth=GL_DEPTH)))
     out.append(("EXR file (Z)", "depth", ExrFile(tmp / "depth.exr")))
     out.append(("GL depth texture", "depth", GLTexture(gl.depth_texture((w, h)), depth=GL_DEPTH) if gl else None))
     return out

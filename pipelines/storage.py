@@ -20,7 +20,7 @@ import pyopencl as cl
 
 from gv.cl.device import GvContext
 from gv.cl.programs import build
-from gv.errors import GvInputError
+from gv.errors import GvDeviceError, GvInputError
 from gv.pipelines.io_slots import Slot
 from gv.runtime.depth import CONVENTIONS, check_near_far
 
@@ -193,31 +193,98 @@ class CLBuffer(Storage):
         self._convert_out(frame, channel, src, self.buffer, self.dtype == "uint8")
 
 
+# four-channel orders the image kernels read as (r, g, b, a); 0x10B7 is CL_ARGB, unnamed in pyopencl
+COLOUR_IMAGE_ORDERS = {cl.channel_order.RGBA, cl.channel_order.BGRA, cl.channel_order.ABGR, 0x10B7}
+# channel types read_imagef/write_imagef are defined for (integer types need read_imagei/ui)
+COLOUR_IMAGE_TYPES = {
+    cl.channel_type.UNORM_INT8,
+    cl.channel_type.UNORM_INT16,
+    cl.channel_type.SNORM_INT8,
+    cl.channel_type.SNORM_INT16,
+    cl.channel_type.HALF_FLOAT,
+    cl.channel_type.FLOAT,
+}
+# one float per pixel, row after row: the layout of a float depth buffer, so the image is
+# copied to and from such a buffer on the device and converted by the buffers' kernels
+DEPTH_IMAGE_FORMAT = cl.ImageFormat(cl.channel_order.R, cl.channel_type.FLOAT)
+
+
+def _format_name(fmt: cl.ImageFormat) -> str:
+    def name(enum: type, value: int) -> str:
+        try:
+            return enum.to_string(value)  # type: ignore[attr-defined]
+        except ValueError:
+            return hex(value)
+
+    return f"{name(cl.channel_order, fmt.channel_order)}/{name(cl.channel_type, fmt.channel_data_type)}"
+
+
+def create_image(ctx: GvContext, width: int, height: int, fmt: cl.ImageFormat) -> cl.Image:
+    """A read-write 2D image of ``fmt``; a clear error where the device cannot make one."""
+    if not ctx.supports_images:
+        raise GvDeviceError(f"{ctx.info.name} has no image support; use a buffer, array or file storage")
+    flags = cl.mem_flags.READ_WRITE
+    formats = cl.get_supported_image_formats(ctx.context, flags, cl.mem_object_type.IMAGE2D)
+    if (fmt.channel_order, fmt.channel_data_type) not in {(f.channel_order, f.channel_data_type) for f in formats}:
+        raise GvDeviceError(f"{ctx.info.name} has no read-write 2D image of format {_format_name(fmt)}")
+    return cl.create_image(ctx.context, flags, fmt, shape=(width, height))
+
+
 class CLImage(Storage):
-    """A 2D OpenCL image for colour (any channel type the device filters as float)."""
+    """A 2D OpenCL image on the renderer's context.
+
+    Colour: any four-channel order and a type the device reads as float (unorm, snorm, half,
+    float); ``order`` swaps red and blue on top of the image's own channel order. Depth: one
+    float channel (R/FLOAT, as made by :meth:`new_depth`) in the convention of ``depth``.
+    """
 
     kind = "OpenCL image"
 
-    def __init__(self, image: cl.Image, order: str = "RGBA") -> None:
-        super().__init__(order)
+    def __init__(self, image: cl.Image, order: str = "RGBA", depth: DepthFormat | None = None) -> None:
+        super().__init__(order, depth)
         self.image = image
 
+    @classmethod
+    def new_depth(cls, ctx: GvContext, width: int, height: int, depth: DepthFormat | None = None) -> CLImage:
+        """A storage on a new width × height depth image, checked against the device's formats."""
+        return cls(create_image(ctx, width, height, DEPTH_IMAGE_FORMAT), depth=depth)
+
     def check(self, channel: str, width: int, height: int) -> None:
-        if channel != "color":
-            raise GvInputError("OpenCL image storages hold colour; give depth as a buffer, array or file")
+        what = "colour" if channel == "color" else "depth"
         w, h = self.image.get_image_info(cl.image_info.WIDTH), self.image.get_image_info(cl.image_info.HEIGHT)
         if (w, h) != (width, height):
-            raise GvInputError(f"colour image is {w}×{h}, the frame is {width}×{height}")
+            raise GvInputError(f"{what} image is {w}×{h}, the frame is {width}×{height}")
+        fmt = self.image.format
+        if channel == "depth":
+            if (fmt.channel_order, fmt.channel_data_type) != (cl.channel_order.R, cl.channel_type.FLOAT):
+                raise GvInputError(f"a depth image holds one float channel (R/FLOAT), not {_format_name(fmt)}")
+        elif fmt.channel_order not in COLOUR_IMAGE_ORDERS or fmt.channel_data_type not in COLOUR_IMAGE_TYPES:
+            raise GvInputError(
+                f"a colour image needs four channels of a unorm, snorm, half or float type, not {_format_name(fmt)}"
+            )
 
     def read(self, frame: Frame, channel: str, out: cl.Buffer) -> None:
         self.check(channel, frame.width, frame.height)
+        q, region = frame.ctx.queue, (frame.width, frame.height)
+        if channel == "depth":
+            staged = frame.buffer("depth")
+            # image-buffer copies take a buffer offset (pyopencl's stubs omit it)
+            cl.enqueue_copy(q, staged, self.image, offset=0, origin=(0, 0), region=region)  # type: ignore[call-overload]
+            self._convert_in(frame, channel, staged, out, u8=False)
+            return
         k = cl.Kernel(self._program(frame), "color_in_image")
-        k(frame.ctx.queue, (frame.width, frame.height), None, self.image, out, np.int32(frame.width), self._bgra())
+        k(q, region, None, self.image, out, np.int32(frame.width), self._bgra())
 
     def write(self, frame: Frame, channel: str, src: cl.Buffer) -> None:
         self.check(channel, frame.width, frame.height)
+        q, region = frame.ctx.queue, (frame.width, frame.height)
+        if channel == "depth":
+            staged = frame.buffer("depth")
+            self._convert_out(frame, channel, src, staged, u8=False)
+            cl.enqueue_copy(q, self.image, staged, offset=0, origin=(0, 0), region=region)  # type: ignore[call-overload]
+            return
         k = cl.Kernel(self._program(frame), "color_out_image")
-        k(frame.ctx.queue, (frame.width, frame.height), None, src, self.image, np.int32(frame.width), self._bgra())
+        k(q, region, None, src, self.image, np.int32(frame.width), self._bgra())
 
 
 class ExrFile(Storage):
@@ -255,8 +322,12 @@ class ExrFile(Storage):
         return np.ascontiguousarray(picked if channel == "color" else picked[..., 0], dtype=np.float32)
 
     def check(self, channel: str, width: int, height: int) -> None:
-        if Slot.I_COLOR in self.slots or Slot.I_DEPTH in self.slots or Slot.IO_COLOR in self.slots:
+        # every slot that reads this channel (iColor/ioColor, iDepth/ioDepth) needs the file
+        # now: read() comes after other storages have already been uploaded
+        if any(slot.is_input and slot.channel == channel for slot in self.slots):
             self._load(channel, width, height)
+        if any(slot.is_output for slot in self.slots) and not self.path.parent.is_dir():
+            raise GvInputError(f"{self.path}: no such directory {self.path.parent}")
 
     def read(self, frame: Frame, channel: str, out: cl.Buffer) -> None:
         HostArray(self._load(channel, frame.width, frame.height), depth=self.depth).read(frame, channel, out)

@@ -7,9 +7,19 @@ import numpy as np
 import pyopencl as cl
 import pytest
 
-from gv.errors import GvInputError
+from gv.errors import GvDeviceError, GvInputError
 from gv.pipelines.io_slots import Slot, SlotTable
-from gv.pipelines.storage import CLBuffer, CLImage, DepthFormat, ExrFile, Frame, GLTexture, HostArray, Storage
+from gv.pipelines.storage import (
+    CLBuffer,
+    CLImage,
+    DepthFormat,
+    ExrFile,
+    Frame,
+    GLTexture,
+    HostArray,
+    Storage,
+    create_image,
+)
 from gv.runtime import depth
 
 W, H = 24, 16
@@ -159,22 +169,110 @@ def test_exr_file_holds_colour_and_depth(frame: Frame, tmp_path) -> None:
     np.testing.assert_array_equal(to_host(frame, back_d, "depth"), eye)
 
 
-def test_gl_textures(frame: Frame) -> None:
-    gl = moderngl.create_standalone_context(backend="egl")
+@pytest.fixture(scope="module")
+def gl():
     try:
-        tex = gl.texture((W, H), 4, dtype="f1")
-        colour = frame_colour()
-        GLTexture(tex).write(frame, "color", from_host(frame, colour))
-        raw = np.frombuffer(tex.read(), np.uint8).reshape(H, W, 4)
-        np.testing.assert_array_equal(raw[::-1], np.rint(colour * 255).astype(np.uint8))  # GL rows go up
-        dtex = gl.depth_texture((W, H))
-        eye = np.full((H, W), 7.0, np.float32)
-        GLTexture(dtex, depth=DepthFormat("gl", 0.5, 50.0)).write(frame, "depth", from_host(frame, eye))
+        context = moderngl.create_standalone_context(backend="egl")
+    except Exception as exc:  # no EGL driver or device on this machine
+        pytest.skip(f"no headless OpenGL context: {exc}")
+    yield context
+    context.release()
+
+
+def test_gl_textures(frame: Frame, gl) -> None:
+    tex = gl.texture((W, H), 4, dtype="f1")
+    colour = frame_colour()
+    GLTexture(tex).write(frame, "color", from_host(frame, colour))
+    raw = np.frombuffer(tex.read(), np.uint8).reshape(H, W, 4)
+    np.testing.assert_array_equal(raw[::-1], np.rint(colour * 255).astype(np.uint8))  # GL rows go up
+    dtex = gl.depth_texture((W, H))
+    eye = np.full((H, W), 7.0, np.float32)
+    GLTexture(dtex, depth=DepthFormat("gl", 0.5, 50.0)).write(frame, "depth", from_host(frame, eye))
+    back = frame.buffer("depth")
+    GLTexture(dtex, depth=DepthFormat("gl", 0.5, 50.0)).read(frame, "depth", back)
+    np.testing.assert_allclose(to_host(frame, back, "depth"), 7.0, rtol=1e-4)  # a 24-bit depth texture
+
+
+@pytest.mark.parametrize("dtype", ["f1", "f4"])
+def test_gl_texture_bgra(frame: Frame, gl, dtype: str) -> None:
+    colour = frame_colour()
+    tex = gl.texture((W, H), 4, dtype=dtype)
+    GLTexture(tex, order="BGRA").write(frame, "color", from_host(frame, colour))
+    host_dtype = np.uint8 if dtype == "f1" else np.float32
+    raw = np.frombuffer(tex.read(), host_dtype).reshape(H, W, 4)[::-1]
+    swapped = colour[..., [2, 1, 0, 3]]
+    if dtype == "f1":
+        np.testing.assert_array_equal(raw, np.rint(swapped * 255).astype(np.uint8))
+    else:
+        np.testing.assert_array_equal(raw, swapped)
+    back = frame.buffer("color")
+    GLTexture(tex, order="BGRA").read(frame, "color", back)
+    np.testing.assert_allclose(to_host(frame, back, "color"), colour, atol=0.5 / 255 if dtype == "f1" else 0)
+
+
+def image_pixels(ctx, image: cl.Image, dtype, channels: int) -> np.ndarray:
+    host = np.zeros((H, W, channels) if channels > 1 else (H, W), dtype)
+    cl.enqueue_copy(ctx.queue, host, image, origin=(0, 0), region=(W, H))
+    return host
+
+
+@pytest.mark.parametrize("order", ["RGBA", "BGRA"])
+@pytest.mark.parametrize("channel_type", ["FLOAT", "UNORM_INT8"])
+def test_cl_image_colour_orders(frame: Frame, ctx, order: str, channel_type: str) -> None:
+    colour = frame_colour()
+    fmt = cl.ImageFormat(cl.channel_order.RGBA, getattr(cl.channel_type, channel_type))
+    image = create_image(ctx, W, H, fmt)
+    CLImage(image, order=order).write(frame, "color", from_host(frame, colour))
+    expect = colour[..., [2, 1, 0, 3]] if order == "BGRA" else colour
+    if channel_type == "FLOAT":
+        np.testing.assert_array_equal(image_pixels(ctx, image, np.float32, 4), expect)
+    else:
+        got = image_pixels(ctx, image, np.uint8, 4).astype(int)
+        assert np.abs(got - np.rint(expect * 255)).max() <= 1  # the device's own unorm rounding
+    back = frame.buffer("color")
+    CLImage(image, order=order).read(frame, "color", back)
+    np.testing.assert_allclose(to_host(frame, back, "color"), colour, atol=0 if channel_type == "FLOAT" else 1 / 255)
+
+
+def test_depth_round_trip_matches_the_host_array(frame: Frame, ctx) -> None:
+    """Depth through a float32 CL buffer and a float CL image holds what a host array holds,
+    in the storage's convention, and reads back to the eye depth it came from."""
+    fmt = DepthFormat("gl", near=0.1, far=100.0)
+    eye = np.geomspace(0.2, 90.0, W * H).reshape(H, W).astype(np.float32)
+    eye[0, 0] = np.inf
+    expect = np.zeros((H, W), np.float32)
+    HostArray(expect, depth=fmt).write(frame, "depth", from_host(frame, eye))
+    buffer = CLBuffer(cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, W * H * 4), depth=fmt)
+    image = CLImage.new_depth(ctx, W, H, depth=fmt)
+    for store in (buffer, image):
+        store.write(frame, "depth", from_host(frame, eye))
+    held = np.zeros((H, W), np.float32)
+    cl.enqueue_copy(ctx.queue, held, buffer.buffer)
+    np.testing.assert_array_equal(held, expect)
+    np.testing.assert_array_equal(image_pixels(ctx, image.image, np.float32, 1), expect)
+    for store in (buffer, image):
         back = frame.buffer("depth")
-        GLTexture(dtex, depth=DepthFormat("gl", 0.5, 50.0)).read(frame, "depth", back)
-        np.testing.assert_allclose(to_host(frame, back, "depth"), 7.0, rtol=1e-4)  # a 24-bit depth texture
-    finally:
-        gl.release()
+        store.read(frame, "depth", back)
+        got = to_host(frame, back, "depth")
+        assert np.isposinf(got[0, 0])
+        np.testing.assert_allclose(got[1:], eye[1:], rtol=1e-4)  # GL depth in float32, as above
+
+
+def test_image_formats_are_checked(frame: Frame, ctx) -> None:
+    rgba = create_image(ctx, W, H, cl.ImageFormat(cl.channel_order.RGBA, cl.channel_type.FLOAT))
+    with pytest.raises(GvInputError, match="depth image holds one float channel"):
+        CLImage(rgba).read(frame, "depth", frame.buffer("depth"))
+    with pytest.raises(GvInputError, match="colour image needs four channels"):
+        CLImage.new_depth(ctx, W, H).write(frame, "color", frame.buffer("color"))
+    with pytest.raises(GvInputError, match="depth image is"):
+        CLImage.new_depth(ctx, W + 1, H).read(frame, "depth", frame.buffer("depth"))
+    # three float channels: no 2D image format a device has to offer (OpenCL 1.2 §5.3.2.1)
+    supported = cl.get_supported_image_formats(ctx.context, cl.mem_flags.READ_WRITE, cl.mem_object_type.IMAGE2D)
+    rgb = cl.ImageFormat(cl.channel_order.RGB, cl.channel_type.FLOAT)
+    if any((f.channel_order, f.channel_data_type) == (rgb.channel_order, rgb.channel_data_type) for f in supported):
+        pytest.skip("this device offers RGB float images")
+    with pytest.raises(GvDeviceError, match="no read-write 2D image of format RGB/FLOAT"):
+        create_image(ctx, W, H, rgb)
 
 
 def test_wrong_sizes_and_types_are_refused_before_device_work(frame: Frame, ctx) -> None:
@@ -186,6 +284,10 @@ def test_wrong_sizes_and_types_are_refused_before_device_work(frame: Frame, ctx)
         CLBuffer(cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, 64)).read(frame, "depth", frame.buffer("depth"))
     with pytest.raises(GvInputError, match="no such file"):
         ExrFile("/nonexistent.exr").read(frame, "color", frame.buffer("color"))
+    out = ExrFile("/nonexistent/out.exr")
+    out.plug(Slot.O_COLOR)
+    with pytest.raises(GvInputError, match="no such directory"):
+        out.check("color", W, H)
     with pytest.raises(GvInputError, match="pixel order"):
         HostArray(np.zeros((H, W, 4), np.float32), order="ARGB")
     with pytest.raises(GvInputError, match="near"):
