@@ -34,6 +34,8 @@ instances and shading, light, outputs and knobs, in TOML or a dict with the same
 Relative paths are relative to the scene file. Unknown keys and wrong types are errors that
 name the file, the key and its line; ``-D key=value`` (``gv-render scene.toml -D
 render.width=256``) overrides one entry, the value read as TOML (a bare word is a string).
+The ``gl`` and ``reversed`` depths need 0 < ``render.near`` < ``render.far`` (far may be ``inf``
+for reversed), checked when the file is read, before anything is rendered.
 Transforms are rotation (degrees about x, then y, then z) · uniform scale · translation: a
 non-uniform scale cannot be written.
 """
@@ -51,7 +53,7 @@ import numpy as np
 
 from gv.errors import GvInputError
 from gv.params import from_dict, line_of, read_toml
-from gv.runtime.depth import CONVENTIONS
+from gv.runtime.depth import CONVENTIONS, check_near_far
 from gv.runtime.settings import FILTERS, RenderSettings
 
 Vec3 = tuple[float, float, float]
@@ -176,6 +178,18 @@ class Scene:
     mesh: tuple[MeshSpec, ...] = ()
     volume: tuple[VolumeSpec, ...] = ()
     output: OutputSpec = field(default_factory=OutputSpec)
+
+    def __post_init__(self) -> None:
+        # the planes are first used when the depth is written, after every volume is rendered:
+        # refuse them here so a bad scene fails at once and leaves the outputs as they were
+        convention, near, far = self.output.depth, self.render.near, self.render.far
+        if convention not in ("gl", "reversed"):
+            return  # the other conventions do not use the planes
+        try:
+            check_near_far(near, far, convention)
+        except GvInputError as exc:
+            key = "render.far" if math.isfinite(near) and near > 0 else "render.near"
+            raise GvInputError(f"'{key}': {exc} (output.depth = {convention!r} needs 0 < near < far)") from None
 
 
 def _parse_value(text: str) -> Any:

@@ -201,23 +201,33 @@ class Renderer:
         """
         self.instances.set(instances, bvh=bvh)
 
-    def _input(self, values: np.ndarray | cl.Buffer | None, width: int, height: int, channels: int) -> cl.Buffer:
+    def _checked_input(
+        self, name: str, values: np.ndarray | cl.Buffer | None, width: int, height: int, channels: int
+    ) -> np.ndarray | cl.Buffer | None:
+        """``values`` as contiguous float32 pixels (or the device buffer given), refused if the
+        frame cannot take it; nothing is sent to the device here."""
         if values is None:
-            return self._none
+            return None
         if isinstance(values, cl.Buffer):
             if values.size != 4 * channels * width * height:
                 raise GvInputError(
-                    f"input buffer of {values.size} bytes, the frame needs {4 * channels * width * height}"
+                    f"{name}: buffer of {values.size} bytes, the frame needs {4 * channels * width * height}"
                 )
             return values
         a = np.asarray(values)
         want = (height, width) if channels == 1 else (height, width, channels)
         if a.shape != want:
-            raise GvInputError(f"input of shape {a.shape}, the frame needs {want}")
+            raise GvInputError(f"{name}: shape {a.shape}, the frame needs {want}")
         if not np.issubdtype(a.dtype, np.floating):
-            raise GvInputError(f"input of dtype {a.dtype}, expected floating point")
-        host = np.ascontiguousarray(a, dtype=np.float32)
-        return cl.Buffer(self.ctx.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=host)
+            raise GvInputError(f"{name}: dtype {a.dtype}, expected floating point")
+        return np.ascontiguousarray(a, dtype=np.float32)
+
+    def _upload(self, values: np.ndarray | cl.Buffer | None) -> cl.Buffer:
+        if values is None:
+            return self._none
+        if isinstance(values, cl.Buffer):
+            return values
+        return cl.Buffer(self.ctx.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=values)
 
     def _buffers(self, width: int, height: int) -> None:
         if self._size != (width, height):
@@ -251,8 +261,10 @@ class Renderer:
         check_image_size(width, height)
         if pixel is not None and not (0 <= pixel[0] < width and 0 <= pixel[1] < height):
             raise GvInputError(f"pixel {pixel[0]},{pixel[1]} is outside the {width}x{height} image")
-        limit_buf = self._input(depth_limit, width, height, 1)  # checked before any device work
-        color_buf = self._input(color_in, width, height, 4)
+        # every input is checked before the first upload: a refused call leaves the device untouched
+        limit = self._checked_input("depth_limit", depth_limit, width, height, 1)
+        color = self._checked_input("color_in", color_in, width, height, 4)
+        limit_buf, color_buf = self._upload(limit), self._upload(color)
         start = time.perf_counter()
         self.frame += 1
         self.timer.reset()
