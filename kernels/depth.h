@@ -1,8 +1,9 @@
 /* Depth conventions on the device (float32). Host twin and derivations: runtime/depth.py.
  * Everything goes through linear eye depth d (> 0 in front of the camera); +INFINITY means
- * "no occluder". The GL form d = f·n / (n + (1 − Z)(f − n)) has no cancellation: 1 − Z is
- * exact for Z ≥ ½ and every term is positive, so the error is a few ulps of d at any
- * zn/zf ratio (tests/test_depth.py bounds it). */
+ * "no occluder", as does a linear depth <= 0 (a linear buffer cleared to 0). The GL form
+ * d = f·n / (n + (1 − Z)(f − n)) has no cancellation: 1 − Z is exact for Z ≥ ½ and every
+ * term is positive, so the error is a few ulps of d at any zn/zf ratio (tests/test_depth.py
+ * bounds it). */
 #ifndef GV_DEPTH_H
 #define GV_DEPTH_H
 
@@ -29,9 +30,9 @@ inline float gv_eye_depth(float value, int convention, float zn, float zf, float
             return INFINITY;
         return isinf(zf) ? zn / value : zf * zn / (zn + value * (zf - zn));
     case GV_DEPTH_RAY:
-        return value < 0.0f ? INFINITY : value / ray_factor;
+        return value <= 0.0f ? INFINITY : value / ray_factor;
     default: /* eye, exr */
-        return value < 0.0f ? INFINITY : value;
+        return value <= 0.0f ? INFINITY : value;
     }
 }
 

@@ -4,15 +4,21 @@ Every convention is converted through **linear eye depth** d: the distance from 
 plane along the view axis, positive in front of the camera (d = −z_e in OpenGL eye space,
 which looks down −z).
 
-| convention    | what a pixel holds                                   | "no occluder"    |
-|---------------|------------------------------------------------------|------------------|
-| ``gl``        | OpenGL window depth Z in [0, 1], glDepthRange(0, 1)  | Z = 1 (cleared)  |
-| ``reversed``  | reversed-Z in [0, 1]: near → 1, far → 0 (far may be ∞)| Z = 0 (cleared)  |
-| ``eye``       | linear eye depth d (world units)                     | +∞               |
-| ``ray``       | distance along the pixel's ray (Embree's t), in units of the ray direction's length | +∞ |
-| ``exr``       | EXR ``Z``: camera-space z as positive distance (= d) | +∞               |
+| convention   | what a pixel holds                                       | "no occluder"     |
+|--------------|----------------------------------------------------------|-------------------|
+| ``gl``       | OpenGL window depth Z in [0, 1], glDepthRange(0, 1)      | Z ≥ 1 (cleared 1) |
+| ``reversed`` | reversed-Z in [0, 1]: near → 1, far → 0 (far may be ∞)   | Z ≤ 0 (cleared 0) |
+| ``eye``      | linear eye depth d (world units)                         | ≤ 0, +∞           |
+| ``ray``      | distance along the pixel's ray (Embree's t), in units of the ray direction's length | ≤ 0, +∞ |
+| ``exr``      | EXR ``Z``: camera-space z as positive distance (= d)     | ≤ 0, +∞           |
 
-NaN and ±∞ inputs mean "no occluder" in every convention.
+NaN and ±∞ mean "no occluder" in every convention as well. Linear buffers are often cleared
+to 0 rather than +∞, and nothing at or behind the camera plane can hide the volume: hence ≤ 0.
+In ``gl`` Z = 0, and in ``reversed`` Z = 1, is a surface *at* the near plane (d = n): it hides
+all of the volume beyond the near plane. to_eye therefore returns d > 0 or +∞, never 0 or NaN,
+and from_eye maps +∞ back to the cleared value. The device path ends in the same rule:
+kernels/depth.h converts, and the render kernel reads a ray limit that is NaN, +∞ or ≤ 0 as
+no occluder.
 
 OpenGL (seed §2.1): with C = (f+n)/(n−f), D = 2fn/(n−f), z_e = D/(2Z − 1 + C). Written that way
 2Z − 1 + C cancels catastrophically near Z = 1; the same quantity rearranged is
@@ -99,7 +105,8 @@ def to_eye(
     far: float | None = None,
     dirs_eye: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Any convention → linear eye depth (float64, +∞ where there is no occluder).
+    """Any convention → linear eye depth (float64): d > 0, or +∞ where there is no occluder
+    (NaN, ±∞; ≤ 0 in a linear convention; the cleared value of ``gl`` and ``reversed``).
 
     ``ray``: ``dirs_eye`` are the directions the t values were measured along (Embree's
     ``ray.dir``, expressed in eye space): t·‖dir‖ is the world distance.
@@ -110,13 +117,13 @@ def to_eye(
             raise GvInputError(f"depth convention {convention!r} needs near and far")
         return (eye_from_gl if convention == "gl" else eye_from_reversed)(values, near, far)
     if convention in ("eye", "exr"):
-        return np.where(_no_occluder(values) | (values < 0), np.inf, values)
+        return np.where(_no_occluder(values) | (values <= 0), np.inf, values)
     if convention == "ray":
         if dirs_eye is None:
             raise GvInputError("depth convention 'ray' needs the ray directions")
         v = np.asarray(dirs_eye, dtype=np.float64)
         world = values * np.linalg.norm(v, axis=-1)
-        return np.where(_no_occluder(values) | (values < 0), np.inf, world / ray_factor(v))
+        return np.where(_no_occluder(values) | (values <= 0), np.inf, world / ray_factor(v))
     raise GvInputError(f"unknown depth convention {convention!r}; use one of {', '.join(CONVENTIONS)}")
 
 
@@ -128,7 +135,12 @@ def from_eye(
     far: float | None = None,
     dirs_eye: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Linear eye depth → any convention (the inverse of :func:`to_eye`)."""
+    """Linear eye depth → any convention (the inverse of :func:`to_eye`).
+
+    Non-finite d gives the convention's cleared value. The renderer's depth is ≥ 0: d = 0 (a
+    volume opaque at the camera) becomes the near plane in ``gl`` and ``reversed``, which is
+    as near as those can store, and stays 0 in the linear ones, as in kernels/depth.h.
+    """
     d = np.asarray(d, dtype=np.float64)
     if convention in ("gl", "reversed"):
         if near is None or far is None:

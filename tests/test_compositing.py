@@ -16,8 +16,11 @@ import pytest
 from gv.errors import GvInputError
 from gv.format.builder import OctreeBuilder
 from gv.format.channels import COLOR, DENSITY, BrickLayout
+from gv.pipelines import Pipeline
+from gv.pipelines.io_slots import Slot
+from gv.pipelines.storage import DepthFormat, HostArray
 from gv.runtime import depth as depthconv
-from gv.runtime.camera import Camera
+from gv.runtime.camera import Camera, eye_depth_per_distance
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.triangles import TriangleMesh, TriangleScene
@@ -129,23 +132,75 @@ def test_baked_mesh_against_the_same_mesh_in_embree(ctx, tmp_path) -> None:
     assert np.max(np.abs(vol.depth[inner] - tri.ray_distance[inner]) * cos_incidence[inner]) <= voxel
 
 
-@pytest.mark.parametrize("fill", [np.nan, np.inf, 0.0, -1.0])
-def test_depth_buffers_without_occluders(ctx, tmp_path, fill: float) -> None:
-    """A limit full of NaN, +inf, 0 or negatives (in ray distance) means no occluder."""
+NEAR, FAR = 0.1, 100.0
+# a buffer full of one value that means "nothing in front of the volume" (gv.runtime.depth):
+# "limit" is the renderer's own input, a ray distance; the rest go through a convention
+EMPTY_BUFFERS = [
+    *[("limit", v) for v in (np.nan, np.inf, 0.0, -1.0)],
+    ("gl", 1.0),
+    ("reversed", 0.0),
+    *[(c, v) for c in ("eye", "ray", "exr") for v in (0.0, np.nan, np.inf, -1.0)],
+]
+
+
+def eye_dirs(cam: Camera, w: int, h: int) -> np.ndarray:
+    """The unit rays in eye space (camera looking down −z), as the depth conventions take them."""
+    _, d = cam.rays(w, h)
+    _, fwd, right, up = cam.basis(w, h)
+    axes = [v / np.linalg.norm(v) for v in (right, up, fwd)]
+    return np.stack([d @ axes[0], d @ axes[1], -(d @ axes[2])], axis=-1)
+
+
+def limited_renders(ctx, path, cam, convention: str, buffer: np.ndarray, n: int = 32):
+    """(free, host-converted, device-converted) renders against a depth buffer.
+
+    Host: gv.runtime.depth.to_eye, then eye depth / cos is the ray limit. Device: the pipeline's
+    depth input slot (kernels/depth.h). Both layers must read the buffer alike."""
+    if convention == "limit":
+        limit = buffer
+    else:
+        eye = depthconv.to_eye(buffer, convention, near=NEAR, far=FAR, dirs_eye=eye_dirs(cam, n, n))
+        limit = (eye / eye_depth_per_distance(cam, n, n)).astype(np.float32)
+    with Renderer(ctx, path, cache_mb=16) as r:
+        free = r.render_until_converged(cam, n, n)
+        host = r.render(cam, n, n, depth_limit=limit)
+    if convention == "limit":
+        return free, host, None
+    with Pipeline(path, device=ctx, cache_mb=16) as gv:
+        gv.set_io(Slot.I_DEPTH, HostArray(buffer, depth=DepthFormat(convention, NEAR, FAR)))
+        device = gv.render(cam, n, n)
+    return free, host, device
+
+
+@pytest.mark.parametrize("convention, fill", EMPTY_BUFFERS)
+def test_depth_buffers_without_occluders(ctx, tmp_path, convention: str, fill: float) -> None:
+    """Cleared buffers (gl 1, reversed-Z 0), NaN, ±inf and linear depth <= 0 render exactly
+    what no depth input renders, through the host conversion and the device one."""
     path = bake_sphere(tmp_path / "s.gvo", depth=2)
     cam = Camera((0.0, 0.5, 3.0), (0.0, 0.0, 0.0), fov=45.0)
-    with Renderer(ctx, path, cache_mb=16) as r:
-        free = r.render_until_converged(cam, 32, 32)
-        limited = r.render(cam, 32, 32, depth_limit=np.full((32, 32), fill, np.float32))
-    np.testing.assert_array_equal(limited.rgba, free.rgba)
-    assert not np.any(np.isnan(limited.rgba))
+    free, *limited = limited_renders(ctx, path, cam, convention, np.full((32, 32), fill, np.float32))
+    assert free.rgba[..., 3].max() > 0.3  # there is a volume to hide
+    for out in limited:
+        if out is None:
+            continue
+        assert np.isfinite(out.rgba).all() and not np.isnan(out.depth).any()
+        np.testing.assert_array_equal(out.rgba, free.rgba)
+        np.testing.assert_array_equal(out.depth, free.depth)
 
 
-@pytest.mark.parametrize("convention, cleared", [("gl", 1.0), ("reversed", 0.0), ("eye", np.inf)])
-def test_cleared_buffers_in_every_convention_mean_no_occluder(convention: str, cleared: float) -> None:
-    dirs = np.tile(np.array([0.1, -0.2, -1.0]), (4, 4, 1))
-    eye = depthconv.to_eye(np.full((4, 4), cleared), convention, near=0.1, far=100.0, dirs_eye=dirs)
-    assert np.all(np.isposinf(eye))
+@pytest.mark.parametrize("convention, fill", [("gl", 0.0), ("reversed", 1.0)])
+def test_window_depth_at_the_near_plane_hides_the_volume(ctx, tmp_path, convention: str, fill: float) -> None:
+    """gl 0 and reversed-Z 1 are a surface at the near plane: the volume, all of it beyond
+    the near plane, contributes nothing, and the depth out is the near plane's."""
+    path = bake_sphere(tmp_path / "s.gvo", depth=2)
+    cam = Camera((0.0, 0.5, 3.0), (0.0, 0.0, 0.0), fov=45.0)
+    free, host, device = limited_renders(ctx, path, cam, convention, np.full((32, 32), fill, np.float32))
+    assert free.rgba[..., 3].max() > 0.3
+    near_t = NEAR / eye_depth_per_distance(cam, 32, 32)  # the near plane along each unit ray
+    for out in (host, device):
+        assert np.isfinite(out.rgba).all() and np.isfinite(out.depth).all()
+        np.testing.assert_array_equal(out.rgba, 0.0)
+        np.testing.assert_allclose(out.depth, near_t, rtol=1e-6)  # float32 limit and depth
 
 
 def test_wrong_depth_buffer_is_refused_before_device_work(ctx, tmp_path) -> None:

@@ -97,6 +97,9 @@ def test_end_to_end_through_float32_gl_buffer(ctx, ratio: float) -> None:
     assert np.all(rel <= ULP * d[ok] / near + 8 * ULP)
 
 
+LINEAR = ("eye", "ray", "exr")
+
+
 @pytest.mark.parametrize("convention", depth.CONVENTIONS)
 def test_nan_inf_and_cleared_mean_no_occluder(ctx, convention: str) -> None:
     near, far = 0.1, 100.0
@@ -109,6 +112,30 @@ def test_nan_inf_and_cleared_mean_no_occluder(ctx, convention: str) -> None:
     # and "nothing there" converts back to the cleared value
     back = depth.from_eye(np.array([np.inf]), convention, near=near, far=far, dirs_eye=ray_dirs(1))
     assert back[0] == cleared
+
+
+@pytest.mark.parametrize("convention", LINEAR)
+def test_linear_depth_at_or_behind_the_camera_means_no_occluder(ctx, convention: str) -> None:
+    """A linear buffer cleared to 0 (or holding negatives) has nothing in front of the camera."""
+    values = np.array([0.0, -0.0, -1e-30, -1.0, -1e30], dtype=np.float32)
+    host = depth.to_eye(values, convention, near=0.1, far=100.0, dirs_eye=ray_dirs(len(values)))
+    assert np.all(np.isposinf(host))
+    dev = device_convert(ctx, "eye_from_convention", values, convention, 0.1, 100.0, np.ones(len(values)))
+    assert np.all(np.isposinf(dev))  # tests/test_compositing.py renders these buffers end to end
+
+
+NEAR_PLANE = [("gl", 0.0, 100.0), ("reversed", 1.0, 100.0), ("reversed", 1.0, np.inf)]
+
+
+@pytest.mark.parametrize("convention, value, far", NEAR_PLANE)
+def test_window_depth_at_the_near_plane_is_an_occluder(ctx, convention: str, value: float, far: float) -> None:
+    """gl Z = 0 and reversed-Z 1 are a surface at the near plane (d = n), not "no occluder"."""
+    near = 0.25  # exact in float32
+    host = depth.to_eye(np.array([value]), convention, near=near, far=far)
+    assert host[0] == near
+    dev = device_convert(ctx, "eye_from_convention", np.array([value]), convention, near, far, np.ones(1))
+    assert abs(float(dev[0]) - near) <= 8 * ULP * near
+    assert depth.from_eye(np.array([near]), convention, near=near, far=far)[0] == value
 
 
 def test_reversed_z_with_infinite_far() -> None:

@@ -1,4 +1,5 @@
-"""Instancing (seed §3): scaled instances, BVH against the reference loop, refusals."""
+"""Instancing (seed §3): scaled instances (0.25 … 4 against bigger bakes; 1e-4 … 1e4 against
+the unit instance), BVH against the reference loop, refusals."""
 
 from __future__ import annotations
 
@@ -207,3 +208,46 @@ def test_clipping_rays_to_the_occupied_box_changes_no_pixel(ctx, tmp_path, monke
     monkeypatch.setattr(renderer_mod, "occupied_bounds", shrunk)
     cut = render(ctx, small, cams[0], 48, settings=settings)
     assert np.abs(cut.rgba - whole[0].rgba).max() > 0.05
+
+
+SCALES = (1e-4, 1e-2, 1.0, 1e2, 1e4)
+
+
+def scaled_view(ctx, path, s: float, extinction: float = 1.0):
+    """One instance, rotation · uniform scale s · translation, its camera scaled along.
+
+    World extinction is density_scale · density per world unit and an instance scaled by s is
+    s times longer along every ray, so density_scale / s keeps each ray's optical depth.
+    Software filtering: a hardware filter's 8-bit weights would add their own rounding."""
+    centre = s * np.array([0.3, -0.2, 0.1])
+    cam = Camera(tuple(s * np.array([1.2, 0.9, 3.4])), tuple(centre), fov=40.0)
+    settings = RenderSettings(density_scale=6.0 * extinction / s, step_factor=0.25, opacity_cutoff=1.0)
+    with Renderer(ctx, path, cache_mb=64, filter="sw") as r:
+        r.set_instances([Instance(matrix(centre, s, 0.7), shading="lit")], bvh=False)
+        return r.render_until_converged(cam, 32, 32, settings)
+
+
+@pytest.fixture(scope="module")
+def unit_view(ctx, sphere):
+    return scaled_view(ctx, sphere, 1.0)
+
+
+@pytest.mark.parametrize("s", SCALES)
+def test_instance_scales_keep_the_picture(ctx, sphere, unit_view, s: float) -> None:
+    """Instance scales 1e-4 … 1e4 draw the s = 1 picture, depth scaled by s.
+
+    On PoCL the images differ by at most 2.5e-6 and depth by 1e-6 relative (float32 rounding
+    of model positions; the renderer keeps them relative to the camera): the bounds 1e-5 and
+    1e-5 leave 4x and 10x room, and a 1 % error in the extinction moves pixels by 3.7e-3."""
+    img = scaled_view(ctx, sphere, s)
+    assert np.isfinite(img.rgba).all(), "NaN/Inf in the image"
+    assert not np.isnan(img.depth).any() and not np.isneginf(img.depth).any()
+    assert (unit_view.rgba[..., 3] > 0.5).mean() > 0.2  # the sphere fills much of the view
+    assert np.abs(img.rgba - unit_view.rgba).max() <= 1e-5
+    hit = np.isfinite(unit_view.depth)
+    assert hit.any() and np.array_equal(np.isfinite(img.depth), hit)
+    rel = np.abs(img.depth[hit] / s - unit_view.depth[hit]) / unit_view.depth[hit]
+    assert rel.max() <= 1e-5
+    if s != 1.0:  # the bound is tight enough to see 1 % more optical depth
+        off = scaled_view(ctx, sphere, s, extinction=1.01)
+        assert np.abs(off.rgba - unit_view.rgba).max() > 1e-3

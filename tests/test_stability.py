@@ -4,7 +4,8 @@ case may produce a NaN or Inf pixel (depth is +inf exactly where the threshold i
 - near/far 1e-1..1e-7, every convention: rendered ray distances survive conversion to each
   convention and back within the bounds of tests/test_depth.py (host, float64).
 - volume scale 1e-4..1e4 (size and origin): the image equals the unit-scale image within
-  2e-4, depth scales with the volume within 1e-5 relative.
+  2e-4, depth scales with the volume within 1e-5 relative. Instances scaled 1e-4..1e4 by
+  their model matrix: tests/test_instances.py.
 - deepest level (16): a thin chain down to level 16 is streamed and drawn; opacity through
   the leaf is Beer-Lambert's within 1e-3.
 - 24 octaves: they cost what 10 cost and draw as well (octaves past a level's Nyquist limit
@@ -23,8 +24,8 @@ case may produce a NaN or Inf pixel (depth is +inf exactly where the threshold i
 - empty object: nothing drawn; fully opaque object (sigma up to 1e7): opacity and depth of a
   constant medium in closed form.
 
-Depth buffers full of NaN, Inf, 0 and 1 belong to the compositing tests (tests/test_depth.py
-covers the conversions of those values).
+Depth buffers full of NaN, Inf, 0 and 1 belong to the compositing tests, rendered in every
+convention (tests/test_depth.py covers the conversions of those values).
 """
 
 from __future__ import annotations
