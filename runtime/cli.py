@@ -23,6 +23,7 @@ from gv.runtime.cli_tradeoff import add_tradeoff_parser
 from gv.runtime.presets import PRESETS, PresetAction
 from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
 from gv.runtime.settings import FILTERS, LEVEL_FILTERS, RenderSettings
+from gv.runtime.view_report import view_report, view_rows
 
 COMMANDS = ("render", "devices", "tradeoff", "scene")
 # a brick that fails to read is drawn as missing: a job refuses to write such an image
@@ -80,7 +81,8 @@ def settings_from(args: argparse.Namespace) -> RenderSettings:
     )
 
 
-def stats_table(history: list[FrameStats]) -> str:
+def stats_table(history: list[FrameStats], view: dict | None = None) -> str:
+    """The frames' totals; with ``view`` (runtime/view_report.py), what they loaded of the file."""
     total = FrameStats(frame=len(history))
     kernels: dict[str, list[float]] = {}
     for s in history:
@@ -99,7 +101,7 @@ def stats_table(history: list[FrameStats]) -> str:
         ("evictions", f"{total.evictions}"),
         ("bad bricks", f"{total.bad_bricks}"),
         ("hit rate (last frame)", f"{100 * last.hit_rate:.2f}%"),
-        ("bytes read", f"{total.bytes_read / 1e6:.3f} MB"),
+        *(view_rows(view) if view else [("bytes read", f"{total.bytes_read:,}")]),
         ("render (last frame)", f"{1e3 * last.kernels.get('render', (0, 0.0))[1]:.3f} ms"),
     ]
     lines = ["", "stat                     value"] + [f"{k:<24} {v}" for k, v in rows]
@@ -161,6 +163,7 @@ def run_render(args: argparse.Namespace) -> int:
                 camera, args.width, args.height, settings, max_frames=args.max_frames, progress=progress
             )
             history = result.history
+        view = view_report(r, history)  # before the trace frame, which may load more
         if not args.allow_bad_bricks:
             r.check_bricks_read(BAD_BRICKS_HINT)
         if pixel is not None:  # trace on the final cache state
@@ -169,7 +172,7 @@ def run_render(args: argparse.Namespace) -> int:
         if args.output is not None:
             write_image(args.output, result.rgba, result.depth)
         if not args.quiet:
-            print(stats_table(history))
+            print(stats_table(history, view))
     return EXIT_OK
 
 

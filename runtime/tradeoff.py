@@ -50,6 +50,7 @@ from gv.errors import GvInputError
 from gv.runtime.camera import Camera, orbit
 from gv.runtime.reference import ReferenceImage, image_errors, reference_hypertexture
 from gv.runtime.settings import LEVEL_FILTERS, RenderSettings
+from gv.runtime.view_report import view_report
 
 RENDER_KNOBS = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter")
 OTHER_KNOBS = ("filter", "cache_mb", "brick", "max_depth", "early_termination")
@@ -281,24 +282,6 @@ def warm_render_time(renderer, camera: Camera, width: int, height: int, settings
         last = renderer.render(camera, width, height, settings)
         best = min(best, last.stats.kernels["render"][1])
     return best, cold, last
-
-
-def view_report(renderer, history) -> dict:
-    """What one view made the runtime load: bytes read against the file, bricks resident
-    against the file's, and the resident bricks per level (a distant view holds coarse ones)."""
-    gvo, owner = renderer.gvo, renderer.cache.slot_owner
-    levels = gvo.nodes["level"][owner[owner >= 0]].astype(int)
-    return {
-        "bytes_read": sum(h.bytes_read for h in history),
-        "file_bytes": gvo.file_size,
-        "bricks_resident": int(len(levels)),
-        "bricks_in_file": len(gvo.bricks),
-        "resident_per_level": {int(lv): int(c) for lv, c in zip(*np.unique(levels, return_counts=True), strict=True)},
-        "bricks_in_file_per_level": {
-            int(lv): int(c) for lv, c in zip(*np.unique(gvo.bricks["level"], return_counts=True), strict=True)
-        },
-        "deepest_level_resident": int(levels.max()) if len(levels) else -1,
-    }
 
 
 def _summary(rows: list[dict]) -> str:

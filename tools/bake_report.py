@@ -1,8 +1,9 @@
 """What a hypertexture bake skipped, against a dense bake of the same depth.
 
 A dense bake computes every node of every level down to the depth as a brick, (B + 2)^3
-voxels with the border, each with all N octaves. The sparse bake (tools/hypertexture.py)
-avoids that work in three ways, and the report counts each, in octave evaluations:
+voxels with the border ((B + 4)^3 with normals, whose gradients take one voxel more), each
+with all N octaves. The sparse bake (tools/hypertexture.py) avoids that work in three ways,
+and the report counts each, in octave evaluations:
 
 - nodes: voxels of nodes never computed, because an ancestor or the node itself was proven
   empty or terminal (so were their octaves);
@@ -10,7 +11,8 @@ avoids that work in three ways, and the report counts each, in octave evaluation
   bricks that were computed;
 - early_termination: octaves the interval checks stopped (tools/noise.py) in those bricks.
 
-evaluated + nodes + nyquist + early_termination = the dense bake's octaves, exactly.
+evaluated + nodes + nyquist + early_termination = the dense bake's octaves, exactly. Only the
+bake's own counts are read: the dense bake is counted, never run.
 """
 
 from __future__ import annotations
@@ -18,14 +20,14 @@ from __future__ import annotations
 from gv.tools.hypertexture import BakeSummary, HypertextureParams
 
 
-def dense_voxels(brick: int, depth: int) -> list[int]:
-    """Voxels per level of a dense bake: 8^level bricks of (brick + 2)^3 voxels."""
-    return [8**level * (brick + 2) ** 3 for level in range(depth + 1)]
+def dense_voxels(brick: int, depth: int, pad: int = 0) -> list[int]:
+    """Voxels per level of a dense bake: 8^level bricks of (brick + 2 + 2 pad)^3 voxels."""
+    return [8**level * (brick + 2 + 2 * pad) ** 3 for level in range(depth + 1)]
 
 
 def bake_report(summary: BakeSummary, params: HypertextureParams) -> dict:
     n = params.noise.octaves
-    dense = dense_voxels(params.brick, summary.depth)
+    dense = dense_voxels(params.brick, summary.depth, pad=1 if params.normals else 0)  # as bake() pads
     levels = []
     for level, (s, d) in enumerate(zip(summary.levels, dense, strict=True)):
         levels.append(
@@ -53,10 +55,11 @@ def bake_report(summary: BakeSummary, params: HypertextureParams) -> dict:
 
 def report_lines(report: dict) -> list[str]:
     t, f = report["total"], report["total"]["fractions_of_dense_octaves"]
+    dense = f"in a dense bake of depth {report['depth']}"
     return [
-        f"voxels computed: {t['voxels']:,} of {t['dense_voxels']:,} in a dense bake "
-        f"({100 * t['fraction_of_dense_voxels']:.2f}%)",
-        f"octaves evaluated: {t['evaluated']:,} of {t['dense_octaves']:,} ({100 * f['evaluated']:.3f}%); skipped: "
-        f"empty/terminal nodes {100 * f['skipped_nodes']:.2f}%, Nyquist {100 * f['skipped_nyquist']:.2f}%, "
+        f"voxels: {t['voxels']:,} computed of {t['dense_voxels']:,} {dense} "
+        f"({100 * t['fraction_of_dense_voxels']:.2f}%), {t['skipped_voxels']:,} skipped in empty/terminal nodes",
+        f"octaves: {t['evaluated']:,} evaluated of {t['dense_octaves']:,} {dense} ({100 * f['evaluated']:.3f}%); "
+        f"skipped: empty/terminal nodes {100 * f['skipped_nodes']:.2f}%, Nyquist {100 * f['skipped_nyquist']:.2f}%, "
         f"early termination {100 * f['skipped_early_termination']:.2f}%",
     ]

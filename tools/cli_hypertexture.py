@@ -16,6 +16,7 @@ from pathlib import Path
 from gv.cli_common import HelpFormatter
 from gv.errors import EXIT_OK, GvInputError
 from gv.params import from_dict, load_toml, to_dict
+from gv.tools.bake_report import bake_report, report_lines
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -137,6 +138,8 @@ def format_summary(summary: dict) -> str:
         f"{summary['voxels_per_second'] / 1e6:.2f} Mvoxel/s, octaves evaluated {summary['octaves']} "
         f"vs plain sum {plain} ({summary['octaves'] / plain if plain else 0:.1%})"
     )
+    if "against_dense" in summary:
+        lines += report_lines(summary["against_dense"])
     for k in summary.get("kernels", []):
         lines.append(f"  device time {k['name']}: {k['launches']} launches, {k['seconds']:.2f} s")
     return "\n".join(lines)
@@ -152,7 +155,8 @@ def run_hypertexture(args: argparse.Namespace) -> int:
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise GvInputError(f"output folder {out.parent} does not exist")
     summary = bake(get_context(args.device), params, out, depth=depth, codec=args.codec, progress=_Progress(args.quiet))
-    report = summary.as_dict()
+    # what the bake skipped against a dense bake of the same depth, from its own counts
+    report = summary.as_dict() | {"against_dense": bake_report(summary, params)}
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1), encoding="utf-8")
     if not args.quiet:
