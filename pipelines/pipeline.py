@@ -22,6 +22,7 @@ import numpy as np
 import pyopencl as cl
 
 from gv.cl.device import GvContext, get_context
+from gv.errors import GvInputError
 from gv.pipelines.io_slots import Slot, SlotTable
 from gv.pipelines.storage import Frame, Storage
 from gv.runtime.camera import Camera, eye_depth_per_distance
@@ -134,6 +135,9 @@ class Pipeline:
         if depth_dst is not None:
             eye = np.where(np.isfinite(result.depth), result.depth * cos, np.inf).astype(np.float32)
             depth_dst.write(frame, "depth", cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=eye))
+        # the slots' io.cl conversions of this call join the last frame's per-kernel stats
+        for name, launches, seconds in frame.timer.report():
+            result.stats.kernels[name] = (launches, seconds)
 
     @classmethod
     def open(cls, path: str | os.PathLike[str], **kwargs) -> Pipeline:
@@ -156,6 +160,11 @@ class Pipeline:
         or ``max_frames``; ``frames=N`` renders exactly N frames (a streaming preview: each
         frame is complete, coarser where bricks have not arrived yet).
         """
+        # refused before the slots are read: a count below one used to render one frame anyway
+        if frames is not None and frames < 1:
+            raise GvInputError(f"frames {frames}: must be at least 1")
+        if frames is None and max_frames < 1:
+            raise GvInputError(f"max_frames {max_frames}: must be at least 1")
         settings = settings or self.settings
         inputs, frame, cos = self._slot_inputs(camera, width, height)
         if frames is None:
@@ -165,7 +174,7 @@ class Pipeline:
             history = result.history
         else:
             history = []
-            for _ in range(max(1, frames)):
+            for _ in range(frames):
                 result = self.renderer.render(camera, width, height, settings, **inputs)
                 history.append(result.stats)
         self._slot_outputs(frame, result, cos)
@@ -207,6 +216,8 @@ class Pipeline:
         from gv.runtime import depth as depthconv
         from gv.runtime.instances import Instance
 
+        if frames < 1:
+            raise GvInputError(f"frames {frames}: must be at least 1")
         fbo = fbo or gl.fbo
         w, h = fbo.size
         camera, near, far = camera_from_gl(view, projection)
@@ -221,7 +232,7 @@ class Pipeline:
         eye = depthconv.to_eye(window_depth, "gl", near=near, far=far)
         limit = np.where(np.isfinite(eye), eye / cos, np.inf).astype(np.float32)
         settings = settings or self.settings
-        for _ in range(max(1, frames)):
+        for _ in range(frames):
             result = self.renderer.render(camera, w, h, settings, depth_limit=limit)
         out_eye = np.where(np.isfinite(result.depth), result.depth * cos, np.inf)
         out_depth = depthconv.from_eye(out_eye, "gl", near=near, far=far).astype(np.float32)

@@ -19,7 +19,7 @@ from gv.errors import GvInputError
 from gv.pipelines.scene import MeshSpec, Scene
 from gv.runtime import depth as depthconv
 from gv.runtime.camera import Camera, eye_depth_per_distance
-from gv.runtime.image_io import write_image
+from gv.runtime.image_io import check_image_output, write_image
 from gv.runtime.instances import Instance
 from gv.runtime.renderer import Renderer
 from gv.runtime.triangles import TriangleMesh, TriangleScene
@@ -64,6 +64,21 @@ def output_depth(scene: Scene, camera: Camera, ray_distance: np.ndarray) -> np.n
     return depthconv.from_eye(eye, convention, near=scene.render.near, far=scene.render.far).astype(np.float32)
 
 
+def output_images(scene: Scene, base: Path) -> list[tuple[Path, bool]]:
+    """(path, with depth) of the output image, then of the PNG if any; refused before any
+    rendering if they cannot be written. Each is written atomically, missing folders made."""
+    wanted = [("output.image", scene.output.image, True)]
+    if scene.output.png:
+        wanted.append(("output.png", scene.output.png, False))
+    return [
+        (
+            check_image_output(base / value, f"'{key}' {value}", make_folders=True),
+            depth and value.lower().endswith(".exr"),
+        )
+        for key, value, depth in wanted
+    ]
+
+
 def render_scene(
     scene: Scene,
     base: Path,
@@ -73,6 +88,7 @@ def render_scene(
 ) -> dict:
     """Render and write the outputs; returns a summary (outputs, frames, seconds)."""
     t0 = time.perf_counter()
+    images = output_images(scene, base)
     ctx = device if isinstance(device, GvContext) else get_context(device)
     camera = scene_camera(scene)
     w, h = scene.render.width, scene.render.height
@@ -107,13 +123,9 @@ def render_scene(
         if progress:
             progress(f"{path.name}: {len(instances)} instance(s), {count} frames, {result.stats.line()}")
         rgba, ray = result.rgba, result.depth
-    outputs = []
-    image = base / scene.output.image
-    image.parent.mkdir(parents=True, exist_ok=True)
     zdepth = output_depth(scene, camera, ray)
-    outputs.append(str(write_image(image, rgba, zdepth if image.suffix.lower() == ".exr" else None)))
-    if scene.output.png:
-        png = base / scene.output.png
-        png.parent.mkdir(parents=True, exist_ok=True)
-        outputs.append(str(write_image(png, rgba)))
+    outputs = []
+    for image, with_depth in images:
+        image.parent.mkdir(parents=True, exist_ok=True)
+        outputs.append(str(write_image(image, rgba, zdepth if with_depth else None)))
     return {"outputs": outputs, "frames": frames, "seconds": time.perf_counter() - t0, "rgba": rgba, "depth": zdepth}

@@ -128,12 +128,14 @@ def print_trace(result: FrameResult, pixel: tuple[int, int]) -> None:
 
 
 def run_render(args: argparse.Namespace) -> int:
-    from gv.runtime.image_io import FORMATS, write_image
+    from gv.runtime.image_io import check_image_output, write_image
 
-    if args.output is not None and not args.output.lower().endswith(FORMATS):
-        raise GvInputError(f"-o {args.output}: the output must end in one of {FORMATS}")
+    if args.output is not None:  # before the render: a missing folder must not cost one
+        check_image_output(args.output, f"-o {args.output}")
     if args.frames is not None and args.frames < 1:
         raise GvInputError(f"--frames {args.frames}: must be at least 1")
+    if args.max_frames < 1:
+        raise GvInputError(f"--max-frames {args.max_frames}: must be at least 1")
     pixel = None
     if args.pixel:
         px = _floats(args.pixel, 2, "--pixel")

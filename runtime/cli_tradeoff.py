@@ -3,7 +3,8 @@
 Writes into ``--out`` (default: next to the config): ``tradeoff.csv`` (one row per measured
 configuration and view), ``tradeoff.json`` (the rows, the references' own convergence, the
 bakes, the grid's configurations with the Pareto front, the presets and the goals) and
-``tradeoff.png`` (error against frame time, Pareto front and presets marked).
+``tradeoff.png`` (error against frame time, Pareto front and presets marked). The three are
+replaced together, once all are written: a failed run leaves earlier ones as they were.
 """
 
 from __future__ import annotations
@@ -16,7 +17,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from gv.errors import EXIT_OK
+from gv.atomic import atomic_output, check_output_path
+from gv.errors import EXIT_OK, GvError
+
+OUTPUTS = ("tradeoff.json", "tradeoff.csv", "tradeoff.png")
 
 
 def add_tradeoff_parser(sub, parent: argparse.ArgumentParser) -> None:
@@ -32,7 +36,7 @@ def run_tradeoff(args: argparse.Namespace) -> int:
 
     cfg, scenes = load_config(args.config)
     out = Path(args.out) if args.out else Path(args.config).resolve().parent
-    out.mkdir(parents=True, exist_ok=True)
+    check_output_folder(out)
     log = None if args.quiet else (lambda text: print(text, file=sys.stderr))
     with tempfile.TemporaryDirectory(prefix="gv-tradeoff-") as tmp:
         result = Sweep(cfg, scenes, Path(tmp), ctx=get_context(args.device), log=log).run()
@@ -43,16 +47,28 @@ def run_tradeoff(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def check_output_folder(out: Path) -> None:
+    """Refuse, before the sweep, an output folder that cannot be made or an output in the way."""
+    for name in OUTPUTS:
+        check_output_path(out / name, f"--out {out}", make_folders=True)
+
+
 def write_outputs(result: dict, out: Path) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "tradeoff.json").write_text(json.dumps(result, indent=1, default=_json_value) + "\n", encoding="utf-8")
-    rows = result["rows"]
-    names = list(dict.fromkeys(k for r in rows for k in r))
-    with open(out / "tradeoff.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=names)
-        w.writeheader()
-        w.writerows(rows)
-    plot(result, out / "tradeoff.png")
+    """The three files, replaced together once all are written: if one fails, none is replaced."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise GvError(f"cannot write into {out}: {exc.strerror or exc}") from None
+    json_path, csv_path, png_path = (out / name for name in OUTPUTS)
+    with atomic_output(json_path) as json_tmp, atomic_output(csv_path) as csv_tmp, atomic_output(png_path) as png_tmp:
+        json_tmp.write_text(json.dumps(result, indent=1, default=_json_value) + "\n", encoding="utf-8")
+        rows = result["rows"]
+        names = list(dict.fromkeys(k for r in rows for k in r))
+        with open(csv_tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=names)
+            w.writeheader()
+            w.writerows(rows)
+        plot(result, png_tmp)
 
 
 def _json_value(v):

@@ -4,6 +4,8 @@ EXR: channels R, G, B, A (premultiplied linear, half or float) and Z (float, the
 distance; +inf where nothing was hit, which compositors read as "infinitely far").
 PNG: 8-bit RGBA with straight alpha, as PNG defines it: colour is un-premultiplied, then
 sRGB-encoded; alpha is written as is. Depth is not stored.
+
+Images are written atomically (gv/atomic.py): a failed write leaves an earlier image whole.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gv.atomic import atomic_output, check_output_path
 from gv.errors import GvError, GvInputError
 
 FORMATS = (".exr", ".png")
@@ -55,15 +58,34 @@ def write_image(path: str | os.PathLike[str], rgba: np.ndarray, depth: np.ndarra
         spec = oiio.ImageSpec(w, h, 4, "uint8")
         spec.alpha_channel = 3
         spec.attribute("oiio:UnassociatedAlpha", 1)  # already straight: no division on the way out
-    out = oiio.ImageOutput.create(str(path))
-    if out is None or not out.open(str(path), spec):
-        raise GvError(f"cannot write {path}: {oiio.geterror()}")
-    try:
-        if not out.write_image(np.ascontiguousarray(pixels)):
-            raise GvError(f"cannot write {path}: {out.geterror()}")
-    finally:
-        out.close()
+    with atomic_output(path) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise GvError(f"cannot write {path}: {_oiio_error(out, tmp, path)}")
+        try:
+            written = out.write_image(np.ascontiguousarray(pixels))
+            error = "" if written else _oiio_error(out, tmp, path)
+        finally:
+            closed = out.close()  # flushes the file: a full disk shows here
+        if not (written and closed):
+            raise GvError(f"cannot write {path}: {error or _oiio_error(out, tmp, path)}")
     return path
+
+
+def check_image_output(path: str | os.PathLike[str], what: str, *, make_folders: bool = False) -> Path:
+    """Refuse, before any rendering, an image output of an unknown format or that cannot be
+    written (gv/atomic.py check_output_path)."""
+    if Path(path).suffix.lower() not in FORMATS:
+        raise GvInputError(f"{what}: the output must end in one of {FORMATS}")
+    return check_output_path(path, what, make_folders=make_folders)
+
+
+def _oiio_error(out, tmp: Path, path: Path) -> str:
+    """OpenImageIO's reason, naming the target rather than the temporary file."""
+    import OpenImageIO as oiio
+
+    text = (out.geterror() if out is not None else "") or oiio.geterror() or "OpenImageIO gave no reason"
+    return " ".join(text.split()).replace(str(tmp), str(path))
 
 
 def read_image(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str]]:

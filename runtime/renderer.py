@@ -36,27 +36,11 @@ from gv.runtime.compact import Compactor
 from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
 from gv.runtime.settings import RenderSettings
-from gv.runtime.structs import PARAMS_DTYPE, TRACE_FIELDS, TRACE_MAX
+from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
 
 MAX_SIDE = 16384  # pixels per image side
 MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
 LOCAL = (8, 8)  # work-group shape of the render kernel: a warp is 8 x 4 pixels (bench/RESULTS.md)
-
-TRACE_DTYPE = np.dtype(
-    [
-        ("event", np.float32),  # 0 sample, 1 empty node skipped, 2 terminal node integrated, 3 zero blocks crossed
-        ("t", np.float32),  # ray distance of the sample (of the segment start for nodes)
-        ("lod", np.float32),  # continuous level from the cone diameter
-        ("level", np.float32),  # finest node level reached there
-        ("x", np.float32),
-        ("y", np.float32),
-        ("z", np.float32),
-        ("density", np.float32),  # the (quadrilinear) sample, or the terminal's constant
-        ("opacity", np.float32),  # accumulated after this event
-        ("dt", np.float32),  # segment length
-    ]
-)
-assert TRACE_DTYPE.itemsize == 4 * TRACE_FIELDS
 
 
 @dataclass
@@ -108,6 +92,10 @@ def check_image_size(width: int, height: int) -> None:
 
 
 class Renderer:
+    """One ``.gvo`` file drawn by cone tracing on one OpenCL device, with a device brick cache
+    that each ``render`` call refines; ``render_until_converged`` repeats it until the view is
+    complete. Close it (or use it as a context manager) to release the file."""
+
     def __init__(
         self,
         ctx: GvContext | None,
@@ -121,6 +109,15 @@ class Renderer:
         empty_runs: bool = True,
         local_size: tuple[int, int] = LOCAL,
     ) -> None:
+        """Open ``path`` and build the cache and kernels on ``ctx`` (None: the default device).
+
+        ``cache_mb``: the brick pool's size in MiB (2**20 bytes), as ``gv-render --cache-mb``;
+        ``cache_bricks``: its size in bricks instead (it wins when both are given). ``filter``:
+        "hw" (3D-image trilinear filtering), "sw" (software) or "auto" (images on GPUs, software
+        on CPUs); ``upload``, ``zero_blocks`` and ``empty_runs`` as for runtime/cache.py
+        BrickCache. ``local_size``: the render kernel's work-group shape in pixels (x, y), a
+        speed knob that changes no pixel. Bad values raise GvInputError.
+        """
         shape = tuple(int(v) for v in local_size)
         if len(shape) != 2 or min(shape) < 1:
             raise GvInputError(f"local size {local_size}: two work-group sides of at least 1 pixel")
@@ -368,6 +365,8 @@ class Renderer:
         The result's ``stats.converged`` says which: False with requests left means the pool is
         too small for this view at full detail (the image is then stable at a coarser level).
         """
+        if max_frames < 1:  # refused before a frame: rendering one anyway would hide the mistake
+            raise GvInputError(f"max_frames {max_frames}: must be at least 1")
         history: list[FrameStats] = []
         while True:
             result = self.render(

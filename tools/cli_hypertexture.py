@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
+from gv.atomic import check_output_path, write_text
 from gv.cli_common import HelpFormatter
 from gv.errors import EXIT_OK, GvInputError
 from gv.params import from_dict, load_toml, to_dict
@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser)
     )
     p.add_argument("-o", "--output", required=True, help="output .gvo file (written atomically)")
     p.add_argument("--config", help="TOML parameter file")
-    p.add_argument("--json", help="also write the bake summary as JSON here")
+    p.add_argument("--json", help="also write the bake summary as JSON here (written atomically)")
     p.add_argument("--codec", default="zstd", choices=("zstd", "none"), help="brick codec")
     g = p.add_argument_group("object (override the config file)")
     g.add_argument("--shape", choices=("sphere", "torus", "box", "cylinder"))
@@ -151,14 +151,14 @@ def run_hypertexture(args: argparse.Namespace) -> int:
 
     params = params_from_args(args)
     depth = resolve_depth(args, params)
-    out = Path(args.output)
-    if not (out.parent if str(out.parent) else Path(".")).is_dir():
-        raise GvInputError(f"output folder {out.parent} does not exist")
+    # both outputs are checked before the bake: a missing folder must not cost one
+    out = check_output_path(args.output, f"-o {args.output}")
+    report_path = check_output_path(args.json, f"--json {args.json}") if args.json else None
     summary = bake(get_context(args.device), params, out, depth=depth, codec=args.codec, progress=_Progress(args.quiet))
     # what the bake skipped against a dense bake of the same depth, from its own counts
     report = summary.as_dict() | {"against_dense": bake_report(summary, params)}
-    if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=1), encoding="utf-8")
+    if report_path is not None:
+        write_text(report_path, json.dumps(report, indent=1))
     if not args.quiet:
         print(format_summary(report))
         print(f"wrote {summary.path}")
