@@ -12,7 +12,7 @@ implements ``read``/``write`` and inherits ``plug``/``unplug``.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,7 @@ import pyopencl as cl
 
 from gv.cl.device import GvContext
 from gv.cl.programs import build
+from gv.cl.timing import KernelTimer
 from gv.errors import GvDeviceError, GvInputError
 from gv.pipelines.io_slots import Slot
 from gv.runtime.depth import CONVENTIONS, check_near_far
@@ -50,6 +51,12 @@ class Frame:
     width: int
     height: int
     ray_factor: cl.Buffer  # float per pixel: ‖v_e‖/|v_e3| of the camera ray
+    # the io.cl conversions, by kernel name: a frame's own timer, as the renderer resets its
+    # timer when a frame starts (after the inputs were converted)
+    timer: KernelTimer = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.timer = KernelTimer(self.ctx.queue)
 
     @property
     def pixels(self) -> int:
@@ -98,23 +105,21 @@ class Storage:
         d = self.depth
         return (np.int32(DEPTH_CODES[d.convention]), np.float32(d.near), np.float32(d.far))
 
+    def _launch(self, frame: Frame, name: str, size: tuple[int, ...], *args) -> None:
+        """Run io.cl's kernel ``name``, timed under that name on the frame's timer."""
+        frame.timer.launch(name, cl.Kernel(self._program(frame), name), size, None, *args)
+
     def _convert_in(self, frame: Frame, channel: str, staged: cl.Buffer, out: cl.Buffer, u8: bool) -> None:
-        prg = self._program(frame)
-        q = frame.ctx.queue
         if channel == "color":
-            kernel = cl.Kernel(prg, "color_in_u8" if u8 else "color_in_f32")
-            kernel(q, (frame.pixels,), None, staged, out, self._bgra())
+            self._launch(frame, "color_in_u8" if u8 else "color_in_f32", (frame.pixels,), staged, out, self._bgra())
         else:
-            cl.Kernel(prg, "depth_in")(q, (frame.pixels,), None, staged, out, *self._depth_args(), frame.ray_factor)
+            self._launch(frame, "depth_in", (frame.pixels,), staged, out, *self._depth_args(), frame.ray_factor)
 
     def _convert_out(self, frame: Frame, channel: str, src: cl.Buffer, staged: cl.Buffer, u8: bool) -> None:
-        prg = self._program(frame)
-        q = frame.ctx.queue
         if channel == "color":
-            kernel = cl.Kernel(prg, "color_out_u8" if u8 else "color_out_f32")
-            kernel(q, (frame.pixels,), None, src, staged, self._bgra())
+            self._launch(frame, "color_out_u8" if u8 else "color_out_f32", (frame.pixels,), src, staged, self._bgra())
         else:
-            cl.Kernel(prg, "depth_out")(q, (frame.pixels,), None, src, staged, *self._depth_args(), frame.ray_factor)
+            self._launch(frame, "depth_out", (frame.pixels,), src, staged, *self._depth_args(), frame.ray_factor)
 
 
 def _expected_shape(channel: str, width: int, height: int) -> tuple[int, ...]:
@@ -272,8 +277,7 @@ class CLImage(Storage):
             cl.enqueue_copy(q, staged, self.image, offset=0, origin=(0, 0), region=region)  # type: ignore[call-overload]
             self._convert_in(frame, channel, staged, out, u8=False)
             return
-        k = cl.Kernel(self._program(frame), "color_in_image")
-        k(q, region, None, self.image, out, np.int32(frame.width), self._bgra())
+        self._launch(frame, "color_in_image", region, self.image, out, np.int32(frame.width), self._bgra())
 
     def write(self, frame: Frame, channel: str, src: cl.Buffer) -> None:
         self.check(channel, frame.width, frame.height)
@@ -283,8 +287,7 @@ class CLImage(Storage):
             self._convert_out(frame, channel, src, staged, u8=False)
             cl.enqueue_copy(q, self.image, staged, offset=0, origin=(0, 0), region=region)  # type: ignore[call-overload]
             return
-        k = cl.Kernel(self._program(frame), "color_out_image")
-        k(q, region, None, src, self.image, np.int32(frame.width), self._bgra())
+        self._launch(frame, "color_out_image", region, src, self.image, np.int32(frame.width), self._bgra())
 
 
 class ExrFile(Storage):

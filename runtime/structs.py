@@ -1,4 +1,4 @@
-"""Host twins of the renderer's device structs (``kernels/cache_types.h``, ``render_types.h``)."""
+"""Host twins of the renderer's device structs and constants (``kernels/cache_types.h``, ``render_types.h``)."""
 
 from __future__ import annotations
 
@@ -53,6 +53,27 @@ PARAMS_DTYPE = np.dtype(
 )
 PARAMS = DeviceStruct("gv_render_params", "render_types.h", PARAMS_DTYPE)
 
-SLOT_BAD = 0xFFFFFFFE  # GV_SLOT_BAD: a brick that failed its checksum
-TRACE_FIELDS = 10  # GV_TRACE_FIELDS
-TRACE_MAX = 4096  # GV_TRACE_MAX
+# Host twins of the headers' macros; tests/test_device.py reads each macro back from the
+# device, since a header edit alone would otherwise go unnoticed until a frame came out wrong.
+SLOT_BAD = 0xFFFFFFFE  # GV_SLOT_BAD (cache_types.h): a brick that failed its checksum
+TRACE_FIELDS = 10  # GV_TRACE_FIELDS (render_types.h): floats per --pixel trace record
+TRACE_MAX = 4096  # GV_TRACE_MAX: records the trace buffer holds
+# GV_EV_*: the ``event`` field of a trace record
+EV_SAMPLE, EV_EMPTY, EV_TERMINAL, EV_ZERO = 0.0, 1.0, 2.0, 3.0
+
+# one --pixel trace record, in the order gv_trace (render.cl) writes its floats
+TRACE_DTYPE = np.dtype(
+    [
+        ("event", np.float32),  # 0 sample, 1 empty node skipped, 2 terminal node integrated, 3 zero blocks crossed
+        ("t", np.float32),  # ray distance of the sample (of the segment start for nodes)
+        ("lod", np.float32),  # continuous level from the cone diameter
+        ("level", np.float32),  # finest node level reached there
+        ("x", np.float32),
+        ("y", np.float32),
+        ("z", np.float32),
+        ("density", np.float32),  # the (quadrilinear) sample, or the terminal's constant
+        ("opacity", np.float32),  # accumulated after this event
+        ("dt", np.float32),  # segment length
+    ]
+)
+assert TRACE_DTYPE.itemsize == 4 * TRACE_FIELDS

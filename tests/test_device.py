@@ -179,3 +179,56 @@ def test_round_log2_is_log2_rounded(ctx) -> None:
     assert np.array_equal(out[: normal.size], want)
     inf, nan, zero = out[normal.size :]
     assert inf == 128 and nan >= 128 and zero == -127
+
+
+def device_macros(ctx, names: list[str], c_type: str, dtype, headers: tuple[str, ...]):
+    """The values of the macros ``names`` as the device's compiler sees them after ``headers``."""
+    import numpy as np
+    import pyopencl as cl
+
+    from gv.cl.programs import build_source
+
+    includes = "".join(f'#include "{h}"\n' for h in headers)
+    body = "".join(f"    out[{i}] = ({c_type})({name});\n" for i, name in enumerate(names))
+    source = f"{includes}__kernel void macros(__global {c_type} *out)\n{{\n{body}}}\n"
+    out = np.zeros(len(names), dtype)
+    buf = cl.Buffer(ctx.context, cl.mem_flags.WRITE_ONLY, out.nbytes)
+    build_source(ctx, source, "macros:" + ",".join(names)).macros(ctx.queue, (1,), None, buf)
+    cl.enqueue_copy(ctx.queue, out, buf)
+    return dict(zip(names, out.tolist(), strict=True))
+
+
+def test_every_device_constant_matches_its_host_twin(ctx) -> None:
+    """Each macro of kernels/*.h that the host also spells out, read back from the device."""
+    import numpy as np
+
+    from gv.format import layout
+    from gv.pipelines.storage import DEPTH_CODES
+    from gv.runtime import structs
+    from gv.runtime.structs import TRACE_DTYPE
+
+    headers = ("gv_common.h", "cache_types.h", "render_types.h", "depth.h")
+    ints = {
+        "GV_NONE": layout.NONE,
+        "GV_EMPTY": layout.EMPTY,
+        "GV_TERMINAL": layout.TERMINAL,
+        "GV_BRICK": layout.BRICK,
+        "GV_SLOT_BAD": structs.SLOT_BAD,
+        "GV_TRACE_FIELDS": structs.TRACE_FIELDS,
+        "GV_TRACE_MAX": structs.TRACE_MAX,
+        **{f"GV_DEPTH_{name.upper()}": code for name, code in DEPTH_CODES.items()},
+    }
+    floats = {
+        "GV_EV_SAMPLE": structs.EV_SAMPLE,
+        "GV_EV_EMPTY": structs.EV_EMPTY,
+        "GV_EV_TERMINAL": structs.EV_TERMINAL,
+        "GV_EV_ZERO": structs.EV_ZERO,
+    }
+    device_ints = device_macros(ctx, list(ints), "uint", np.uint32, headers)
+    assert device_ints == ints
+    assert device_macros(ctx, list(floats), "float", np.float32, headers) == floats
+    # a trace record is GV_TRACE_FIELDS floats on the device; the host reads it as TRACE_DTYPE
+    device_fields = device_ints["GV_TRACE_FIELDS"]
+    assert TRACE_DTYPE.itemsize == 4 * device_fields
+    assert len(TRACE_DTYPE.names or ()) == device_fields
+    assert all(TRACE_DTYPE.fields[name][0] == np.float32 for name in TRACE_DTYPE.names or ())

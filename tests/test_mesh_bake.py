@@ -265,6 +265,25 @@ def test_refusals_exit_2(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "shape.xyz", "tube.obj"]
 
 
+def boxes_sharing_edges(path: Path) -> None:
+    """Three closed unit boxes, written apart; the second and the third each touch the first
+    along one whole edge, so once repair merges the coincident corners two edges have four faces."""
+    boxes = [trimesh.creation.box(bounds=[lo, np.add(lo, 1.0)]) for lo in ((0, 0, 0), (1, 1, 0), (-1, -1, 0))]
+    trimesh.util.concatenate(boxes).export(str(path))
+
+
+def test_non_manifold_edges_refused_exit_2(tmp_path: Path) -> None:
+    mesh = tmp_path / "boxes.obj"
+    boxes_sharing_edges(mesh)
+    assert len(load_mesh(mesh).faces) == 36  # each box closed on its own: 12 triangles
+    out = tmp_path / "x.gvo"
+    res = gv_bake("mesh", str(mesh), "-o", str(out))
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.count("\n") == 1 and res.stderr.startswith("gv-bake: error: ")
+    assert "2 non-manifold edges" in res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["boxes.obj"]  # no output, no temporary left
+
+
 HYPERTEXTURE = """
 amplitude = 0.1
 frequency = 3.0

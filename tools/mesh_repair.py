@@ -76,7 +76,15 @@ def repair(vertices: np.ndarray, faces: np.ndarray, *, merge_tolerance: float = 
     step("removed duplicate faces", ms.meshing_remove_duplicate_faces, "faces")
     step("removed zero-area faces", ms.meshing_remove_null_faces, "faces")
     step("removed unreferenced vertices", ms.meshing_remove_unreferenced_vertices, "vertices")
-    holes = int(ms.get_topological_measures()["number_holes"])
+    # closing holes and orienting faces need every edge on at most two faces (pymeshlab
+    # refuses both otherwise, and reports -1 holes): such a mesh is refused here
+    topo = ms.get_topological_measures()
+    if int(topo["non_two_manifold_edges"]):
+        raise GvInputError(
+            f"the mesh has {int(topo['non_two_manifold_edges'])} non-manifold edges (edges of more than two faces): "
+            "its inside is not defined"
+        )
+    holes = int(topo["number_holes"])
     if holes:
         _, f0 = counts()
         ms.meshing_close_holes(maxholesize=int(max_hole), selfintersection=False)

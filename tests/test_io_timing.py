@@ -1,0 +1,62 @@
+"""The io.cl conversions of the I/O slots are named and timed like every other kernel launch."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyopencl as cl
+import pytest
+
+from gv.pipelines import Camera, Pipeline
+from gv.pipelines.io_slots import Slot
+from gv.pipelines.storage import Frame, HostArray, create_image
+from gv.tools.sample import bake_sphere
+
+W, H = 24, 16
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory):
+    return bake_sphere(tmp_path_factory.mktemp("iot") / "s.gvo", depth=2)
+
+
+def test_pipeline_stats_hold_the_slot_conversions(sphere) -> None:
+    cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0))
+    with Pipeline.open(sphere) as gv:
+        gv.set_io(Slot.I_COLOR, HostArray(np.full((H, W, 4), 0.25, np.float32)))
+        gv.set_io(Slot.I_DEPTH, HostArray(np.full((H, W), np.inf, np.float32)))
+        gv.set_io(Slot.O_COLOR, HostArray(np.zeros((H, W, 4), np.uint8)))
+        gv.set_io(Slot.O_DEPTH, HostArray(np.zeros((H, W), np.float32)))
+        image = gv.render(cam, W, H, frames=2)
+    kernels = image.stats.kernels
+    for name in ("color_in_f32", "depth_in", "color_out_u8", "depth_out", "render"):
+        assert name in kernels, f"{name} missing from {sorted(kernels)}"
+        launches, seconds = kernels[name]
+        assert launches > 0 and seconds >= 0.0
+    assert kernels["color_out_u8"][0] == kernels["depth_out"][0] == 1  # written once per render call
+
+
+def test_every_io_kernel_is_timed_by_name(ctx) -> None:
+    """All eight io.cl kernels, each launched once through a storage, each counted once."""
+    mf = cl.mem_flags
+    frame = Frame(
+        ctx, W, H, cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ones(W * H, np.float32))
+    )
+    colour, depth = frame.buffer("color"), frame.buffer("depth")
+    HostArray(np.full((H, W, 4), 0.5, np.float32)).read(frame, "color", colour)
+    HostArray(np.full((H, W, 4), 128, np.uint8)).read(frame, "color", colour)
+    HostArray(np.full((H, W), 2.0, np.float32)).read(frame, "depth", depth)
+    HostArray(np.zeros((H, W, 4), np.float32)).write(frame, "color", colour)
+    HostArray(np.zeros((H, W, 4), np.uint8)).write(frame, "color", colour)
+    HostArray(np.zeros((H, W), np.float32)).write(frame, "depth", depth)
+    names = {"color_in_f32", "color_in_u8", "depth_in", "color_out_f32", "color_out_u8", "depth_out"}
+    if ctx.supports_images:
+        from gv.pipelines.storage import CLImage
+
+        image = CLImage(create_image(ctx, W, H, cl.ImageFormat(cl.channel_order.RGBA, cl.channel_type.FLOAT)))
+        image.write(frame, "color", colour)
+        image.read(frame, "color", colour)
+        names |= {"color_in_image", "color_out_image"}
+    report = frame.timer.report()
+    assert {name for name, _, _ in report} == names
+    assert all(launches == 1 and seconds >= 0.0 for _, launches, seconds in report)
+    assert len(names) == 8 or not ctx.supports_images
