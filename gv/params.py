@@ -11,9 +11,12 @@ which TOML writes as arrays.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
+import functools
 import math
 import os
+import re
 import tomllib
 import types
 import typing
@@ -42,15 +45,161 @@ def read_toml(path: str | os.PathLike[str], what: str = "parameter file") -> tup
 
 
 def line_of(text: str, key: str) -> int | None:
-    """The line of TOML ``text`` that sets the last component of dotted ``key`` (first match),
-    or that opens its table; None if none does. tomllib keeps no positions: this is what lets
-    errors point at a line."""
-    leaf = key.split(".")[-1].split("[")[0].strip("'")
-    for number, line in enumerate(text.splitlines(), start=1):
-        code = line.split("#", 1)[0].strip()
-        if code.startswith((f"{leaf} ", f"{leaf}=")) or f" {leaf} =" in code or code in (f"[{leaf}]", f"[[{leaf}]]"):
-            return number
-    return None
+    """The line of TOML ``text`` that sets ``key``, a full path as errors write it
+    (``volume[0].instance[1].shading``, ``camera.position[2]``), or that opens its table; None
+    where the text does not set it (a default, a value from elsewhere). tomllib keeps no
+    positions: this is what lets errors point at a line."""
+    path = tuple(int(i) if i else k for k, i in re.findall(r"([^.\[\]]+)|\[(\d+)\]", key))
+    return _key_lines(text).get(path)
+
+
+def error_keys(message: str, source: str) -> list[str]:
+    """The keys a ``from_dict`` error about ``source`` may be about, most specific first: the
+    quoted key (``'camera.fov' must be a number``), or, for what a table's ``__post_init__``
+    refused (``mesh[1]: primitive 'blob' is not one of ...``), the field its first word names,
+    then the table itself."""
+    rest = message.removeprefix(f"{source}: ")
+    table = re.match(r"([\w-]+(?:\[\d+\])*(?:\.[\w-]+(?:\[\d+\])*)*): (?:([A-Za-z][\w-]*))?", rest)
+    if table:
+        word = table.group(2)
+        return ([f"{table.group(1)}.{word.replace('-', '_')}"] if word else []) + [table.group(1)]
+    quoted = re.search(r"'([\w-]+(?:\[\d+\])*(?:\.[\w-]+(?:\[\d+\])*)*)'", rest)
+    return [quoted.group(1)] if quoted else []
+
+
+_Path = tuple[str | int, ...]
+
+
+@functools.lru_cache(maxsize=8)
+def _key_lines(text: str) -> dict[_Path, int]:
+    """Every key path of TOML ``text`` -> the line that first sets (or opens) it."""
+    return _KeyScan(text).lines
+
+
+class _KeyScan:
+    """A scan of TOML text already accepted by tomllib (so it checks nothing): it tracks the
+    current table, the element counters of arrays of tables, dotted keys, inline tables and
+    arrays, and skips strings (whose text may look like keys) and comments."""
+
+    def __init__(self, text: str) -> None:
+        self.s, self.i = text, 0
+        self.lines: dict[_Path, int] = {}
+        self._newlines = [m.start() for m in re.finditer("\n", text)]
+        counts: dict[_Path, int] = {}  # [[x]] elements seen so far, per resolved path
+        table: _Path = ()
+        while self._blank(newlines=True) < len(text):
+            if text.startswith("[[", self.i):
+                self.i += 2
+                keys = self._key()
+                here = (*self._resolve(keys[:-1], counts), keys[-1])
+                counts[here] = counts.get(here, 0) + 1
+                table = (*here, counts[here] - 1)
+                self._open(table)
+            elif text[self.i] == "[":
+                self.i += 1
+                table = self._resolve(self._key(), counts)
+                self._open(table)
+            else:
+                self._pair(table)
+            self._skip_line()
+
+    def _line(self) -> int:
+        return bisect.bisect_left(self._newlines, self.i) + 1
+
+    def _mark(self, path: _Path) -> None:
+        self.lines.setdefault(path, self._line())
+
+    def _open(self, path: _Path, first: int = 1) -> None:
+        for n in range(first, len(path) + 1):
+            self._mark(path[:n])
+
+    def _resolve(self, keys: list[str], counts: dict[_Path, int]) -> _Path:
+        # a header under an array of tables extends its latest element
+        path: _Path = ()
+        for k in keys:
+            path = (*path, k)
+            if path in counts:
+                path = (*path, counts[path] - 1)
+        return path
+
+    def _blank(self, newlines: bool) -> int:
+        s = self.s
+        while self.i < len(s):
+            c = s[self.i]
+            if c == "#":
+                while self.i < len(s) and s[self.i] != "\n":
+                    self.i += 1
+            elif c in " \t\r" or (newlines and c == "\n"):
+                self.i += 1
+            else:
+                break
+        return self.i
+
+    def _skip_line(self) -> None:
+        while self.i < len(self.s) and self.s[self.i] != "\n":
+            self.i += 1
+
+    def _key(self) -> list[str]:
+        keys = []
+        while True:
+            self._blank(newlines=False)
+            start = self.i
+            if self.s[self.i] in "\"'":
+                self._string()
+                keys.append(tomllib.loads(f"k = {self.s[start : self.i]}")["k"])
+            else:
+                while self.i < len(self.s) and (self.s[self.i].isalnum() or self.s[self.i] in "_-"):
+                    self.i += 1
+                keys.append(self.s[start : self.i])
+            self._blank(newlines=False)
+            if self.i >= len(self.s) or self.s[self.i] != ".":
+                return keys
+            self.i += 1
+
+    def _pair(self, table: _Path) -> None:
+        keys = self._key()
+        self._open((*table, *keys), len(table) + 1)  # dotted keys open their tables too
+        self.i += 1  # "="
+        self._blank(newlines=False)
+        self._value((*table, *keys))
+
+    def _value(self, path: _Path) -> None:
+        s = self.s
+        c = s[self.i]
+        if c in "\"'":
+            self._string()
+        elif c in "[{":
+            close, n = ("]" if c == "[" else "}"), 0
+            self.i += 1
+            while self._blank(newlines=True) < len(s) and s[self.i] != close:
+                if s[self.i] == ",":
+                    self.i += 1
+                elif close == "]":
+                    self._mark((*path, n))
+                    self._value((*path, n))
+                    n += 1
+                else:
+                    self._pair(path)
+            self.i += 1
+        else:  # number, boolean, date: up to the next delimiter
+            while self.i < len(s) and s[self.i] not in ",]}\n#":
+                self.i += 1
+
+    def _string(self) -> None:
+        s, q = self.s, self.s[self.i]
+        end = q * 3 if s.startswith(q * 3, self.i) else q
+        triple = len(end) == 3
+        self.i += len(end)
+        while self.i < len(s):
+            if q == '"' and s[self.i] == "\\":
+                self.i += 2
+            elif s.startswith(end, self.i):
+                self.i += len(end)
+                while triple and self.i < len(s) and s[self.i] == q:  # up to two quotes end the content
+                    self.i += 1
+                return
+            else:
+                self.i += 1
 
 
 def load_toml(cls: type[T], path: str | os.PathLike[str], section: str | None = None) -> T:

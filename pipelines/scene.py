@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from gv.errors import GvInputError
-from gv.params import from_dict, line_of, read_toml
+from gv.params import error_keys, from_dict, line_of, read_toml
 from gv.runtime.depth import CONVENTIONS, check_near_far
 from gv.runtime.settings import FILTERS, RenderSettings
 
@@ -235,9 +236,31 @@ def load_scene(source: str | os.PathLike[str] | dict, overrides: list[str] | Non
     try:
         return from_dict(Scene, data, source=name), base
     except GvInputError as exc:
-        message = str(exc)
-        key = message.split("'")[1] if message.count("'") >= 2 else None
-        line = line_of(text, key) if (key and text) else None
-        if line is not None and message.startswith(name + ":"):
-            message = f"{name}:{line}:" + message[len(name) + 1 :]
-        raise GvInputError(message) from None
+        raise GvInputError(_located(str(exc), name, text, overrides or [])) from None
+
+
+def _located(message: str, name: str, text: str, overrides: list[str]) -> str:
+    """``message`` with where its key was set: ``-D KEY`` for a value given on the command line,
+    else ``FILE:LINE`` where the file sets it; unchanged where neither can be told."""
+    if not message.startswith(name + ": "):
+        return message
+    rest = message[len(name) + 2 :]
+    # the last -D of a key wins; -D writes array elements as mesh.1.color, errors as mesh[1].color
+    typed_keys = [a.split("=", 1)[0].strip() for a in reversed(overrides)]
+    given = [(k, re.sub(r"\.(\d+)(?=\.|$)", r"[\1]", k)) for k in typed_keys]
+
+    def inside(key: str, table: str) -> bool:
+        return key == table or key.startswith((table + ".", table + "["))
+
+    for key in error_keys(message, name):
+        typed = next((t for t, path in given if inside(key, path)), None)
+        if typed is not None:
+            return f"-D {typed}: {rest}"
+        line = line_of(text, key) if text else None
+        if line is not None:
+            return f"{name}:{line}: {rest}"
+        # a table that only a -D made (-D foo.bar=1: unknown key 'foo')
+        typed = next((t for t, path in given if inside(path, key)), None)
+        if typed is not None:
+            return f"-D {typed}: {rest}"
+    return message

@@ -218,6 +218,17 @@ def test_csg_with_a_mesh_solid(tmp_path: Path) -> None:
     assert integrated_density(tmp_path / "cut.gvo") == pytest.approx(expected, rel=0.03)
 
 
+def test_csg_mesh_solid_keeps_its_colour(tmp_path: Path) -> None:
+    """A mesh solid's colour survives its path being resolved against the recipe's folder."""
+    from gv.tools.csg_recipe import load_recipe
+
+    recipe = tmp_path / "green.toml"
+    recipe.write_text(
+        f'result = "cow"\n[solids.cow]\nop = "mesh"\npath = "{SAMPLES / "cow.obj"}"\ncolor = [0.0, 1.0, 0.0]\n'
+    )
+    assert load_recipe(recipe).solids["cow"].color == (0.0, 1.0, 0.0)
+
+
 def open_tube(path: Path, segments: int = 200) -> None:
     a = np.linspace(0, 2 * np.pi, segments, endpoint=False)
     ring = np.column_stack([np.cos(a), np.sin(a)])

@@ -92,3 +92,65 @@ def test_uniform_scale_as_three_equal_numbers() -> None:
 def test_missing_scene_file() -> None:
     with pytest.raises(GvInputError, match="no such scene file"):
         load_scene("/nonexistent/scene.toml")
+
+
+COMPOSITE = Path(__file__).resolve().parents[1] / "samples" / "composite_scene.toml"
+SECOND_VOLUME = '[[volume]]\nfile = "b.gvo"\n[[volume.instance]]\nshading = "toon"\n'
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("color = [0.2, 0.4, 0.9]", 'color = [0.2, "blue", 0.9]', r"'mesh\[1\]\.color\[1\]' must be a number"),
+        ('primitive = "sphere"', 'primitive = "blob"', r"mesh\[1\]: primitive 'blob'"),
+        ("color = [0.3, 1.0, 0.4]", "color = [0.3, 1.0, 0.4]\nshading = 3", r"'volume\[0\]\.instance\[1\]\.shading'"),
+        ("color = [0.3, 1.0, 0.4]", 'color = [0.3, 1.0, 0.4]\nshading = "toon"', "shading 'toon'"),
+        ("rotate = [0.0, 45.0, 0.0]", 'rotate = [0.0, "x", 0.0]', r"instance\[1\]\.transform\.rotate\[1\]"),
+        ("scale = 0.6, rotate", "scale = [0.6, 1.0, 1.0], rotate", "non-uniform scale"),
+        ("[output]", SECOND_VOLUME + "[output]", r"volume\[1\]\.instance\[0\]: shading 'toon'"),
+    ],
+)
+def test_errors_name_the_line_of_the_element(tmp_path: Path, old: str, new: str, message: str) -> None:
+    # the sample sets each of these keys more than once: the line named must be the element's own,
+    # the one line that the edit wrote
+    text = COMPOSITE.read_text()
+    assert text.count(old) == 1
+    path = tmp_path / "composite_scene.toml"
+    path.write_text(text.replace(old, new))
+    with pytest.raises(GvInputError, match=message) as err:
+        load_scene(path)
+    where = str(err.value).removeprefix(f"{path}:").split(":")[0]
+    assert where.isdigit(), str(err.value)
+    lines = path.read_text().splitlines()
+    assert lines[int(where) - 1] == [line for line in lines if line not in text.splitlines()][-1]
+
+
+def test_mesh_colour_error_line_in_the_sample(tmp_path: Path) -> None:
+    path = tmp_path / "composite_scene.toml"
+    path.write_text(COMPOSITE.read_text().replace("color = [0.2, 0.4, 0.9]", "color = 3"))
+    with pytest.raises(GvInputError, match=rf"^{path}:23: 'mesh\[1\]\.color' must be an array"):
+        load_scene(path)
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["render.width=abc"], r"^-D render\.width: 'render\.width' must be an integer, got 'abc'$"),
+        (["render.width=64", "mesh.1.color=abc"], r"^-D mesh\.1\.color: 'mesh\[1\]\.color' must be an array"),
+        (["mesh.1.primitive=blob"], r"^-D mesh\.1\.primitive: mesh\[1\]: primitive 'blob'"),
+        (["volume.0.instance.1.shading=toon"], r"^-D volume\.0\.instance\.1\.shading: "),
+        (["foo.bar=1"], r"^-D foo\.bar: unknown key 'foo'"),
+        (["render.far=0.001"], r"^-D render\.far: 'render\.far': far plane"),
+    ],
+)
+def test_command_line_values_are_not_blamed_on_the_file(overrides: list[str], message: str) -> None:
+    with pytest.raises(GvInputError, match=message) as err:
+        load_scene(COMPOSITE, overrides)
+    assert "composite_scene.toml" not in str(err.value)
+
+
+def test_file_errors_keep_their_line_beside_other_overrides(tmp_path: Path) -> None:
+    path = tmp_path / "composite_scene.toml"
+    path.write_text(COMPOSITE.read_text().replace("color = [0.2, 0.4, 0.9]", "color = 3"))
+    with pytest.raises(GvInputError, match=rf"^{path}:23: 'mesh\[1\]\.color'"):
+        load_scene(path, ["render.width=64", "mesh.0.color=[1.0, 1.0, 1.0]"])

@@ -16,8 +16,9 @@ thing in both places:
     options = { depth = 5, brick-res = 8 }
 
 Each output is named ``NAME-HASH.gvo`` where HASH covers the kind, the options, the bytes of
-every input file (the input and any option naming an existing file, such as ``config``) and
-gv's version: an unchanged asset is found on disk and skipped, a changed one is baked anew.
+every input file (the input, any option naming an existing file, such as ``config``, and the
+files those name: a CSG recipe's meshes, a mesh's material and texture files) and gv's
+version: an unchanged asset is found on disk and skipped, a changed one is baked anew.
 Outputs are written atomically, so a batch interrupted and restarted with the same
 manifest redoes only what is missing. Each bake runs in its own process: one failing (or
 crashing) asset does not stop the others.
@@ -30,16 +31,17 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from gv.atomic import check_output_path, write_text
 from gv.errors import GvInputError, GvoFormatError
 from gv.format.reader import GvoFile
 from gv.params import line_of, read_toml
+from gv.tools.csg_recipe import MeshSolid, load_recipe
 from gv.version import __version__
 
 BATCH_KEYS = {"output", "jobs"}
@@ -98,7 +100,7 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
     data, text = read_toml(path, "manifest")
 
     def fail(key: str, message: str) -> None:
-        line = line_of(text, key.split(".")[-1].split("]")[-1])
+        line = line_of(text, key)
         where = f"{path}:{line}" if line else str(path)
         raise GvInputError(f"{where}: {key}: {message}")
 
@@ -157,12 +159,89 @@ def asset_hash(asset: Asset, base: Path) -> str:
         p = base / name
         if p.is_file():
             h.update(name.encode() + b"\0")
-            with open(p, "rb") as f:
-                for chunk in iter(lambda: f.read(1 << 20), b""):
-                    h.update(chunk)
+            for chunk in _chunks(p):
+                h.update(chunk)
         elif asset.input is not None and name == asset.input:
             h.update(b"missing:" + name.encode())
+    for p in indirect_inputs(asset, base):
+        # named relative to the manifest, so that moving the whole folder keeps the hashes
+        h.update(b"\0indirect:" + os.path.relpath(p, base.resolve()).encode() + b"\0")
+        for chunk in _chunks(p) if p.is_file() else [b"missing"]:
+            h.update(chunk)
     return h.hexdigest()[:16]
+
+
+def _chunks(path: Path) -> Iterator[bytes]:
+    with open(path, "rb") as f:
+        yield from iter(lambda: f.read(1 << 20), b"")
+
+
+def indirect_inputs(asset: Asset, base: Path) -> list[Path]:
+    """The files an asset's bake reads besides its input and option files: the meshes of the
+    solids a CSG recipe's result is built from (their geometry only: csg colours come from the
+    recipe) and, for ``mesh``, the material and texture files behind the mesh's colour (not
+    with ``--hypertexture``, which uses the geometry only)."""
+    if asset.input is None or not (base / asset.input).is_file():
+        return []
+    source = base / asset.input
+    if asset.kind == "csg":
+        try:
+            recipe = load_recipe(source)
+        except GvInputError:
+            return []  # the bake reports it
+        used, todo = set(), [recipe.result]  # the loader has checked the references
+        while todo:
+            name = todo.pop()
+            if name not in used:
+                used.add(name)
+                todo += recipe.solids[name].refs
+        solids = [recipe.solids[n] for n in sorted(used)]
+        meshes = [Path(s.path) for s in solids if isinstance(s, MeshSolid)]
+        return [f for m in meshes for f in (m, *_mesh_files(m, colour=False))]
+    if asset.kind == "mesh":
+        return _mesh_files(source, colour="hypertexture" not in dict(asset.options))
+    return []
+
+
+def _mesh_files(mesh: Path, colour: bool) -> list[Path]:
+    """What trimesh reads besides ``mesh``: the first ``mtllib`` of an OBJ and its ``map_Kd``
+    images (colour only), a .gltf's external buffers (geometry) and images (colour)."""
+    suffix = mesh.suffix.lower()
+    if suffix not in ((".obj", ".gltf") if colour else (".gltf",)) or not mesh.is_file():
+        return []
+    text = mesh.read_text(encoding="utf-8", errors="replace")
+    if suffix == ".gltf":
+        try:
+            tree = json.loads(text)
+        except ValueError:
+            return []
+        items = (
+            [*tree.get("buffers", []), *(tree.get("images", []) if colour else [])] if isinstance(tree, dict) else []
+        )
+        uris = [i["uri"] for i in items if isinstance(i, dict) and isinstance(i.get("uri"), str)]
+        return [_trimesh_file(mesh.parent, u) for u in uris if "base64," not in u]
+    # as trimesh's OBJ loader: the first "mtllib" anywhere, its line's rest is the file name
+    text = "\n" + text.replace("\r\n", "\n").replace("\\\n", "") + "\n"
+    at = text.find("mtllib")
+    if at < 0:
+        return []
+    mtl = _trimesh_file(mesh.parent, text[at + 6 : text.find("\n", at)])
+    files = [mtl]
+    if mtl.is_file():
+        for line in mtl.read_text(encoding="utf-8", errors="replace").splitlines():
+            words = line.split()
+            if len(words) > 1 and words[0].lower() == "map_kd":
+                files.append(_trimesh_file(mesh.parent, line[line.lower().index("map_kd") + 6 :]))
+    return files
+
+
+def _trimesh_file(folder: Path, name: str) -> Path:
+    """The file trimesh's resolver opens for ``name`` (as written, without a leading "/", then
+    by its bare name, never outside ``folder``); the first candidate if none exists."""
+    root, name = folder.resolve(), name.strip()
+    candidates = [(root / c.strip()).resolve() for c in (name, name.lstrip("/"), os.path.split(name)[-1])]
+    inside = [c for c in candidates if c.is_relative_to(root)] or [root / "?"]  # "?": a file that is not there
+    return next((c for c in inside if c.exists()), inside[0])
 
 
 def _is_complete(path: Path) -> bool:
@@ -218,6 +297,12 @@ def run_batch(
     return [results[a.name] for a in manifest.assets]
 
 
+def check_summary(path: Path) -> Path:
+    """``path``, or a GvInputError if the summary could not be written there (its folder is
+    missing, or it is a folder): to call before baking, so that a typo costs no bake."""
+    return check_output_path(path, "--summary", make_folders=False)
+
+
 def write_summary(results: list[AssetResult], path: Path) -> None:
     """The machine-readable summary, written atomically."""
     doc = {
@@ -225,9 +310,4 @@ def write_summary(results: list[AssetResult], path: Path) -> None:
         "assets": [asdict(r) for r in results],
         "counts": {s: sum(r.status == s for r in results) for s in ("baked", "cached", "failed")},
     }
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        json.dump(doc, f, indent=2, sort_keys=True)
-        f.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    write_text(check_summary(path), json.dumps(doc, indent=2, sort_keys=True) + "\n")

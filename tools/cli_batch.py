@@ -8,7 +8,7 @@ from pathlib import Path
 
 from gv.cli_common import HelpFormatter
 from gv.errors import EXIT_FAILURE, EXIT_OK, GvInputError
-from gv.tools.batch import SUMMARY_NAME, AssetResult, load_manifest, run_batch, write_summary
+from gv.tools.batch import SUMMARY_NAME, AssetResult, check_summary, load_manifest, run_batch, write_summary
 
 
 def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
@@ -44,8 +44,10 @@ def run(args: argparse.Namespace) -> int:
     manifest = load_manifest(args.manifest)
     if args.jobs is not None and args.jobs < 1:
         raise GvInputError(f"--jobs must be at least 1, not {args.jobs}")
-    results = run_batch(manifest, jobs=args.jobs, device=args.device, progress=_printer(args.quiet))
     summary = Path(args.summary) if args.summary else manifest.output / SUMMARY_NAME
+    if args.summary:  # the default folder is made by the batch itself
+        check_summary(summary)  # before any bake: a bad path wastes no work
+    results = run_batch(manifest, jobs=args.jobs, device=args.device, progress=_printer(args.quiet))
     write_summary(results, summary)
     failed = [r for r in results if r.status == "failed"]
     if not args.quiet:

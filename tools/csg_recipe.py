@@ -36,6 +36,7 @@ are unknown or cyclic references.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -216,13 +217,7 @@ def _solid(path: Path, lines: _Lines, name: str, table: object) -> Solid:
         raise GvInputError(f"{path}:{n}: {message}" if n else str(exc)) from None
     if isinstance(solid, MeshSolid):
         # Mesh paths are relative to the recipe, so a recipe folder can move as a whole.
-        solid = MeshSolid(
-            op=solid.op,
-            translate=solid.translate,
-            rotate=solid.rotate,
-            scale=solid.scale,
-            path=str((path.parent / solid.path).resolve()),
-        )
+        solid = dataclasses.replace(solid, path=str((path.parent / solid.path).resolve()))
     return solid
 
 
