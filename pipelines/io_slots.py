@@ -23,6 +23,15 @@ from typing import Protocol
 
 
 class Slot(enum.Enum):
+    """Where a storage is plugged (``Pipeline.set_io(slot, storage)``): a channel, colour or
+    depth, and whether the renderer reads it, writes it, or both.
+
+    ``I_COLOR``: the colour behind the volume; ``I_DEPTH``: the depth that stops the rays;
+    ``O_COLOR`` / ``O_DEPTH``: the composited colour and the depth, written after each render;
+    ``IO_COLOR`` / ``IO_DEPTH``: read, then overwritten with the result. The value is
+    ``(channel, is_input, is_output)``.
+    """
+
     I_COLOR = ("color", True, False)
     O_COLOR = ("color", False, True)
     IO_COLOR = ("color", True, True)

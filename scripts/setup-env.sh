@@ -2,7 +2,8 @@
 # Idempotent set-up of everything gv needs on a fresh Debian/Ubuntu machine:
 # Debian packages (OpenVDB's Python binding, Mesa EGL), then a virtual environment made
 # from Debian's interpreter with system site packages (so `pyopenvdb` is visible), then
-# gv itself in editable mode with pinned versions. Re-running it does nothing new.
+# the pinned setuptools and gv itself in editable mode with pinned versions, built by that
+# setuptools (no build isolation). Re-running it does nothing new.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -31,7 +32,9 @@ stamp="$VENV/.gv-installed"
 want=$(cat pyproject.toml constraints.txt | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     echo "setup: installing gv and its pinned dependencies into $VENV"
-    "$VENV/bin/python" -m pip install -q --upgrade pip
-    "$VENV/bin/python" -m pip install -q -c constraints.txt -e ".[dev]"
+    # The venv's own setuptools builds gv (Debian's venv brings 66, too old for pyproject's
+    # build-system.requires); pip checks that it satisfies them.
+    "$VENV/bin/python" -m pip install -q -c constraints.txt --upgrade pip setuptools
+    "$VENV/bin/python" -m pip install -q -c constraints.txt --no-build-isolation --check-build-dependencies -e ".[dev]"
     echo "$want" >"$stamp"
 fi

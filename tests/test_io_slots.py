@@ -171,10 +171,14 @@ def test_exr_file_holds_colour_and_depth(frame: Frame, tmp_path) -> None:
 
 @pytest.fixture(scope="module")
 def gl():
+    """A headless context on Mesa's EGL, as in test_opengl.py: a machine without one fails."""
     try:
         context = moderngl.create_standalone_context(backend="egl")
-    except Exception as exc:  # no EGL driver or device on this machine
-        pytest.skip(f"no headless OpenGL context: {exc}")
+    except Exception as exc:
+        pytest.fail(
+            "no headless OpenGL context through EGL (scripts/setup-env.sh installs Mesa's EGL: "
+            f"libegl1, libegl-mesa0, libgl1-mesa-dri): {exc}"
+        )
     yield context
     context.release()
 

@@ -7,12 +7,16 @@ gv.runtime.image_io writes them), compared premultiplied: the colour of a pixel 
 rounds to 0 is not seen, and a density of 1e-7 more or less at a silhouette flips it between
 black and the full colour. Regenerate them with ``GV_REGEN_GOLDEN=1 pytest
 tests/test_render_golden.py``; a failure writes image / reference / difference PNGs under
-``test-output/golden/<name>/``.
+``test-output/golden/<name>/``. The session runs these after the known-answer renders
+(tests/conftest.py).
 """
 
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +32,12 @@ from gv.tools.sample import bake_sphere
 GOLDEN = Path(__file__).parent / "golden"
 OUTPUT = Path(__file__).parent.parent / "test-output" / "golden"
 FAIL, FAIL_PERCENT, HARD_FAIL = 0.004, 2.0, 0.012
-REGEN = os.environ.get("GV_REGEN_GOLDEN") == "1"
+REGEN_VARIABLE = "GV_REGEN_GOLDEN"
+
+
+def regenerating() -> bool:
+    """Whether references are written rather than compared: ``GV_REGEN_GOLDEN=1``."""
+    return os.environ.get(REGEN_VARIABLE) == "1"
 
 
 def wavy(p: np.ndarray) -> np.ndarray:
@@ -60,32 +69,42 @@ def compare(image: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
     return 100.0 * float(np.mean(per_pixel > FAIL)), float(err.max())
 
 
-@pytest.mark.parametrize("name,filter", CASES)
-def test_golden_image(ctx, tmp_path, name, filter) -> None:
-    path, cam, settings = scene(name, tmp_path)
-    with Renderer(ctx, path, filter=filter) as r:
-        res = r.render_until_converged(cam, 64, 64, settings)
-    assert res.stats.converged
-    image = to_png_pixels(res.rgba)
-    golden = GOLDEN / f"{name}.png"
-    if REGEN:
-        GOLDEN.mkdir(exist_ok=True)
-        write_image(golden, res.rgba)
-    assert golden.is_file(), f"missing {golden}: run with GV_REGEN_GOLDEN=1"
+def check_golden(name: str, rgba: np.ndarray, golden_dir: Path = GOLDEN, output_dir: Path = OUTPUT) -> None:
+    """Compare a render (premultiplied linear float RGBA) with ``golden_dir/<name>.png``.
+
+    On failure, writes image.png, reference.png and difference.png (the error ×20) under
+    ``output_dir/<name>/`` and fails the test. With ``GV_REGEN_GOLDEN=1`` the render is
+    written as the reference first.
+    """
+    image = to_png_pixels(rgba)
+    golden = golden_dir / f"{name}.png"
+    if regenerating():
+        golden_dir.mkdir(parents=True, exist_ok=True)
+        write_image(golden, rgba)
+    assert golden.is_file(), f"missing {golden}: run with {REGEN_VARIABLE}=1"
     ref_pixels, names = read_image(golden)
     reference = np.rint(ref_pixels * 255).astype(np.uint8)
     assert names == ["R", "G", "B", "A"] and reference.shape == image.shape
     percent, max_err = compare(image, reference)
     if percent > FAIL_PERCENT or max_err > HARD_FAIL:
-        out = OUTPUT / name
+        out = output_dir / name
         out.mkdir(parents=True, exist_ok=True)
-        write_image(out / "image.png", res.rgba)
+        write_image(out / "image.png", rgba)
         (out / "reference.png").write_bytes(golden.read_bytes())
         diff = np.abs(image.astype(np.float32) - reference.astype(np.float32)) / 255.0
         amplified = np.clip(diff * 20.0, 0.0, 1.0)
         amplified[..., 3] = 1.0
         write_image(out / "difference.png", amplified)
         pytest.fail(f"{name}: {percent:.2f}% pixels over {FAIL}, max error {max_err:.4f} (see {out})")
+
+
+@pytest.mark.parametrize("name,filter", CASES)
+def test_golden_image(ctx, tmp_path, name, filter) -> None:
+    path, cam, settings = scene(name, tmp_path)
+    with Renderer(ctx, path, filter=filter) as r:
+        res = r.render_until_converged(cam, 64, 64, settings)
+    assert res.stats.converged
+    check_golden(name, res.rgba)
 
 
 def test_compare_detects_a_change() -> None:
@@ -104,3 +123,107 @@ def test_compare_detects_a_change() -> None:
     clear = base.copy()
     clear[0, 0] = 0
     assert compare(unseen, clear) == (0.0, 0.0)
+
+
+def probe_frame() -> np.ndarray:
+    """A 16×12 opaque colour ramp (premultiplied linear RGBA)."""
+    y, x = np.mgrid[0:12, 0:16].astype(np.float32)
+    rgba = np.ones((12, 16, 4), np.float32)
+    rgba[..., 0], rgba[..., 1], rgba[..., 2] = x / 15, y / 11, 0.5
+    return rgba
+
+
+def test_a_failing_render_writes_image_reference_and_difference(tmp_path, monkeypatch) -> None:
+    monkeypatch.delenv(REGEN_VARIABLE, raising=False)
+    golden_dir, output_dir = tmp_path / "golden", tmp_path / "output"
+    golden_dir.mkdir()
+    reference = probe_frame()
+    write_image(golden_dir / "probe.png", reference)
+    check_golden("probe", reference, golden_dir, output_dir)  # the same render passes, writes nothing
+    assert not output_dir.exists()
+
+    changed = reference.copy()
+    changed[2:6, 3:7, :3] = (1.0, 0.0, 1.0)  # 16 of 192 pixels
+    with pytest.raises(pytest.fail.Exception, match=r"probe: 8\.33% pixels"):
+        check_golden("probe", changed, golden_dir, output_dir)
+    out = output_dir / "probe"
+    assert sorted(p.name for p in out.iterdir()) == ["difference.png", "image.png", "reference.png"]
+    image, _ = read_image(out / "image.png")
+    np.testing.assert_array_equal(np.rint(image * 255).astype(np.uint8), to_png_pixels(changed))
+    assert (out / "reference.png").read_bytes() == (golden_dir / "probe.png").read_bytes()
+    diff, _ = read_image(out / "difference.png")
+    differs = np.zeros((12, 16), bool)
+    differs[2:6, 3:7] = True
+    assert np.all(diff[differs][:, :3].max(axis=-1) > 0) and np.all(diff[~differs][:, :3] == 0)
+    assert np.all(diff[..., 3] == 1)
+
+
+def test_a_missing_reference_fails_and_names_the_switch(tmp_path, monkeypatch) -> None:
+    monkeypatch.delenv(REGEN_VARIABLE, raising=False)
+    with pytest.raises(AssertionError, match=f"missing .*probe.png: run with {REGEN_VARIABLE}=1"):
+        check_golden("probe", probe_frame(), tmp_path / "golden", tmp_path / "output")
+    assert not (tmp_path / "output").exists()
+
+
+def test_the_regenerate_switch_writes_the_reference(tmp_path, monkeypatch) -> None:
+    golden_dir, output_dir = tmp_path / "golden", tmp_path / "output"
+    golden_dir.mkdir()
+    write_image(golden_dir / "probe.png", probe_frame())
+    changed = probe_frame()
+    changed[..., :3] *= 0.25
+    monkeypatch.setenv(REGEN_VARIABLE, "1")
+    check_golden("probe", changed, golden_dir, output_dir)
+    check_golden("fresh", changed, golden_dir / "new", output_dir)  # makes the folder
+    assert not output_dir.exists()
+    for path in (golden_dir / "probe.png", golden_dir / "new" / "fresh.png"):
+        written, _ = read_image(path)
+        np.testing.assert_array_equal(np.rint(written * 255).astype(np.uint8), to_png_pixels(changed))
+    monkeypatch.delenv(REGEN_VARIABLE)
+    check_golden("probe", changed, golden_dir, output_dir)  # the new reference holds
+
+
+def collected_files(*args: str, cwd: Path) -> list[str]:
+    """The test files of ``pytest --collect-only`` in session order, each once."""
+    cmd = [sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider", *args]
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    ids = [line for line in proc.stdout.splitlines() if "::" in line]
+    return list(dict.fromkeys(Path(i.split("::")[0]).name for i in ids))
+
+
+def test_golden_images_run_after_known_answer_renders() -> None:
+    root = Path(__file__).resolve().parent.parent
+    order = collected_files(cwd=root)
+    assert order[0] == "test_device.py"
+    assert order.index("test_render_known.py") < order.index("test_render_golden.py")
+    first = order[: order.index("test_render_golden.py") + 1]
+    assert all(f == "test_device.py" or f.startswith("test_format_") for f in first[:-3])
+    assert first[-3:] == ["test_packaging.py", "test_render_known.py", "test_render_golden.py"]
+    assert order[-2:] == ["test_mesh_bake.py", "test_samples.py"]  # the slowest files
+
+
+def test_session_order_puts_unlisted_files_between_and_slow_tests_last(tmp_path) -> None:
+    shutil.copy2(Path(__file__).with_name("conftest.py"), tmp_path / "conftest.py")
+    (tmp_path / "pytest.ini").write_text("[pytest]\naddopts = --strict-markers\nmarkers = slow: slow\n")
+    files = {
+        "test_aaa.py": "def test_a(): pass\n",
+        "test_device.py": "def test_d(): pass\n",
+        "test_format_x.py": "def test_f(): pass\n",
+        "test_render_golden.py": "def test_g(): pass\n",
+        "test_render_known.py": "def test_k(): pass\n",
+        "test_samples.py": "def test_p(): pass\n",
+        "test_slow.py": "import pytest\n\n@pytest.mark.slow\ndef test_s(): pass\n",
+        "test_zzz.py": "def test_z(): pass\n",
+    }
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    assert collected_files(cwd=tmp_path) == [
+        "test_device.py",
+        "test_format_x.py",
+        "test_render_known.py",
+        "test_render_golden.py",
+        "test_aaa.py",
+        "test_zzz.py",
+        "test_samples.py",
+        "test_slow.py",
+    ]

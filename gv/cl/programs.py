@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import importlib.resources
 import threading
+import weakref
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -22,7 +23,11 @@ from gv.errors import GvDeviceError
 CL_STD = "-cl-std=CL1.2"
 
 _lock = threading.Lock()
-_cache: dict[tuple[int, str, tuple[tuple[str, str], ...]], cl.Program] = {}
+# per context, held weakly: a context's id can be reused by a later one once it is freed,
+# and a program of another context would fail at its first launch
+_cache: weakref.WeakKeyDictionary[cl.Context, dict[tuple[str, tuple[tuple[str, str], ...]], cl.Program]] = (
+    weakref.WeakKeyDictionary()
+)
 _kernel_dir_cm = None
 _kernel_dir: Path | None = None
 
@@ -55,28 +60,30 @@ def _options(defines: Mapping[str, object]) -> list[str]:
 def build(ctx: GvContext, name: str, defines: Mapping[str, object] | None = None) -> cl.Program:
     """The built program for ``kernels/<name>`` with ``-D`` defines, cached per context."""
     defines = defines or {}
-    key = (id(ctx.context), name, tuple(sorted((k, str(v)) for k, v in defines.items())))
+    key = (name, tuple(sorted((k, str(v)) for k, v in defines.items())))
     with _lock:
-        program = _cache.get(key)
+        programs = _cache.setdefault(ctx.context, {})
+        program = programs.get(key)
         if program is None:
             source = kernel_source(name)
             try:
                 program = cl.Program(ctx.context, source).build(options=_options(defines))
             except cl.RuntimeError as exc:  # build log is in the message
                 raise GvDeviceError(f"building {name} for {ctx.info.name} failed:\n{exc}") from exc
-            _cache[key] = program
+            programs[key] = program
     return program
 
 
 def build_source(ctx: GvContext, source: str, tag: str) -> cl.Program:
     """Build an inline source (struct layout probes, tests) with the same options."""
-    key = (id(ctx.context), "<inline>" + tag + str(hash(source)), ())
+    key = ("<inline>" + tag + str(hash(source)), ())
     with _lock:
-        program = _cache.get(key)
+        programs = _cache.setdefault(ctx.context, {})
+        program = programs.get(key)
         if program is None:
             try:
                 program = cl.Program(ctx.context, source).build(options=_options({}))
             except cl.RuntimeError as exc:
                 raise GvDeviceError(f"building {tag} for {ctx.info.name} failed:\n{exc}") from exc
-            _cache[key] = program
+            programs[key] = program
     return program
