@@ -158,6 +158,8 @@ class RenderSpec:
             raise GvInputError(f"filter must be one of {', '.join(FILTERS)}, not {self.filter!r}")
         if self.frames is not None and self.frames < 1:
             raise GvInputError(f"frames must be >= 1, not {self.frames}")
+        if self.max_frames < 1:
+            raise GvInputError(f"max_frames must be >= 1, not {self.max_frames}")
 
 
 @dataclass(frozen=True)

@@ -80,6 +80,9 @@ def test_overrides(tmp_path: Path) -> None:
         load_scene(p, ["render.width"])
     with pytest.raises(GvInputError, match="no element 5"):
         load_scene(p, ["volume.5.file=x"])
+    for key in ("frames", "max_frames"):  # refused when read, not after the triangles are drawn
+        with pytest.raises(GvInputError, match=f"{key} must be >= 1, not 0"):
+            load_scene(p, [f"render.{key}=0"])
 
 
 def test_uniform_scale_as_three_equal_numbers() -> None:
