@@ -17,9 +17,8 @@ from gv.runtime.empty_runs import MAX_RUN, OCTANTS, forward_runs, octant_runs, p
 from gv.runtime.instances import Instance
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
+from gv.runtime.structs import EV_EMPTY
 from gv.tools.hypertexture import HypertextureParams, bake
-
-EV_EMPTY = 1.0  # GV_EV_EMPTY, kernels/render_types.h
 
 
 def random_tree(rng: np.random.Generator, depth: int, shape: str):

@@ -16,11 +16,11 @@ from gv.format.channels import BrickLayout, Channel
 from gv.runtime.camera import Camera, orbit
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
+from gv.runtime.structs import EV_EMPTY, EV_SAMPLE, EV_TERMINAL, EV_ZERO
 from gv.tools.hypertexture import HypertextureParams, bake
 
 TAU = 0.05  # GV_REFINE_TAU
 LONG_ABOVE = 2.0  # GV_LONG_STEPS_ABOVE: steps of more voxels than this are refined
-EV_SAMPLE, EV_EMPTY, EV_TERMINAL, EV_ZERO = 0.0, 1.0, 2.0, 3.0  # GV_EV_*, kernels/render_types.h
 DENSITY_SCALE = 10.0
 STEP = 8.0  # the step factor of every render here: long steps
 
