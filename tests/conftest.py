@@ -1,5 +1,5 @@
 """Shared fixtures: a real OpenCL context (PoCL unless GV_DEVICE says otherwise); the order
-of the session: fast tests first."""
+of the run: fast tests first."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ import pytest
 
 from gv.cl.device import GvContext, get_context
 
-# The order of the session, by test file name (fnmatch patterns; a file goes to the first
+# The order of the run, by test file name (fnmatch patterns; a file goes to the first
 # that matches): device, format and packaging tests, then known-answer renders (a slab's
 # transmittance is e^(-σd)), then golden images; "*" is every file not listed, in collection
 # (alphabetical) order; then the slowest files (mesh repair, every sample script end to end);
 # last, every test marked `slow`.
-SESSION_ORDER = [
+RUN_ORDER = [
     "test_device.py",
     "test_format_*.py",
     "test_packaging.py",
@@ -26,19 +26,19 @@ SESSION_ORDER = [
 ]
 
 
-def session_rank(file_name: str, slow: bool) -> int:
-    """The place of a test in the session: its file's index in SESSION_ORDER."""
+def run_rank(file_name: str, slow: bool) -> int:
+    """The place of a test in the run: its file's index in RUN_ORDER."""
     if slow:
-        return len(SESSION_ORDER)
-    for i, pattern in enumerate(SESSION_ORDER):
+        return len(RUN_ORDER)
+    for i, pattern in enumerate(RUN_ORDER):
         if pattern != "*" and fnmatch(file_name, pattern):
             return i
-    return SESSION_ORDER.index("*")
+    return RUN_ORDER.index("*")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     # A stable sort: tests of one rank keep their collection order.
-    items.sort(key=lambda item: session_rank(item.path.name, item.get_closest_marker("slow") is not None))
+    items.sort(key=lambda item: run_rank(item.path.name, item.get_closest_marker("slow") is not None))
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ gv.runtime.image_io writes them), compared premultiplied: the colour of a pixel 
 rounds to 0 is not seen, and a density of 1e-7 more or less at a silhouette flips it between
 black and the full colour. Regenerate them with ``GV_REGEN_GOLDEN=1 pytest
 tests/test_render_golden.py``; a failure writes image / reference / difference PNGs under
-``test-output/golden/<name>/``. The session runs these after the known-answer renders
+``test-output/golden/<name>/``. The suite runs these after the known-answer renders
 (tests/conftest.py).
 """
 
@@ -183,7 +183,7 @@ def test_the_regenerate_switch_writes_the_reference(tmp_path, monkeypatch) -> No
 
 
 def collected_files(*args: str, cwd: Path) -> list[str]:
-    """The test files of ``pytest --collect-only`` in session order, each once."""
+    """The test files of ``pytest --collect-only`` in run order, each once."""
     cmd = [sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider", *args]
     proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -202,7 +202,7 @@ def test_golden_images_run_after_known_answer_renders() -> None:
     assert order[-2:] == ["test_mesh_bake.py", "test_samples.py"]  # the slowest files
 
 
-def test_session_order_puts_unlisted_files_between_and_slow_tests_last(tmp_path) -> None:
+def test_run_order_puts_unlisted_files_between_and_slow_tests_last(tmp_path) -> None:
     shutil.copy2(Path(__file__).with_name("conftest.py"), tmp_path / "conftest.py")
     (tmp_path / "pytest.ini").write_text("[pytest]\naddopts = --strict-markers\nmarkers = slow: slow\n")
     files = {
