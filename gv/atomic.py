@@ -68,24 +68,26 @@ def write_text(path: str | os.PathLike[str], text: str) -> Path:
 
 def _replace(tmp: Path, target: Path) -> None:
     try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would survive the rename
+        os.chmod(tmp, 0o666 & ~umask())  # mkstemp's 0600 would survive the rename
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())  # the data reaches the disk before the name does
         os.replace(tmp, target)
     except OSError as exc:
         raise GvError(f"cannot write {target}: {exc.strerror or exc}") from None
-    _fsync_dir(target.parent)
+    fsync_dir(target.parent)
 
 
-def _umask() -> int:
+def umask() -> int:
+    """The process's umask (read by setting it, then restored)."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
 
 
-def _fsync_dir(folder: Path) -> None:
+def fsync_dir(folder: Path) -> None:
+    """Make a rename in ``folder`` durable: it is only once the directory entry is on disk."""
     try:
-        fd = os.open(folder, os.O_RDONLY)
+        fd = os.open(folder if str(folder) else ".", os.O_RDONLY)
     except OSError:
         return  # folders cannot be opened on every platform; the rename is done anyway
     try:

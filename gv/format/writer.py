@@ -20,6 +20,7 @@ from types import TracebackType
 import numpy as np
 import zstandard
 
+from gv.atomic import fsync_dir, umask
 from gv.errors import GvError, GvInputError
 from gv.format.channels import BrickLayout
 from gv.format.layout import (
@@ -77,7 +78,7 @@ class GvoWriter:
             raise GvInputError(f"output folder {folder} does not exist")
         fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=folder)
         self._tmp_path = Path(tmp)
-        os.chmod(self._tmp_path, 0o666 & ~_umask())  # mkstemp's 0600 would survive the rename
+        os.chmod(self._tmp_path, 0o666 & ~umask())  # mkstemp's 0600 would survive the rename
         self._file = os.fdopen(fd, "w+b")
         self._file.write(b"\0" * DATA_ALIGN)  # header placeholder + padding to the data
         self._pos = DATA_ALIGN
@@ -212,7 +213,7 @@ class GvoWriter:
         os.fsync(self._file.fileno())
         self._file.close()
         os.replace(self._tmp_path, self.path)
-        _fsync_dir(self.path.parent)
+        fsync_dir(self.path.parent)
 
     def abort(self) -> None:
         """Drop the temporary file; the target path is left as it was."""
@@ -220,21 +221,3 @@ class GvoWriter:
             self._file.close()
         self._tmp_path.unlink(missing_ok=True)
         self._done = True
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _fsync_dir(folder: Path) -> None:
-    # The rename is durable only once the directory entry is on disk.
-    try:
-        fd = os.open(folder if str(folder) else ".", os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
