@@ -101,3 +101,23 @@ def test_another_context_builds_its_own_program(ctx: GvContext) -> None:
     mine, theirs = build(ctx, "depth.cl"), build(other, "depth.cl")
     assert theirs is not mine and build(other, "depth.cl") is theirs
     assert theirs.get_info(cl.program_info.CONTEXT) == context
+
+
+def test_zipped_wheel_builds_its_own_kernels(wheel: Path, tmp_path: Path) -> None:
+    """Imported straight from the wheel file (a zip on sys.path), gv copies its kernels out to a
+    real folder for the compiler's -I, headers included."""
+    code = (
+        "import gv, gv.cl.programs as p\n"
+        "from gv.cl.device import get_context\n"
+        "print(gv.__file__)\n"
+        "print(' '.join(sorted(f.name for f in p.kernel_dir().iterdir())))\n"  # the copy dies with the process
+        "p.build(get_context(), 'depth.cl')\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(wheel)}
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    module, copied = proc.stdout.splitlines()[-2:]
+    assert module.startswith(str(wheel))  # gv came from the zip, not from the tree
+    assert copied.split() == sorted(f.name for f in kernel_sources())

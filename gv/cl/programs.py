@@ -8,8 +8,8 @@ same way on PoCL (CI) catches what the GPU compiler would refuse.
 
 from __future__ import annotations
 
-import contextlib
 import importlib.resources
+import tempfile
 import threading
 import weakref
 from collections.abc import Mapping
@@ -28,18 +28,25 @@ _lock = threading.Lock()
 _cache: weakref.WeakKeyDictionary[cl.Context, dict[tuple[str, tuple[tuple[str, str], ...]], cl.Program]] = (
     weakref.WeakKeyDictionary()
 )
-_kernel_dir_cm = None
+_kernel_dir_cm: tempfile.TemporaryDirectory[str] | None = None  # the copy of a zipped package's
 _kernel_dir: Path | None = None
 
 
 def kernel_dir() -> Path:
-    """The folder holding the kernel sources (extracted once if the package is zipped)."""
+    """The folder holding the kernel sources (copied out once if the package is zipped)."""
     global _kernel_dir, _kernel_dir_cm
     if _kernel_dir is None:
-        _kernel_dir_cm = contextlib.ExitStack()
-        _kernel_dir = Path(
-            _kernel_dir_cm.enter_context(importlib.resources.as_file(importlib.resources.files("gv.kernels")))
-        )
+        root = importlib.resources.files("gv.kernels")
+        if isinstance(root, Path):
+            _kernel_dir = root
+        else:
+            # a zipped package: the compiler's -I needs a real folder, and as_file() takes
+            # whole folders out of a zip only from Python 3.12 on
+            _kernel_dir_cm = tempfile.TemporaryDirectory(prefix="gv-kernels-")
+            _kernel_dir = Path(_kernel_dir_cm.name)
+            for entry in root.iterdir():
+                if entry.is_file() and entry.name.endswith((".cl", ".h")):
+                    (_kernel_dir / entry.name).write_bytes(entry.read_bytes())
     return _kernel_dir
 
 
