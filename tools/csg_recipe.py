@@ -45,7 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gv.errors import GvInputError
-from gv.params import from_dict
+from gv.params import from_dict, line_of
 
 Vec3 = tuple[float, float, float]
 
@@ -167,52 +167,23 @@ class Recipe:
     solids: dict[str, Solid]
 
 
-class _Lines:
-    """Where a dotted key sits in the recipe's text, so that errors can name the line."""
-
-    def __init__(self, text: str) -> None:
-        self.lines = text.splitlines()
-
-    def find(self, dotted: str) -> int | None:
-        parts = dotted.split(".")
-        table: str | None = None
-        key: str | None = parts[0]
-        if parts[0] == "solids" and len(parts) >= 2:
-            table, key = parts[1], (parts[2] if len(parts) >= 3 else None)
-        start, end = 0, len(self.lines)
-        if table is not None:
-            header = re.compile(r'^\s*\[\s*solids\s*\.\s*"?' + re.escape(table) + r'"?\s*\]')
-            found = [i for i, t in enumerate(self.lines) if header.match(t)]
-            if not found:
-                return None
-            if key is None:
-                return found[0] + 1
-            start = found[0] + 1
-            nxt = [i for i in range(start, len(self.lines)) if re.match(r"^\s*\[", self.lines[i])]
-            end = nxt[0] if nxt else len(self.lines)
-        elif any(re.match(r"^\s*\[", t) for t in self.lines):
-            end = next(i for i, t in enumerate(self.lines) if re.match(r"^\s*\[", t))
-        pat = re.compile(r'^\s*"?' + re.escape(key or "") + r'"?\s*=')
-        return next((i + 1 for i in range(start, end) if pat.match(self.lines[i])), None)
-
-
-def _fail(path: Path, lines: _Lines, dotted: str, message: str) -> GvInputError:
-    n = lines.find(dotted)
+def _fail(path: Path, text: str, dotted: str, message: str) -> GvInputError:
+    n = line_of(text, dotted)
     return GvInputError(f"{path}:{n}: {message}" if n else f"{path}: {message}")
 
 
-def _solid(path: Path, lines: _Lines, name: str, table: object) -> Solid:
+def _solid(path: Path, text: str, name: str, table: object) -> Solid:
     where = f"solids.{name}"
     if not isinstance(table, dict):
-        raise _fail(path, lines, where, f"{where} must be a table")
+        raise _fail(path, text, where, f"{where} must be a table")
     op = table.get("op")
     if op not in OPS:
-        raise _fail(path, lines, f"{where}.op", f"{where}.op must be one of {', '.join(OPS)}, got {op!r}")
+        raise _fail(path, text, f"{where}.op", f"{where}.op must be one of {', '.join(OPS)}, got {op!r}")
     try:
         solid = from_dict(OPS[op], table, source=str(path), prefix=f"{where}.")
     except GvInputError as exc:
         key = re.search(r"'(solids\.[^']+?)(\[\d+\])?'", str(exc))
-        n = lines.find(key.group(1) if key else where)
+        n = line_of(text, key.group(1) if key else where)
         message = str(exc).removeprefix(f"{path}: ")
         raise GvInputError(f"{path}:{n}: {message}" if n else str(exc)) from None
     if isinstance(solid, MeshSolid):
@@ -229,37 +200,36 @@ def load_recipe(path: str | os.PathLike[str]) -> Recipe:
         raise GvInputError(f"{p}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise GvInputError(f"{p}: cannot read the recipe ({exc})") from None
-    lines = _Lines(text)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise GvInputError(f"{p}: not valid TOML: {exc}") from None
     for key in data:
         if key not in TOP_KEYS:
-            raise _fail(p, lines, key, f"unknown key '{key}' (known: {', '.join(TOP_KEYS)})")
+            raise _fail(p, text, key, f"unknown key '{key}' (known: {', '.join(TOP_KEYS)})")
     table = data.get("solids")
     if not isinstance(table, dict) or not table:
         raise GvInputError(f"{p}: no [solids.NAME] tables")
     result = data.get("result")
     if not isinstance(result, str):
-        raise _fail(p, lines, "result", "missing key 'result' (result = \"NAME\", the solid to bake)")
-    solids = {name: _solid(p, lines, name, t) for name, t in table.items()}
+        raise _fail(p, text, "result", "missing key 'result' (result = \"NAME\", the solid to bake)")
+    solids = {name: _solid(p, text, name, t) for name, t in table.items()}
     if result not in solids:
-        raise _fail(p, lines, "result", f"result {result!r} is not one of the solids ({', '.join(solids)})")
+        raise _fail(p, text, "result", f"result {result!r} is not one of the solids ({', '.join(solids)})")
     for name, s in solids.items():
         for ref in s.refs:
             if ref not in solids:
-                raise _fail(p, lines, f"solids.{name}.of", f"solids.{name}.of names {ref!r}, which is not defined")
-    _check_acyclic(p, lines, solids, result)
+                raise _fail(p, text, f"solids.{name}.of", f"solids.{name}.of names {ref!r}, which is not defined")
+    _check_acyclic(p, text, solids, result)
     return Recipe(p, result, solids)
 
 
-def _check_acyclic(path: Path, lines: _Lines, solids: dict[str, Solid], root: str) -> None:
+def _check_acyclic(path: Path, text: str, solids: dict[str, Solid], root: str) -> None:
     state: dict[str, int] = {}  # 1: on the current path, 2: done
 
     def visit(name: str, trail: list[str]) -> None:
         if state.get(name) == 1:
-            raise _fail(path, lines, f"solids.{name}", f"solids refer to themselves: {' -> '.join([*trail, name])}")
+            raise _fail(path, text, f"solids.{name}", f"solids refer to themselves: {' -> '.join([*trail, name])}")
         if state.get(name) == 2:
             return
         state[name] = 1
