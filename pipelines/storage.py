@@ -261,7 +261,8 @@ class CLImage(Storage):
             raise GvInputError(f"{what} image is {w}×{h}, the frame is {width}×{height}")
         fmt = self.image.format
         if channel == "depth":
-            if (fmt.channel_order, fmt.channel_data_type) != (cl.channel_order.R, cl.channel_type.FLOAT):
+            want = DEPTH_IMAGE_FORMAT
+            if (fmt.channel_order, fmt.channel_data_type) != (want.channel_order, want.channel_data_type):
                 raise GvInputError(f"a depth image holds one float channel (R/FLOAT), not {_format_name(fmt)}")
         elif fmt.channel_order not in COLOUR_IMAGE_ORDERS or fmt.channel_data_type not in COLOUR_IMAGE_TYPES:
             raise GvInputError(
