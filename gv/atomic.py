@@ -3,8 +3,8 @@
 ``check_output_path`` refuses, before any work, an output that could not be written;
 ``atomic_output`` gives a temporary path beside the target, renamed over it only once the
 caller's block has finished writing it, so a failure at any point leaves the target as it
-was and no temporary file behind. Nested blocks replace their targets together: if any block
-fails, none of the targets changes.
+was and no temporary file behind. In nested blocks every target is replaced only once the
+innermost block has finished: a failure while writing leaves all of them unchanged.
 """
 
 from __future__ import annotations

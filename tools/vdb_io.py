@@ -15,13 +15,13 @@ its active bounding box (refused beyond MAX_RESAMPLE_VOXELS, with a message sayi
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pyopenvdb as vdb
 
+from gv.atomic import atomic_output
 from gv.errors import GvInputError
 
 DEFAULT_GRIDS = ("density", "surface")  # tried in this order when no name is given
@@ -163,17 +163,6 @@ def linear_transform(voxel_size: float, translation: np.ndarray) -> vdb.Transfor
 
 def write_grids_atomic(path: str | os.PathLike[str], grids: list[vdb.FloatGrid], metadata: dict) -> Path:
     """Write through a temporary file in the target's folder, renamed over it when complete."""
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise GvInputError(f"output folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    try:
-        vdb.write(tmp, grids=grids, metadata=metadata)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    with atomic_output(path) as tmp:
+        vdb.write(str(tmp), grids=grids, metadata=metadata)
+    return Path(path)
