@@ -2,7 +2,7 @@
 # Everything the GPU machine is needed for: kernels checked on the NVIDIA device by the tests
 # that need no OpenVDB/Embree/OpenGL, then every benchmark at its full size, each under its own
 # time limit so that a slow one cannot eat the others' share. All steps take longer than one
-# 10-minute device call: name the steps of each call (H100, 2026-12-14: tests 25 s, presets 71 s,
+# 10-minute device call: name the steps of each call (H100, 2026-12-14: tests 25 s (H200, 2026-12-16: 28 s), presets 71 s,
 # instancing 25 s, filters ~140 s, the 180-point grid 306 s).
 # The log and a tarball of the JSON results go to $OUT (or ./gpu-results).
 #   bash bench/gpu-session.sh [step names...]   (default: all; names as in the log)
@@ -26,7 +26,7 @@ step() {  # step SECONDS NAME COMMAND...
 {
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$res/gpu.txt"
 python3 -m gv.runtime.cli devices
-tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_zero_blocks.py tests/test_compact.py tests/test_empty_runs.py tests/test_refinement.py tests/test_instances.py"}
+tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_zero_blocks.py tests/test_compact.py tests/test_empty_runs.py tests/test_refinement.py tests/test_instances.py tests/test_io_slots_depth.py tests/test_render_input.py tests/test_io_timing.py"}
 # shellcheck disable=SC2086
 step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -p no:cacheprovider \
     -k "not gl_textures and not default_is_pocl and not cli_reports_missing and not no_platform" $tests
