@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import moderngl
 import numpy as np
 import pyopencl as cl
 import pytest
@@ -171,8 +170,11 @@ def test_exr_file_holds_colour_and_depth(frame: Frame, tmp_path) -> None:
 
 @pytest.fixture(scope="module")
 def gl():
-    """A headless context on Mesa's EGL, as in test_opengl.py: a machine without one fails."""
+    """A headless context on Mesa's EGL, as in test_opengl.py: a machine without one fails.
+    moderngl is imported here so that the file's other tests run where it is not installed."""
     try:
+        import moderngl
+
         context = moderngl.create_standalone_context(backend="egl")
     except Exception as exc:
         pytest.fail(
