@@ -1,11 +1,15 @@
 """Speed/accuracy trade benchmark: `gv-render tradeoff` on the torus and nebula scenes.
 
     python bench/bench_tradeoff.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--out DIR]
+                                   [--grid-only] [--pixel-samples K]
 
 Runs the sweep of runtime/tradeoff.py (64x64 views, depth-6 bakes; --quick: 32x32, depth 4,
 a smaller grid), prints the presets it derives and whether the goals are met
 (accurate >= 45 dB, fast > 30 dB and >= 5x quicker), and writes rows per preset for
-bench/run_all.py. ``--out`` keeps the CSV, JSON and PNG of the sweep.
+bench/run_all.py. ``--out`` keeps the CSV, JSON and PNG of the sweep. ``--pixel-samples K``
+also measures every row against each pixel's mean over K x K reference rays (K^2 times the
+reference's cost: 4 took about 19 minutes for the six 64x64 views on PoCL's 2-core machine,
+the centre-ray references included).
 """
 
 from __future__ import annotations
@@ -60,11 +64,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="small images and grid (a smoke run)")
     ap.add_argument("--out", default=None, help="keep tradeoff.csv/.json/.png here")
     ap.add_argument("--grid-only", action="store_true", help="the presets' grid alone, no bake/filter/cache variants")
+    ap.add_argument(
+        "--pixel-samples", type=int, default=1, help="also judge against each pixel's mean over K x K rays (slow)"
+    )
     args = ap.parse_args(argv)
     ctx = get_context(args.device)
     cfg = QUICK if args.quick else FULL
     if args.grid_only:
         cfg = dataclasses.replace(cfg, **{k: getattr(cfg, k)[:1] for k in OTHER_KNOBS})
+    if args.pixel_samples != 1:
+        cfg = dataclasses.replace(cfg, pixel_samples=args.pixel_samples)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="gv-bench-tradeoff-") as tmp:
         sweep = Sweep(cfg, default_scenes(), Path(tmp), ctx=ctx, log=lambda t: print(t, flush=True))

@@ -117,14 +117,17 @@ def plot(result: dict, path: Path) -> None:
 
 
 def preset_table(result: dict) -> str:
+    """The presets (time, worst PSNR against the centre ray and, where measured, against the
+    pixels' means) and the goals per scene."""
+    pixel = all("worst_pixel_psnr" in p for p in result["presets"].values())
     head = f"{'preset':<9} {'step':>6} {'lod':>6} {'cutoff':>7} {'levels':>7} {'filter':>6} {'ms':>9} {'worst dB':>9}"
-    lines = [head]
+    lines = [head + (f" {'pixel-mean dB':>13}" if pixel else "")]
     for name, p in result["presets"].items():
         s = p["settings"]
         lines.append(
             f"{name:<9} {s['step_factor']:6.3g} {s['lod_bias']:6.3g} {s['opacity_cutoff']:7.4g} "
             f"{s['level_filter']:>7} {s['filter']:>6} "
-            f"{1e3 * p['seconds']:9.2f} {p['worst_psnr']:9.2f}"
+            f"{1e3 * p['seconds']:9.2f} {p['worst_psnr']:9.2f}" + (f" {p['worst_pixel_psnr']:13.2f}" if pixel else "")
         )
     lines.append("")
     for scene, g in result["goals"].items():
@@ -134,5 +137,13 @@ def preset_table(result: dict) -> str:
             f"{scene}: accurate {acc:.2f} dB ({'met' if g['accurate_45db'] else 'NOT met'} 45 dB), fast "
             f"{fast:.2f} dB ({'met' if g['fast_30db'] else 'NOT met'} 30 dB), {sp:.2f}x quicker "
             f"({'met' if g['fast_5x'] else 'NOT met'} 5x)" + ("" if math.isfinite(sp) else " (no timing)")
+        )
+    refs = [r for r in result.get("references", []) if "centre_vs_pixel_psnr" in r]
+    if refs:
+        w = min(refs, key=lambda r: r["centre_vs_pixel_psnr"])
+        k = w["pixel_samples"]
+        lines.append(
+            f"the centre ray's reference is {w['centre_vs_pixel_psnr']:.2f} dB from the mean of {k}x{k} rays "
+            f"a pixel at worst ({w['scene']} view {w['view']})"
         )
     return "\n".join(lines)

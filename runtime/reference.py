@@ -150,6 +150,18 @@ def reference_hypertexture(
     return march(camera, width, height, field, box, density_scale=density_scale, dt=dt, **kw)
 
 
+def pixel_average(rgba: np.ndarray, k: int) -> np.ndarray:
+    """The (H, W) image whose pixels are the means of k x k blocks of an (H k, W k) image.
+
+    The rays of ``Camera.rays(W k, H k)`` go through the centres of a k x k grid of sub-pixels
+    of each of the W x H pixels, so the mean is a pixel's average over its area: what one
+    centre ray estimates, with that estimate's aliasing."""
+    h, w = rgba.shape[0] // k, rgba.shape[1] // k
+    if (h * k, w * k) != rgba.shape[:2]:
+        raise ValueError(f"image {rgba.shape[1]}x{rgba.shape[0]} is not a multiple of {k}")
+    return rgba.reshape(h, k, w, k, -1).mean(axis=(1, 3))
+
+
 # ---- the finest level of a file --------------------------------------------------------------
 
 

@@ -27,6 +27,14 @@ time is the best device time of the render kernel. Error is against the analytic
 (runtime/reference.py, step ``reference_dt`` or a quarter of the finest voxel), whose own
 step-halving change is reported next to it: a measured error below that would be noise.
 
+The reference, like the renderer, traces one ray through each pixel's centre. With
+``pixel_samples`` = k > 1 the sweep also marches k x k rays a pixel and averages them (the
+pixel's mean over its area, runtime/reference.py pixel_average), reports how far the centre
+ray's image is from that mean (``centre_vs_pixel_psnr``: the aliasing of any one-ray image),
+and adds each row's errors against the mean (``pixel_psnr``, ``pixel_rmse``,
+``pixel_max_error``). Presets are still chosen against the centre ray; the mean tells what
+an accuracy above the centre ray's own distance from it is worth to a viewer.
+
 Presets: on the grid, for each configuration, its worst PSNR over scenes and views and its
 total frame time; ``accurate`` is the fastest reaching ``accurate_db`` (else the most
 accurate), ``fast`` the fastest reaching ``fast_db``, ``balanced`` the fastest reaching
@@ -48,7 +56,7 @@ import numpy as np
 
 from gv.errors import GvInputError
 from gv.runtime.camera import Camera, orbit
-from gv.runtime.reference import ReferenceImage, image_errors, reference_hypertexture
+from gv.runtime.reference import ReferenceImage, image_errors, pixel_average, reference_hypertexture
 from gv.runtime.settings import LEVEL_FILTERS, RenderSettings
 from gv.runtime.view_report import view_report
 
@@ -74,6 +82,7 @@ class SweepConfig:
     early_termination: tuple[bool, ...] = (True, False)
     frames: int = 3
     reference_dt: float | None = None
+    pixel_samples: int = 1  # > 1: errors also against each pixel's mean over k x k rays (see the docstring)
     accurate_db: float = 45.0
     balanced_db: float = 38.0
     fast_db: float = 31.0  # 1 dB above the 30 dB goal: a margin for views not in the sweep
@@ -92,6 +101,8 @@ class SweepConfig:
             raise GvInputError(f"sweep.brick: each must be 8 or 16, got {self.brick}")
         if self.frames < 1:
             raise GvInputError("sweep.frames must be >= 1")
+        if not 1 <= self.pixel_samples <= 8:
+            raise GvInputError(f"sweep.pixel_samples {self.pixel_samples}: must be in 1..8")
 
     def grid_knobs(self) -> dict[str, Any]:
         return {k: getattr(self, k)[0] for k in OTHER_KNOBS}
@@ -162,6 +173,7 @@ class Sweep:
     references: list[dict] = field(default_factory=list)
     _files: dict = field(default_factory=dict)
     _refs: dict = field(default_factory=dict)
+    _pixel_refs: dict = field(default_factory=dict)
 
     def _say(self, text: str) -> None:
         if self.log is not None:
@@ -210,6 +222,31 @@ class Sweep:
             self._refs[key] = half  # the finer of the two is the truth
         return self._refs[key]
 
+    def pixel_reference(self, scene: str, view: int) -> np.ndarray:
+        """The pixels' means over k x k rays (k = pixel_samples), at the centre reference's step."""
+        key = (scene, view)
+        if key not in self._pixel_refs:
+            cfg, p, k = self.cfg, self.scenes[scene], self.cfg.pixel_samples
+            centre = self.reference(scene, view)
+            deepest = dataclasses.replace(p, max_depth=max(cfg.max_depth), brick=cfg.brick[0])
+            t = time.perf_counter()
+            fine = reference_hypertexture(
+                deepest,
+                self.cameras()[view],
+                cfg.width * k,
+                cfg.height * k,
+                density_scale=cfg.density_scale,
+                dt=centre.dt,
+            )
+            mean = pixel_average(fine.rgba, k)
+            entry = next(r for r in self.references if r["scene"] == scene and r["view"] == view)
+            entry |= {"pixel_samples": k, "pixel_seconds": time.perf_counter() - t}
+            entry |= {f"centre_vs_pixel_{n}": v for n, v in image_errors(centre.rgba, mean).items()}
+            self._say(f"pixel mean {scene} view {view}: {k}x{k} rays, the centre ray's image is "
+                      f"{entry['centre_vs_pixel_psnr']:.1f} dB from it")  # fmt: skip
+            self._pixel_refs[key] = mean
+        return self._pixel_refs[key]
+
     def measure(self, scene: str, knobs: dict, settings: dict) -> list[dict]:
         """One row per view for a configuration: time, error and bytes."""
         from gv.runtime.renderer import Renderer
@@ -229,9 +266,15 @@ class Sweep:
                 | {"bytes_streamed": v["bytes_read"], "file_bytes": v["file_bytes"]}
                 | {k: v[k] for k in ("bricks_resident", "bricks_in_file", "deepest_level_resident")}
                 | image_errors(last.rgba, ref.rgba)
+                | self._pixel_errors(scene, view, last.rgba)
                 | {"nan_pixels": int(np.count_nonzero(~np.isfinite(last.rgba).all(axis=-1)))}
             )  # fmt: skip
         return out
+
+    def _pixel_errors(self, scene: str, view: int, rgba: np.ndarray) -> dict:
+        if self.cfg.pixel_samples == 1:
+            return {}
+        return {f"pixel_{n}": v for n, v in image_errors(rgba, self.pixel_reference(scene, view)).items()}
 
     def run(self) -> dict:
         cfg = self.cfg
@@ -302,6 +345,7 @@ def choose_presets(rows: list[dict], cfg: SweepConfig) -> tuple[dict, list[dict]
         {"settings": dict(zip(RENDER_KNOBS, key, strict=True)), "seconds": sum(r["seconds"] for r in g)}
         | {"worst_psnr": min(r["psnr"] for r in g), "worst_rmse": max(r["rmse"] for r in g)}
         | {"max_error": max(r["max_error"] for r in g), "bytes_streamed": sum(r["bytes_streamed"] for r in g)}
+        | ({"worst_pixel_psnr": min(r["pixel_psnr"] for r in g)} if "pixel_psnr" in g[0] else {})
         for key, g in groups.items()
     ]  # fmt: skip
     for i in pareto_front([(c["seconds"], c["worst_rmse"]) for c in configs]):
@@ -334,6 +378,8 @@ def goals(rows: list[dict], presets: dict, scenes: list[str]) -> dict:
             key = tuple(p["settings"][k] for k in RENDER_KNOBS)
             g = [r for r in rows if r["group"] == "grid" and r["scene"] == scene and _settings_key(r) == key]
             per[name] = {"seconds": sum(r["seconds"] for r in g), "worst_psnr": min(r["psnr"] for r in g)}
+            if "pixel_psnr" in g[0]:
+                per[name]["worst_pixel_psnr"] = min(r["pixel_psnr"] for r in g)
         speedup = per["accurate"]["seconds"] / per["fast"]["seconds"]
         out[scene] = per | {
             "speedup_fast_vs_accurate": speedup,

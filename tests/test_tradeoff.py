@@ -9,6 +9,7 @@ less than a tenth of that.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -19,8 +20,9 @@ from test_render_scenes import build_full_tree
 from gv.errors import GvInputError
 from gv.runtime.camera import Camera, orbit
 from gv.runtime.cli import build_parser, main
+from gv.runtime.cli_tradeoff import preset_table
 from gv.runtime.presets import PRESETS
-from gv.runtime.reference import image_errors, march, reference_gvo, reference_hypertexture
+from gv.runtime.reference import image_errors, march, pixel_average, reference_gvo, reference_hypertexture
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.tradeoff import SweepConfig, choose_presets, default_scenes, load_config, pareto_front
@@ -176,3 +178,58 @@ def test_presets_order_accuracy(ctx, tmp_path) -> None:
             psnr[name] = image_errors(r.render_until_converged(cam, 48, 48, s).rgba, ref.rgba)["psnr"]
     assert psnr["fast"] < psnr["balanced"] < psnr["accurate"]
     assert psnr["fast"] > 25.0
+
+
+def test_pixel_average_is_the_mean_of_each_pixels_sub_rays() -> None:
+    """A medium filling x < 0.45 of the cube, seen orthographically: the middle one of 3 pixels
+    straddles the edge, and its mean opacity is the share of its sub-rays that cross the medium."""
+
+    def field(p):
+        return np.where(p[:, 0] < 0.45, 0.7, 0.0), np.ones((len(p), 3))
+
+    cam = Camera((0.5, 0.5, 3.0), (0.5, 0.5, 0.0), ortho_height=1.0)
+    alpha = 1 - math.exp(-0.7 * 3.0)
+    for k in (1, 2, 4):
+        fine = march(cam, 3 * k, 3 * k, field, (np.zeros(3), 1.0), density_scale=3.0, dt=0.01)
+        mean = pixel_average(fine.rgba, k)
+        x = (np.arange(3 * k) + 0.5) / (3 * k)  # the sub-rays' x in the cube
+        share = np.mean(x[k : 2 * k] < 0.45)
+        assert mean.shape == (3, 3, 4)
+        np.testing.assert_allclose(mean[:, 1, 3], alpha * share, atol=1e-12)
+        np.testing.assert_allclose(mean[:, 0, 3], alpha, atol=1e-12)
+        np.testing.assert_allclose(mean[:, 2, 3], 0.0, atol=1e-12)
+    with pytest.raises(ValueError, match="not a multiple of 2"):
+        pixel_average(np.zeros((5, 4, 4)), 2)
+
+
+def test_sweep_judges_against_the_pixels_means(tmp_path) -> None:
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text(
+        "[sweep]\nwidth = 16\nheight = 16\nviews = [[3.0, 30.0, 35.0]]\nstep_factor = [1.0]\n"
+        "lod_bias = [0.5]\nopacity_cutoff = [0.99]\nlevel_filter = ['nearest']\nfilter = ['sw']\n"
+        "cache_mb = [256.0]\nbrick = [8]\nmax_depth = [3]\nearly_termination = [true]\nframes = 1\n"
+        "reference_dt = 0.005\npixel_samples = 2\n[scenes.torus]\nmax_depth = 3\n"
+    )
+    out = tmp_path / "out"
+    assert main(["tradeoff", str(cfg), "--out", str(out), "-q"]) == 0
+    doc = json.loads((out / "tradeoff.json").read_text())
+    ref = doc["references"][0]
+    # the same means, made here from a reference of twice the size
+    p = dataclasses.replace(default_scenes()["torus"], max_depth=3)
+    cam = orbit(3.0, 30.0, 35.0)
+    centre = reference_hypertexture(p, cam, 16, 16, density_scale=10.0, dt=ref["dt_used"])
+    mean = pixel_average(reference_hypertexture(p, cam, 32, 32, density_scale=10.0, dt=ref["dt_used"]).rgba, 2)
+    assert ref["pixel_samples"] == 2
+    assert ref["centre_vs_pixel_psnr"] == pytest.approx(image_errors(centre.rgba, mean)["psnr"], abs=1e-9)
+    assert 10 < ref["centre_vs_pixel_psnr"] < 60  # the torus's edges alias at 16x16
+    for row in doc["rows"]:
+        assert math.isfinite(row["pixel_psnr"]) and row["pixel_rmse"] > 0 and row["pixel_psnr"] != row["psnr"]
+    for preset in doc["presets"].values():
+        assert preset["worst_pixel_psnr"] == min(r["pixel_psnr"] for r in doc["rows"])
+    table = preset_table(doc)
+    assert "pixel-mean dB" in table and "from the mean of 2x2 rays a pixel" in table
+
+
+def test_pixel_samples_are_checked() -> None:
+    with pytest.raises(GvInputError, match="pixel_samples 9: must be in 1..8"):
+        SweepConfig(pixel_samples=9)
