@@ -57,14 +57,18 @@ def error_keys(message: str, source: str) -> list[str]:
     """The keys a ``from_dict`` error about ``source`` may be about, most specific first: the
     quoted key (``'camera.fov' must be a number``), or, for what a table's ``__post_init__``
     refused (``mesh[1]: primitive 'blob' is not one of ...``), the field its first word names,
-    then the table itself."""
+    then the table itself; for a top-level field (``amplitude must be finite``), that field."""
     rest = message.removeprefix(f"{source}: ")
     table = re.match(r"([\w-]+(?:\[\d+\])*(?:\.[\w-]+(?:\[\d+\])*)*): (?:([A-Za-z][\w-]*))?", rest)
     if table:
         word = table.group(2)
         return ([f"{table.group(1)}.{word.replace('-', '_')}"] if word else []) + [table.group(1)]
     quoted = re.search(r"'([\w-]+(?:\[\d+\])*(?:\.[\w-]+(?:\[\d+\])*)*)'", rest)
-    return [quoted.group(1)] if quoted else []
+    if quoted:
+        return [quoted.group(1)]
+    # a top-level field that the root's __post_init__ refused: "amplitude must be finite"
+    bare = re.match(r"([A-Za-z][\w-]*) must\b", rest)
+    return [bare.group(1).replace("-", "_")] if bare else []
 
 
 _Path = tuple[str | int, ...]
@@ -202,15 +206,37 @@ class _KeyScan:
                 self.i += 1
 
 
+def located(message: str, source: str, text: str) -> str:
+    """``message``, a ``from_dict`` error about the TOML file ``source`` of ``text``, as
+    ``SOURCE:LINE: ...`` with the line that sets the key it is about; unchanged where the
+    text does not set it."""
+    if not text or not message.startswith(source + ": "):
+        return message
+    for key in error_keys(message, source):
+        line = line_of(text, key)
+        if line is not None:
+            return f"{source}:{line}: {message[len(source) + 2 :]}"
+    return message
+
+
+def from_toml(cls: type[T], data: dict[str, Any], text: str, source: str, prefix: str = "") -> T:
+    """``from_dict`` of a table read from the TOML ``text`` of file ``source``: errors also
+    name the line that sets the key."""
+    try:
+        return from_dict(cls, data, source=source, prefix=prefix)
+    except GvInputError as exc:
+        raise GvInputError(located(str(exc), source, text)) from None
+
+
 def load_toml(cls: type[T], path: str | os.PathLike[str], section: str | None = None) -> T:
     """Read ``path`` (optionally one top-level table of it) into ``cls``."""
     path = Path(path)
-    data, _ = read_toml(path)
+    data, text = read_toml(path)
     if section is not None:
         if not isinstance(data.get(section), dict):
             raise GvInputError(f"{path}: no [{section}] table")
         data = data[section]
-    return from_dict(cls, data, source=str(path), prefix=f"{section}." if section else "")
+    return from_toml(cls, data, text, str(path), prefix=f"{section}." if section else "")
 
 
 def from_dict(cls: type[T], data: dict[str, Any], source: str = "<dict>", prefix: str = "") -> T:

@@ -89,20 +89,20 @@ class SweepConfig:
 
     def __post_init__(self) -> None:
         if not (8 <= self.width <= 1024 and 8 <= self.height <= 1024):
-            raise GvInputError(f"sweep image {self.width}x{self.height}: each side must be in 8..1024")
+            raise GvInputError(f"width {self.width}, height {self.height}: each side must be in 8..1024")
         for name in (*RENDER_KNOBS, *OTHER_KNOBS, "views"):
             if not getattr(self, name):
-                raise GvInputError(f"sweep.{name} needs at least one value")
+                raise GvInputError(f"{name} needs at least one value")
         if any(f not in ("hw", "sw") for f in self.filter):
-            raise GvInputError(f"sweep.filter: each must be 'hw' or 'sw', got {self.filter}")
+            raise GvInputError(f"filter: each must be 'hw' or 'sw', got {self.filter}")
         if any(f not in LEVEL_FILTERS for f in self.level_filter):
-            raise GvInputError(f"sweep.level_filter: each must be one of {LEVEL_FILTERS}, got {self.level_filter}")
+            raise GvInputError(f"level_filter: each must be one of {LEVEL_FILTERS}, got {self.level_filter}")
         if any(b not in (8, 16) for b in self.brick):
-            raise GvInputError(f"sweep.brick: each must be 8 or 16, got {self.brick}")
+            raise GvInputError(f"brick: each must be 8 or 16, got {self.brick}")
         if self.frames < 1:
-            raise GvInputError("sweep.frames must be >= 1")
+            raise GvInputError("frames must be >= 1")
         if not 1 <= self.pixel_samples <= 8:
-            raise GvInputError(f"sweep.pixel_samples {self.pixel_samples}: must be in 1..8")
+            raise GvInputError(f"pixel_samples {self.pixel_samples}: must be in 1..8")
 
     def grid_knobs(self) -> dict[str, Any]:
         return {k: getattr(self, k)[0] for k in OTHER_KNOBS}
@@ -125,28 +125,24 @@ def default_scenes() -> dict:
 
 
 def load_config(path: str | Path) -> tuple[SweepConfig, dict]:
-    import tomllib
-
-    from gv.params import from_dict
+    """(sweep, scenes) of a sweep file; errors name the file, the line and the key."""
+    from gv.params import from_toml, line_of, read_toml
     from gv.tools.hypertexture import HypertextureParams
 
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise GvInputError(f"{path}: no such configuration file") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise GvInputError(f"{path}: cannot read: {exc}") from None
+    source = str(path)
+    data, text = read_toml(path, "configuration file")
     unknown = sorted(set(data) - {"sweep", "scenes"})
     if unknown:
-        raise GvInputError(f"{path}: unknown table '{unknown[0]}' (known: scenes, sweep)")
-    cfg = from_dict(SweepConfig, data.get("sweep", {}), source=str(path), prefix="sweep.")
+        line = line_of(text, unknown[0])
+        where = f"{source}:{line}" if line else source
+        raise GvInputError(f"{where}: unknown table '{unknown[0]}' (known: scenes, sweep)")
+    cfg = from_toml(SweepConfig, data.get("sweep", {}), text, source, prefix="sweep.")
     tables = data.get("scenes")
     if tables is None:
         return cfg, default_scenes()
     if not isinstance(tables, dict) or not tables:
-        raise GvInputError(f"{path}: [scenes] must hold at least one [scenes.NAME] table")
-    scenes = {n: from_dict(HypertextureParams, t, source=str(path), prefix=f"scenes.{n}.") for n, t in tables.items()}
+        raise GvInputError(f"{source}: [scenes] must hold at least one [scenes.NAME] table")
+    scenes = {n: from_toml(HypertextureParams, t, text, source, prefix=f"scenes.{n}.") for n, t in tables.items()}
     return cfg, scenes
 
 

@@ -66,27 +66,27 @@ def test_params_round_trip_through_dict_and_toml(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "text, words",
+    "text, words, line",
     [
-        ("amplitde = 0.1\n", ["unknown key 'amplitde'"]),
-        ("[noise]\nsed = 1\n", ["unknown key 'noise.sed'"]),
-        ("amplitude = 'big'\n", ["'amplitude' must be a number"]),
-        ("amplitude = inf\n", ["amplitude must be finite"]),
-        ("shell = nan\n", ["'shell' is NaN"]),
-        ("[noise]\npersistence = 1.0\n", ["persistence"]),
-        ("[noise]\noctaves = 40\n", ["octaves"]),
-        ("max_depth = 17\n", ["max_depth"]),
-        ('[shape]\nkind = "torus"\ndims = [0.2, 0.5]\n', ["minor radius"]),
-        ("brick = 8.0\n", ["'brick' must be an integer"]),
+        ("amplitde = 0.1\n", ["unknown key 'amplitde'"], 1),
+        ("[noise]\nsed = 1\n", ["unknown key 'noise.sed'"], 2),
+        ("frequency = 2.0\namplitude = 'big'\n", ["'amplitude' must be a number"], 2),
+        ("shell = 0.2\namplitude = inf\n", ["amplitude must be finite"], 2),
+        ("shell = nan\n", ["'shell' is NaN"], 1),
+        ("[noise]\nseed = 2\npersistence = 1.0\n", ["persistence"], 3),
+        ("[noise]\noctaves = 40\n", ["octaves"], 2),
+        ("brick = 8\nmax_depth = 17\n", ["max_depth"], 2),
+        ('[shape]\nkind = "torus"\ndims = [0.2, 0.5]\n', ["minor radius"], 1),
+        ("brick = 8.0\n", ["'brick' must be an integer"], 1),
     ],
 )
-def test_bad_parameter_files_name_the_file_and_key(tmp_path, text, words):
+def test_bad_parameter_files_name_the_file_line_and_key(tmp_path, text, words, line):
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(GvInputError) as err:
         load_toml(H.HypertextureParams, path)
     message = str(err.value)
-    assert str(path) in message and "\n" not in message
+    assert message.startswith(f"{path}:{line}: ") and "\n" not in message
     for w in words:
         assert w in message
 

@@ -84,6 +84,8 @@ def test_keys_the_text_does_not_set_have_no_line(key: str) -> None:
         ("f.toml: mesh[1]: primitive 'blob' is not one of cube", ["mesh[1].primitive", "mesh[1]"]),
         ("f.toml: settings: density-scale -1.0: must be >= 0", ["settings.density_scale", "settings"]),
         ("f.toml: mesh[0].transform: [1, 2] is bad", ["mesh[0].transform"]),
+        ("f.toml: amplitude must be finite, got inf", ["amplitude"]),
+        ("f.toml: max-depth must be in 0..16", ["max_depth"]),
         ("f.toml: something else", []),
     ],
 )

@@ -129,20 +129,23 @@ def test_tradeoff_command_end_to_end(tmp_path) -> None:
     assert all(p.get("pareto") for p in presets.values())
 
 
-def test_config_errors_name_the_key_and_file(tmp_path) -> None:
+def test_config_errors_name_the_file_line_and_key(tmp_path) -> None:
     bad = tmp_path / "bad.toml"
-    bad.write_text("[sweep]\nstep_factors = [1.0]\n")
-    with pytest.raises(GvInputError, match=r"bad.toml.*sweep.step_factors"):
-        load_config(bad)
-    bad.write_text("[sweep]\nfilter = ['linear']\n")
-    with pytest.raises(GvInputError, match="filter"):
-        load_config(bad)
-    bad.write_text("[sweep]\nlevel_filter = ['cubic']\n")
-    with pytest.raises(GvInputError, match="level_filter"):
-        load_config(bad)
-    bad.write_text("[scenes.torus]\namplitudes = 1.0\n")
-    with pytest.raises(GvInputError, match=r"scenes.torus.amplitudes"):
-        load_config(bad)
+    cases = [
+        ("[sweep]\nwidth = 32\nstep_factors = [1.0]\n", 3, "unknown key 'sweep.step_factors'"),
+        ("[sweep]\nfilter = ['linear']\n", 2, "sweep: filter: each must be 'hw' or 'sw'"),
+        ("[sweep]\nframes = 2\nlevel_filter = ['cubic']\n", 3, "sweep: level_filter: each must be one of"),
+        ("[sweep]\npixel_samples = 0\n", 2, "sweep: pixel_samples 0: must be in 1..8"),
+        ("[sweep]\nwidth = 4\n", 2, "sweep: width 4, height 64: each side must be in 8..1024"),
+        ("[scenes.torus]\nshell = 0.1\namplitudes = 1.0\n", 3, "unknown key 'scenes.torus.amplitudes'"),
+        ("[scenes.torus.noise]\noctaves = 40\n", 2, "scenes.torus.noise: octaves must be in 1..32"),
+        ("[sweep]\n[scene]\nmax_depth = 3\n", 2, "unknown table 'scene' (known: scenes, sweep)"),
+    ]
+    for text, line, words in cases:
+        bad.write_text(text)
+        with pytest.raises(GvInputError) as err:
+            load_config(bad)
+        assert str(err.value).startswith(f"{bad}:{line}: ") and words in str(err.value), text
 
 
 def test_preset_option() -> None:
