@@ -1,7 +1,8 @@
 """The speed/accuracy trade, measured: every knob against a reference, and presets drawn from it.
 
 Configuration (TOML, ``[sweep]`` as SweepConfig below, one ``[scenes.NAME]`` table per scene in
-the schema of tools/hypertexture.py; without scenes: the torus and nebula scenes of SCENES):
+the schema of tools/hypertexture.py, or ``file = "asset.gvo"`` alone for a baked file, relative
+to the configuration; without scenes: the torus and nebula scenes of default_scenes):
 
     [sweep]
     width = 64                    # image size of every view
@@ -24,7 +25,8 @@ the same finest voxel size, its depth shifted), so each knob's effect is visible
 points of the trade. A measurement is one fresh renderer converged from cold
 (bytes streamed = bytes read from the file on the way), then ``frames`` warm frames: the frame
 time is the best device time of the render kernel. Error is against the analytic reference
-(runtime/reference.py, step ``reference_dt`` or a quarter of the finest voxel), whose own
+(runtime/reference.py, step ``reference_dt`` or a quarter of the finest voxel; for a scene
+that is a baked file, FileScene, the dense march of the file's finest level), whose own
 step-halving change is reported next to it: a measured error below that would be noise.
 
 The reference, like the renderer, traces one ray through each pixel's centre. With
@@ -56,7 +58,13 @@ import numpy as np
 
 from gv.errors import GvInputError
 from gv.runtime.camera import Camera, orbit
-from gv.runtime.reference import ReferenceImage, image_errors, pixel_average, reference_hypertexture
+from gv.runtime.reference import (
+    ReferenceImage,
+    image_errors,
+    pixel_average,
+    reference_gvo,
+    reference_hypertexture,
+)
 from gv.runtime.settings import LEVEL_FILTERS, RenderSettings
 from gv.runtime.view_report import view_report
 
@@ -108,6 +116,30 @@ class SweepConfig:
         return {k: getattr(self, k)[0] for k in OTHER_KNOBS}
 
 
+@dataclass(frozen=True)
+class FileScene:
+    """A baked file as a sweep scene (``[scenes.NAME] file = "rock.gvo"``): judged against the
+    dense fine-step march of its finest level (runtime/reference.py reference_gvo). Its bake
+    knobs are the file's own, so the brick, depth and early-termination variants skip it; its
+    views orbit the centre of its cube, distances in half-edges of the cube."""
+
+    file: Path
+    centre: tuple[float, float, float]
+    half_edge: float
+    brick: int
+    max_depth: int
+
+    @classmethod
+    def open(cls, path: Path) -> FileScene:
+        """Read the file's geometry; a missing or damaged file is refused here, before the sweep."""
+        from gv.format.reader import GvoFile
+
+        with GvoFile(path) as gvo:
+            half = float(gvo.size) / 2
+            centre = tuple(float(c) + half for c in gvo.origin)
+            return cls(path, centre, half, int(gvo.layout.brick_res), int(gvo.max_depth))  # type: ignore[arg-type]
+
+
 def default_scenes() -> dict:
     """The torus (tools/hypertexture.py defaults) and the seed's nebula sphere (bench_noise)."""
     from gv.tools.hypertexture import HypertextureParams, ShapeParams
@@ -142,8 +174,33 @@ def load_config(path: str | Path) -> tuple[SweepConfig, dict]:
         return cfg, default_scenes()
     if not isinstance(tables, dict) or not tables:
         raise GvInputError(f"{source}: [scenes] must hold at least one [scenes.NAME] table")
-    scenes = {n: from_toml(HypertextureParams, t, text, source, prefix=f"scenes.{n}.") for n, t in tables.items()}
+    scenes: dict[str, Any] = {}
+    for name, table in tables.items():
+        if isinstance(table, dict) and "file" in table:
+            scenes[name] = _file_scene(table, Path(path).resolve().parent, f"scenes.{name}", text, source)
+        else:
+            scenes[name] = from_toml(HypertextureParams, table, text, source, prefix=f"scenes.{name}.")
     return cfg, scenes
+
+
+def _file_scene(table: dict, folder: Path, where: str, text: str, source: str) -> FileScene:
+    """The [scenes.NAME] table of a baked file: ``file`` alone, relative to the sweep file."""
+    from gv.errors import GvoFormatError
+    from gv.params import line_of
+
+    def fail(key: str, message: str) -> GvInputError:
+        line = line_of(text, key)
+        return GvInputError(f"{source}:{line}: {message}" if line else f"{source}: {message}")
+
+    extra = sorted(set(table) - {"file"})
+    if extra:
+        raise fail(f"{where}.{extra[0]}", f"unknown key '{where}.{extra[0]}' (a file scene has only 'file')")
+    if not isinstance(table["file"], str):
+        raise fail(f"{where}.file", f"'{where}.file' must be a path (a string)")
+    try:
+        return FileScene.open(folder / table["file"])
+    except GvoFormatError as exc:
+        raise fail(f"{where}.file", f"{where}.file: {exc}") from None
 
 
 def pareto_front(points: list[tuple[float, float]]) -> list[int]:
@@ -175,15 +232,40 @@ class Sweep:
         if self.log is not None:
             self.log(text)
 
-    def cameras(self) -> list[Camera]:
-        return [orbit(d, az, el) for d, az, el in self.cfg.views]
+    def cameras(self, scene: str | None = None) -> list[Camera]:
+        """The views of a scene: orbits about the origin (hypertextures are centred there), or
+        about a file scene's centre with distances in half-edges of its cube."""
+        p = self.scenes.get(scene) if scene is not None else None
+        if not isinstance(p, FileScene):
+            return [orbit(d, az, el) for d, az, el in self.cfg.views]
+        out = []
+        for d, az, el in self.cfg.views:
+            cam = orbit(d * p.half_edge, az, el)
+            c = np.asarray(p.centre)
+            position = tuple(float(v) for v in np.asarray(cam.position) + c)
+            out.append(dataclasses.replace(cam, position=position, target=p.centre))
+        return out
 
-    def bake(self, scene: str, brick: int, max_depth: int, early: bool) -> Path:
+    def _bake_knobs(self, scene: str, knobs: dict) -> dict:
+        """The bake knobs a scene is rendered with: a file scene's are its own."""
+        p = self.scenes[scene]
+        if isinstance(p, FileScene):
+            return knobs | {"brick": p.brick, "max_depth": p.max_depth, "early_termination": None}
+        return knobs
+
+    def bake(self, scene: str, brick: int, max_depth: int, early: bool | None) -> Path:
         from gv.tools.hypertexture import bake
 
         key = (scene, brick, max_depth, early)
         if key not in self._files:
             p = self.scenes[scene]
+            if isinstance(p, FileScene):
+                self._files[key] = p.file
+                self.bakes.append(
+                    {"scene": scene, "file": str(p.file), "brick": p.brick, "max_depth": p.max_depth}
+                    | {"bytes": p.file.stat().st_size}
+                )
+                return p.file
             noise = dataclasses.replace(p.noise, check_outside=early, check_inside=early)
             params = dataclasses.replace(p, brick=brick, max_depth=max_depth, noise=noise)
             path = self.workdir / f"{scene}_b{brick}_d{max_depth}_{'et' if early else 'plain'}.gvo"
@@ -200,16 +282,12 @@ class Sweep:
     def reference(self, scene: str, view: int) -> ReferenceImage:
         key = (scene, view)
         if key not in self._refs:
-            cfg, p = self.cfg, self.scenes[scene]
-            # the finest voxel of any bake (a brick-16 variant keeps the grid's finest voxel)
-            deepest = dataclasses.replace(p, max_depth=max(cfg.max_depth), brick=cfg.brick[0])
-            cam = self.cameras()[view]
+            cfg = self.cfg
+            cam = self.cameras(scene)[view]
             t = time.perf_counter()
-            kw = {"density_scale": cfg.density_scale, "dt": cfg.reference_dt}
-            ref = reference_hypertexture(deepest, cam, cfg.width, cfg.height, **kw)  # type: ignore[arg-type]
+            ref = self._march_reference(scene, cam, cfg.width, cfg.height, cfg.reference_dt)
             seconds = time.perf_counter() - t
-            kw["dt"] = ref.dt / 2
-            half = reference_hypertexture(deepest, cam, cfg.width, cfg.height, **kw)  # type: ignore[arg-type]
+            half = self._march_reference(scene, cam, cfg.width, cfg.height, ref.dt / 2)
             conv = image_errors(ref.rgba, half.rgba)
             # the truth is the dt / 2 image; conv is how much it moved from the dt image
             self.references.append({"scene": scene, "view": view, "dt": ref.dt, "dt_used": half.dt} | conv)
@@ -218,22 +296,23 @@ class Sweep:
             self._refs[key] = half  # the finer of the two is the truth
         return self._refs[key]
 
+    def _march_reference(self, scene: str, cam: Camera, width: int, height: int, dt: float | None) -> ReferenceImage:
+        """The analytic field of a hypertexture, at the finest voxel of any of its bakes (a
+        brick-16 variant keeps the grid's finest voxel), or the finest level of a file."""
+        cfg, p = self.cfg, self.scenes[scene]
+        if isinstance(p, FileScene):
+            return reference_gvo(p.file, cam, width, height, density_scale=cfg.density_scale, dt=dt)
+        deepest = dataclasses.replace(p, max_depth=max(cfg.max_depth), brick=cfg.brick[0])
+        return reference_hypertexture(deepest, cam, width, height, density_scale=cfg.density_scale, dt=dt)
+
     def pixel_reference(self, scene: str, view: int) -> np.ndarray:
         """The pixels' means over k x k rays (k = pixel_samples), at the centre reference's step."""
         key = (scene, view)
         if key not in self._pixel_refs:
-            cfg, p, k = self.cfg, self.scenes[scene], self.cfg.pixel_samples
+            cfg, k = self.cfg, self.cfg.pixel_samples
             centre = self.reference(scene, view)
-            deepest = dataclasses.replace(p, max_depth=max(cfg.max_depth), brick=cfg.brick[0])
             t = time.perf_counter()
-            fine = reference_hypertexture(
-                deepest,
-                self.cameras()[view],
-                cfg.width * k,
-                cfg.height * k,
-                density_scale=cfg.density_scale,
-                dt=centre.dt,
-            )
+            fine = self._march_reference(scene, self.cameras(scene)[view], cfg.width * k, cfg.height * k, centre.dt)
             mean = pixel_average(fine.rgba, k)
             entry = next(r for r in self.references if r["scene"] == scene and r["view"] == view)
             entry |= {"pixel_samples": k, "pixel_seconds": time.perf_counter() - t}
@@ -248,10 +327,11 @@ class Sweep:
         from gv.runtime.renderer import Renderer
 
         cfg = self.cfg
+        knobs = self._bake_knobs(scene, knobs)
         path = self.bake(scene, knobs["brick"], knobs["max_depth"], knobs["early_termination"])
         s = RenderSettings(density_scale=cfg.density_scale, **settings)
         out = []
-        for view, cam in enumerate(self.cameras()):
+        for view, cam in enumerate(self.cameras(scene)):
             ref = self.reference(scene, view)
             with Renderer(self.ctx, path, cache_mb=knobs["cache_mb"], filter=knobs["filter"]) as r:
                 best, cold, last = warm_render_time(r, cam, cfg.width, cfg.height, s, cfg.frames)
@@ -294,6 +374,8 @@ class Sweep:
                     knobs["max_depth"] = max(0, grid_knobs["max_depth"] - shift)
                 for name, preset in presets.items():
                     for scene in self.scenes:
+                        if knob in BAKE_KNOBS and isinstance(self.scenes[scene], FileScene):
+                            continue  # a file is baked already
                         settings = {k: preset["settings"][k] for k in RENDER_KNOBS}
                         rows = self.measure(scene, knobs, settings)
                         for row in rows:

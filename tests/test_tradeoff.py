@@ -25,7 +25,15 @@ from gv.runtime.presets import PRESETS
 from gv.runtime.reference import image_errors, march, pixel_average, reference_gvo, reference_hypertexture
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
-from gv.runtime.tradeoff import SweepConfig, choose_presets, default_scenes, load_config, pareto_front
+from gv.runtime.tradeoff import (
+    FileScene,
+    Sweep,
+    SweepConfig,
+    choose_presets,
+    default_scenes,
+    load_config,
+    pareto_front,
+)
 
 RMSE_45DB = 10 ** (-45 / 20)
 
@@ -236,3 +244,62 @@ def test_sweep_judges_against_the_pixels_means(tmp_path) -> None:
 def test_pixel_samples_are_checked() -> None:
     with pytest.raises(GvInputError, match="pixel_samples 9: must be in 1..8"):
         SweepConfig(pixel_samples=9)
+
+
+def _blob(p):
+    return np.exp(-np.sum((p - 0.5) ** 2, axis=-1) / 0.05) * (1 + 0.3 * np.sin(11 * p[..., 0]))
+
+
+def test_sweep_of_a_baked_file(tmp_path) -> None:
+    """A file scene beside a hypertexture: judged against the dense march of its finest level,
+    with its own brick and depth, viewed about its cube's centre, skipped by the bake variants."""
+    build_full_tree(tmp_path / "blob.gvo", _blob, depth=2, res=4)  # the cube [0, 1]^3
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text(
+        "[sweep]\nwidth = 16\nheight = 16\nviews = [[3.0, 30.0, 35.0]]\nstep_factor = [0.25, 4.0]\n"
+        "lod_bias = [0.001]\nopacity_cutoff = [1.0]\nlevel_filter = ['nearest']\nfilter = ['sw']\n"
+        "cache_mb = [256.0]\nbrick = [8, 16]\nmax_depth = [3]\nearly_termination = [true]\nframes = 1\n"
+        "density_scale = 4.0\n[scenes.torus]\nmax_depth = 3\n[scenes.blob]\nfile = 'blob.gvo'\n"
+    )
+    sweep_cfg, scenes = load_config(cfg)
+    assert isinstance(scenes["blob"], FileScene) and scenes["blob"].brick == 4 and scenes["blob"].max_depth == 2
+    cam = Sweep(sweep_cfg, scenes, tmp_path).cameras("blob")[0]
+    assert cam.target == (0.5, 0.5, 0.5)
+    assert math.dist(cam.position, cam.target) == pytest.approx(3.0 * 0.5)  # 3 half-edges
+    assert main(["tradeoff", str(cfg), "--out", str(tmp_path / "out"), "-q"]) == 0
+    doc = json.loads((tmp_path / "out" / "tradeoff.json").read_text())
+    blob = [r for r in doc["rows"] if r["scene"] == "blob"]
+    assert len(blob) == 2 and all(r["group"] == "grid" for r in blob)  # no brick-16 variant of a file
+    assert any(r["scene"] == "torus" and r.get("varied") == "brick" for r in doc["rows"])
+    for r in blob:
+        assert (r["brick"], r["max_depth"], r["early_termination"]) == (4, 2, None)
+        assert r["nan_pixels"] == 0 and 0 < r["bytes_streamed"] <= r["file_bytes"]
+    # the cone tracer at its finest level with fine steps is the dense march of that level
+    fine = next(r for r in blob if r["step_factor"] == 0.25)
+    assert fine["psnr"] > 45.0
+    ref = next(r for r in doc["references"] if r["scene"] == "blob")
+    assert ref["dt"] == pytest.approx(1 / 16 / 4)  # a quarter of the finest voxel
+    coarse = next(r for r in blob if r["step_factor"] == 4.0)
+    assert ref["rmse"] < 0.1 * RMSE_45DB and coarse["rmse"] > 3 * ref["rmse"]  # an error above the reference's own
+    bake = next(b for b in doc["bakes"] if b["scene"] == "blob")
+    assert bake["file"] == str(tmp_path / "blob.gvo") and bake["bytes"] == (tmp_path / "blob.gvo").stat().st_size
+
+
+def test_file_scenes_are_checked_before_the_sweep(tmp_path) -> None:
+    cfg = tmp_path / "sweep.toml"
+    good = build_full_tree(tmp_path / "blob.gvo", _blob, depth=1, res=4)
+    damaged = tmp_path / "damaged.gvo"
+    damaged.write_bytes(good.read_bytes()[:200])
+    cases = [
+        ("[scenes.a]\nfile = 'missing.gvo'\n", 2, "scenes.a.file: ", "no such file"),
+        ("[scenes.a]\nfile = 'damaged.gvo'\n", 2, "scenes.a.file: ", "damaged.gvo"),
+        ("[scenes.a]\nfile = 'blob.gvo'\nmax_depth = 3\n", 3, "unknown key 'scenes.a.max_depth'", "only 'file'"),
+        ("[scenes.a]\nfile = 3\n", 2, "'scenes.a.file' must be a path", ""),
+    ]
+    for text, line, words, more in cases:
+        cfg.write_text(text)
+        with pytest.raises(GvInputError) as err:
+            load_config(cfg)
+        message = str(err.value)
+        assert message.startswith(f"{cfg}:{line}: ") and words in message and more in message, message
+        assert "\n" not in message
