@@ -232,10 +232,10 @@ class Sweep:
         if self.log is not None:
             self.log(text)
 
-    def cameras(self, scene: str | None = None) -> list[Camera]:
+    def cameras(self, scene: str) -> list[Camera]:
         """The views of a scene: orbits about the origin (hypertextures are centred there), or
         about a file scene's centre with distances in half-edges of its cube."""
-        p = self.scenes.get(scene) if scene is not None else None
+        p = self.scenes[scene]
         if not isinstance(p, FileScene):
             return [orbit(d, az, el) for d, az, el in self.cfg.views]
         out = []
