@@ -93,6 +93,9 @@ def plot(result: dict, path: Path) -> None:
                 groups.setdefault(tuple(r[k] for k in RENDER_KNOBS), []).append(r)
         pts = [(1e3 * sum(r["seconds"] for r in g), max(r["rmse"] for r in g)) for g in groups.values()]
         ax.scatter(*zip(*pts, strict=True), s=14, c="0.6", label="grid (worst view)")
+        if all("pixel_rmse" in r for g in groups.values() for r in g):
+            mean_pts = [(1e3 * sum(r["seconds"] for r in g), max(r["pixel_rmse"] for r in g)) for g in groups.values()]
+            ax.scatter(*zip(*mean_pts, strict=True), s=14, marker="x", c="tab:blue", label="against the pixels' means")
         front = sorted(pareto_front(pts), key=lambda i: pts[i][0])
         ax.plot([pts[i][0] for i in front], [pts[i][1] for i in front], "r.-", label="Pareto front")
         for name, p in result["presets"].items():
