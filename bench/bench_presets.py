@@ -40,7 +40,8 @@ from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
-from gv.runtime.tradeoff import default_scenes, warm_render_time  # noqa: E402
+from gv.runtime.sweep_config import default_scenes  # noqa: E402
+from gv.runtime.tradeoff import warm_render_time  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,7 +29,8 @@ except ImportError:
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.cli_tradeoff import preset_table, write_outputs  # noqa: E402
-from gv.runtime.tradeoff import OTHER_KNOBS, Sweep, SweepConfig, default_scenes  # noqa: E402
+from gv.runtime.sweep_config import OTHER_KNOBS, SweepConfig, default_scenes  # noqa: E402
+from gv.runtime.tradeoff import Sweep  # noqa: E402
 
 FULL = SweepConfig(
     width=64,

@@ -32,7 +32,8 @@ def add_tradeoff_parser(sub, parent: argparse.ArgumentParser) -> None:
 
 def run_tradeoff(args: argparse.Namespace) -> int:
     from gv.cl.device import get_context
-    from gv.runtime.tradeoff import Sweep, load_config
+    from gv.runtime.sweep_config import load_config
+    from gv.runtime.tradeoff import Sweep
 
     cfg, scenes = load_config(args.config)
     out = Path(args.out) if args.out else Path(args.config).resolve().parent
@@ -82,7 +83,8 @@ def plot(result: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter
 
-    from gv.runtime.tradeoff import RENDER_KNOBS, pareto_front
+    from gv.runtime.sweep_config import RENDER_KNOBS
+    from gv.runtime.tradeoff import pareto_front
 
     scenes = list(dict.fromkeys(r["scene"] for r in result["rows"]))
     fig, axes = plt.subplots(1, len(scenes), figsize=(6 * len(scenes), 4.5), squeeze=False)

@@ -13,7 +13,7 @@ import pytest
 from gv.runtime.camera import orbit
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
-from gv.runtime.tradeoff import view_report
+from gv.runtime.view_report import view_report
 from gv.tools.bake_report import bake_report, dense_voxels
 from gv.tools.hypertexture import HypertextureBaker, HypertextureParams, bake
 

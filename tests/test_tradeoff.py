@@ -25,15 +25,8 @@ from gv.runtime.presets import PRESETS
 from gv.runtime.reference import image_errors, march, pixel_average, reference_gvo, reference_hypertexture
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
-from gv.runtime.tradeoff import (
-    FileScene,
-    Sweep,
-    SweepConfig,
-    choose_presets,
-    default_scenes,
-    load_config,
-    pareto_front,
-)
+from gv.runtime.sweep_config import FileScene, SweepConfig, default_scenes, load_config
+from gv.runtime.tradeoff import Sweep, choose_presets, pareto_front
 
 RMSE_45DB = 10 ** (-45 / 20)
 

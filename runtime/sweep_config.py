@@ -1,0 +1,165 @@
+"""What a trade-off sweep measures (runtime/tradeoff.py): the knobs, the scenes, the TOML file.
+
+Configuration (TOML, ``[sweep]`` as SweepConfig below, one ``[scenes.NAME]`` table per scene in
+the schema of tools/hypertexture.py, or ``file = "asset.gvo"`` alone for a baked file, relative
+to the configuration; without scenes: the torus and nebula scenes of default_scenes):
+
+    [sweep]
+    width = 64                    # image size of every view
+    views = [[3.0, 30.0, 35.0]]   # orbit: distance (model units), azimuth, elevation (degrees)
+    step_factor = [0.25, 0.5, 1.0, 2.0]
+    lod_bias = [0.25, 0.5, 1.0]
+    opacity_cutoff = [0.98, 0.999]
+    level_filter = ["linear", "nearest"]
+    filter = ["sw", "hw"]         # the first is the one the grid uses
+    cache_mb = [256.0, 2.0]       # the first is the one the grid uses
+    brick = [8, 16]               # bake knobs; the first value of each is the grid's bake
+    max_depth = [5, 4]
+    early_termination = [true, false]
+
+Every key of ``[sweep]`` is optional (SweepConfig); an unknown key or table is an error naming
+the file, the line and the key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gv.errors import GvInputError
+from gv.runtime.settings import LEVEL_FILTERS
+
+RENDER_KNOBS = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter")
+OTHER_KNOBS = ("filter", "cache_mb", "brick", "max_depth", "early_termination")
+BAKE_KNOBS = ("brick", "max_depth", "early_termination")
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    width: int = 64
+    height: int = 64
+    density_scale: float = 10.0
+    views: tuple[tuple[float, float, float], ...] = ((3.0, 30.0, 35.0), (2.4, 150.0, 5.0), (4.5, 260.0, 70.0))
+    step_factor: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0)
+    lod_bias: tuple[float, ...] = (0.25, 0.5, 1.0)
+    opacity_cutoff: tuple[float, ...] = (0.98, 0.999)
+    level_filter: tuple[str, ...] = ("linear", "nearest")
+    filter: tuple[str, ...] = ("sw", "hw")
+    cache_mb: tuple[float, ...] = (256.0, 2.0)
+    brick: tuple[int, ...] = (8, 16)
+    max_depth: tuple[int, ...] = (5, 4)
+    early_termination: tuple[bool, ...] = (True, False)
+    frames: int = 3
+    reference_dt: float | None = None
+    pixel_samples: int = 1  # > 1: errors also against each pixel's mean over k x k rays (see the docstring)
+    accurate_db: float = 45.0
+    balanced_db: float = 38.0
+    fast_db: float = 31.0  # 1 dB above the 30 dB goal: a margin for views not in the sweep
+
+    def __post_init__(self) -> None:
+        if not (8 <= self.width <= 1024 and 8 <= self.height <= 1024):
+            raise GvInputError(f"width {self.width}, height {self.height}: each side must be in 8..1024")
+        for name in (*RENDER_KNOBS, *OTHER_KNOBS, "views"):
+            if not getattr(self, name):
+                raise GvInputError(f"{name} needs at least one value")
+        if any(f not in ("hw", "sw") for f in self.filter):
+            raise GvInputError(f"filter: each must be 'hw' or 'sw', got {self.filter}")
+        if any(f not in LEVEL_FILTERS for f in self.level_filter):
+            raise GvInputError(f"level_filter: each must be one of {LEVEL_FILTERS}, got {self.level_filter}")
+        if any(b not in (8, 16) for b in self.brick):
+            raise GvInputError(f"brick: each must be 8 or 16, got {self.brick}")
+        if self.frames < 1:
+            raise GvInputError("frames must be >= 1")
+        if not 1 <= self.pixel_samples <= 8:
+            raise GvInputError(f"pixel_samples {self.pixel_samples}: must be in 1..8")
+
+    def grid_knobs(self) -> dict[str, Any]:
+        return {k: getattr(self, k)[0] for k in OTHER_KNOBS}
+
+
+@dataclass(frozen=True)
+class FileScene:
+    """A baked file as a sweep scene (``[scenes.NAME] file = "rock.gvo"``): judged against the
+    dense fine-step march of its finest level (runtime/reference.py reference_gvo). Its bake
+    knobs are the file's own, so the brick, depth and early-termination variants skip it; its
+    views orbit the centre of its cube, distances in half-edges of the cube."""
+
+    file: Path
+    centre: tuple[float, float, float]
+    half_edge: float
+    brick: int
+    max_depth: int
+
+    @classmethod
+    def open(cls, path: Path) -> FileScene:
+        """Read the file's geometry; a missing or damaged file is refused here, before the sweep."""
+        from gv.format.reader import GvoFile
+
+        with GvoFile(path) as gvo:
+            half = float(gvo.size) / 2
+            centre = tuple(float(c) + half for c in gvo.origin)
+            return cls(path, centre, half, int(gvo.layout.brick_res), int(gvo.max_depth))  # type: ignore[arg-type]
+
+
+def default_scenes() -> dict:
+    """The torus (tools/hypertexture.py defaults) and the seed's nebula sphere (bench_noise)."""
+    from gv.tools.hypertexture import HypertextureParams, ShapeParams
+    from gv.tools.noise import FractalParams
+
+    nebula = HypertextureParams(
+        shape=ShapeParams("sphere", (0.6,)),
+        noise=FractalParams(seed=1, octaves=12, persistence=0.5),
+        amplitude=0.15,
+        frequency=2.0,
+        shell=0.1,
+        colormap="nebula",
+    )
+    return {"torus": HypertextureParams(), "nebula": nebula}
+
+
+def load_config(path: str | Path) -> tuple[SweepConfig, dict]:
+    """(sweep, scenes) of a sweep file; errors name the file, the line and the key."""
+    from gv.params import from_toml, line_of, read_toml
+    from gv.tools.hypertexture import HypertextureParams
+
+    source = str(path)
+    data, text = read_toml(path, "configuration file")
+    unknown = sorted(set(data) - {"sweep", "scenes"})
+    if unknown:
+        line = line_of(text, unknown[0])
+        where = f"{source}:{line}" if line else source
+        raise GvInputError(f"{where}: unknown table '{unknown[0]}' (known: scenes, sweep)")
+    cfg = from_toml(SweepConfig, data.get("sweep", {}), text, source, prefix="sweep.")
+    tables = data.get("scenes")
+    if tables is None:
+        return cfg, default_scenes()
+    if not isinstance(tables, dict) or not tables:
+        raise GvInputError(f"{source}: [scenes] must hold at least one [scenes.NAME] table")
+    scenes: dict[str, Any] = {}
+    for name, table in tables.items():
+        if isinstance(table, dict) and "file" in table:
+            scenes[name] = _file_scene(table, Path(path).resolve().parent, f"scenes.{name}", text, source)
+        else:
+            scenes[name] = from_toml(HypertextureParams, table, text, source, prefix=f"scenes.{name}.")
+    return cfg, scenes
+
+
+def _file_scene(table: dict, folder: Path, where: str, text: str, source: str) -> FileScene:
+    """The [scenes.NAME] table of a baked file: ``file`` alone, relative to the sweep file."""
+    from gv.errors import GvoFormatError
+    from gv.params import line_of
+
+    def fail(key: str, message: str) -> GvInputError:
+        line = line_of(text, key)
+        return GvInputError(f"{source}:{line}: {message}" if line else f"{source}: {message}")
+
+    extra = sorted(set(table) - {"file"})
+    if extra:
+        raise fail(f"{where}.{extra[0]}", f"unknown key '{where}.{extra[0]}' (a file scene has only 'file')")
+    if not isinstance(table["file"], str):
+        raise fail(f"{where}.file", f"'{where}.file' must be a path (a string)")
+    try:
+        return FileScene.open(folder / table["file"])
+    except GvoFormatError as exc:
+        raise fail(f"{where}.file", f"{where}.file: {exc}") from None
