@@ -6,7 +6,7 @@ to the configuration; without scenes: the torus and nebula scenes of default_sce
 
     [sweep]
     width = 64                    # image size of every view
-    views = [[3.0, 30.0, 35.0]]   # orbit: distance (model units), azimuth, elevation (degrees)
+    views = [[3.0, 30.0, 35.0]]   # orbit: distance (model units; a file: half-edges), azimuth, elevation
     step_factor = [0.25, 0.5, 1.0, 2.0]
     lod_bias = [0.25, 0.5, 1.0]
     opacity_cutoff = [0.98, 0.999]
@@ -52,7 +52,7 @@ class SweepConfig:
     early_termination: tuple[bool, ...] = (True, False)
     frames: int = 3
     reference_dt: float | None = None
-    pixel_samples: int = 1  # > 1: errors also against each pixel's mean over k x k rays (see the docstring)
+    pixel_samples: int = 1  # > 1: errors also against each pixel's mean over k x k rays (runtime/tradeoff.py)
     accurate_db: float = 45.0
     balanced_db: float = 38.0
     fast_db: float = 31.0  # 1 dB above the 30 dB goal: a margin for views not in the sweep
