@@ -206,6 +206,13 @@ class _KeyScan:
                 self.i += 1
 
 
+def error_at(source: str | os.PathLike[str], text: str, key: str, message: str) -> GvInputError:
+    """An error about ``key`` of the TOML file ``source`` of ``text``: ``SOURCE:LINE: message``
+    where the text sets the key, else ``SOURCE: message``."""
+    line = line_of(text, key)
+    return GvInputError(f"{source}:{line}: {message}" if line else f"{source}: {message}")
+
+
 def located(message: str, source: str, text: str) -> str:
     """``message``, a ``from_dict`` error about the TOML file ``source`` of ``text``, as
     ``SOURCE:LINE: ...`` with the line that sets the key it is about; unchanged where the

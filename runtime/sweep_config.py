@@ -120,16 +120,14 @@ def default_scenes() -> dict:
 
 def load_config(path: str | Path) -> tuple[SweepConfig, dict]:
     """(sweep, scenes) of a sweep file; errors name the file, the line and the key."""
-    from gv.params import from_toml, line_of, read_toml
+    from gv.params import error_at, from_toml, read_toml
     from gv.tools.hypertexture import HypertextureParams
 
     source = str(path)
     data, text = read_toml(path, "configuration file")
     unknown = sorted(set(data) - {"sweep", "scenes"})
     if unknown:
-        line = line_of(text, unknown[0])
-        where = f"{source}:{line}" if line else source
-        raise GvInputError(f"{where}: unknown table '{unknown[0]}' (known: scenes, sweep)")
+        raise error_at(source, text, unknown[0], f"unknown table '{unknown[0]}' (known: scenes, sweep)")
     cfg = from_toml(SweepConfig, data.get("sweep", {}), text, source, prefix="sweep.")
     tables = data.get("scenes")
     if tables is None:
@@ -148,18 +146,15 @@ def load_config(path: str | Path) -> tuple[SweepConfig, dict]:
 def _file_scene(table: dict, folder: Path, where: str, text: str, source: str) -> FileScene:
     """The [scenes.NAME] table of a baked file: ``file`` alone, relative to the sweep file."""
     from gv.errors import GvoFormatError
-    from gv.params import line_of
-
-    def fail(key: str, message: str) -> GvInputError:
-        line = line_of(text, key)
-        return GvInputError(f"{source}:{line}: {message}" if line else f"{source}: {message}")
+    from gv.params import error_at
 
     extra = sorted(set(table) - {"file"})
     if extra:
-        raise fail(f"{where}.{extra[0]}", f"unknown key '{where}.{extra[0]}' (a file scene has only 'file')")
+        key = f"{where}.{extra[0]}"
+        raise error_at(source, text, key, f"unknown key '{key}' (a file scene has only 'file')")
     if not isinstance(table["file"], str):
-        raise fail(f"{where}.file", f"'{where}.file' must be a path (a string)")
+        raise error_at(source, text, f"{where}.file", f"'{where}.file' must be a path (a string)")
     try:
         return FileScene.open(folder / table["file"])
     except GvoFormatError as exc:
-        raise fail(f"{where}.file", f"{where}.file: {exc}") from None
+        raise error_at(source, text, f"{where}.file", f"{where}.file: {exc}") from None

@@ -40,7 +40,7 @@ from pathlib import Path
 from gv.atomic import check_output_path, write_text
 from gv.errors import GvInputError, GvoFormatError
 from gv.format.reader import GvoFile
-from gv.params import line_of, read_toml
+from gv.params import error_at, read_toml
 from gv.tools.csg_recipe import MeshSolid, load_recipe
 from gv.version import __version__
 
@@ -100,9 +100,7 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
     data, text = read_toml(path, "manifest")
 
     def fail(key: str, message: str) -> None:
-        line = line_of(text, key)
-        where = f"{path}:{line}" if line else str(path)
-        raise GvInputError(f"{where}: {key}: {message}")
+        raise error_at(path, text, key, f"{key}: {message}")
 
     for key in data:
         if key not in TOP_KEYS:

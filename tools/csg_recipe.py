@@ -45,7 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gv.errors import GvInputError
-from gv.params import from_dict, line_of
+from gv.params import error_at, from_dict, line_of
 
 Vec3 = tuple[float, float, float]
 
@@ -167,18 +167,13 @@ class Recipe:
     solids: dict[str, Solid]
 
 
-def _fail(path: Path, text: str, dotted: str, message: str) -> GvInputError:
-    n = line_of(text, dotted)
-    return GvInputError(f"{path}:{n}: {message}" if n else f"{path}: {message}")
-
-
 def _solid(path: Path, text: str, name: str, table: object) -> Solid:
     where = f"solids.{name}"
     if not isinstance(table, dict):
-        raise _fail(path, text, where, f"{where} must be a table")
+        raise error_at(path, text, where, f"{where} must be a table")
     op = table.get("op")
     if op not in OPS:
-        raise _fail(path, text, f"{where}.op", f"{where}.op must be one of {', '.join(OPS)}, got {op!r}")
+        raise error_at(path, text, f"{where}.op", f"{where}.op must be one of {', '.join(OPS)}, got {op!r}")
     try:
         solid = from_dict(OPS[op], table, source=str(path), prefix=f"{where}.")
     except GvInputError as exc:
@@ -206,20 +201,20 @@ def load_recipe(path: str | os.PathLike[str]) -> Recipe:
         raise GvInputError(f"{p}: not valid TOML: {exc}") from None
     for key in data:
         if key not in TOP_KEYS:
-            raise _fail(p, text, key, f"unknown key '{key}' (known: {', '.join(TOP_KEYS)})")
+            raise error_at(p, text, key, f"unknown key '{key}' (known: {', '.join(TOP_KEYS)})")
     table = data.get("solids")
     if not isinstance(table, dict) or not table:
         raise GvInputError(f"{p}: no [solids.NAME] tables")
     result = data.get("result")
     if not isinstance(result, str):
-        raise _fail(p, text, "result", "missing key 'result' (result = \"NAME\", the solid to bake)")
+        raise error_at(p, text, "result", "missing key 'result' (result = \"NAME\", the solid to bake)")
     solids = {name: _solid(p, text, name, t) for name, t in table.items()}
     if result not in solids:
-        raise _fail(p, text, "result", f"result {result!r} is not one of the solids ({', '.join(solids)})")
+        raise error_at(p, text, "result", f"result {result!r} is not one of the solids ({', '.join(solids)})")
     for name, s in solids.items():
         for ref in s.refs:
             if ref not in solids:
-                raise _fail(p, text, f"solids.{name}.of", f"solids.{name}.of names {ref!r}, which is not defined")
+                raise error_at(p, text, f"solids.{name}.of", f"solids.{name}.of names {ref!r}, which is not defined")
     _check_acyclic(p, text, solids, result)
     return Recipe(p, result, solids)
 
@@ -229,7 +224,7 @@ def _check_acyclic(path: Path, text: str, solids: dict[str, Solid], root: str) -
 
     def visit(name: str, trail: list[str]) -> None:
         if state.get(name) == 1:
-            raise _fail(path, text, f"solids.{name}", f"solids refer to themselves: {' -> '.join([*trail, name])}")
+            raise error_at(path, text, f"solids.{name}", f"solids refer to themselves: {' -> '.join([*trail, name])}")
         if state.get(name) == 2:
             return
         state[name] = 1
