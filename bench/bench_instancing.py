@@ -167,7 +167,7 @@ class Case:
         t = time.perf_counter()
         res = self.renderer.render(self.cam, self.w, self.h, self.settings, download=False)
         self.wall_s.append(time.perf_counter() - t)
-        self.render_s.append(res.stats.kernels["render"][1])
+        self.render_s.append(res.stats.render_s)
 
     def row(self) -> dict:
         self.renderer.close()

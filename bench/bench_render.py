@@ -84,7 +84,7 @@ def bench_size(ctx, path: Path, w: int, h: int, args, filter: str, local: tuple[
             t = time.perf_counter()
             res = r.render(cam, w, h, settings, download=False)
             wall_ms.append(1e3 * (time.perf_counter() - t))
-            render_ms.append(1e3 * res.stats.kernels["render"][1])
+            render_ms.append(1e3 * res.stats.render_s)
             for name, (_, sec) in res.stats.kernels.items():
                 kernels.setdefault(name, []).append(1e3 * sec)
         full = r.render(cam, w, h, settings)

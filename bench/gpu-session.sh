@@ -26,7 +26,7 @@ step() {  # step SECONDS NAME COMMAND...
 {
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$res/gpu.txt"
 python3 -m gv.runtime.cli devices
-tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_zero_blocks.py tests/test_compact.py tests/test_empty_runs.py tests/test_refinement.py tests/test_instances.py tests/test_io_slots.py tests/test_io_slots_depth.py tests/test_render_input.py tests/test_io_timing.py"}
+tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_zero_blocks.py tests/test_compact.py tests/test_empty_runs.py tests/test_refinement.py tests/test_instances.py tests/test_io_slots.py tests/test_io_slots_depth.py tests/test_render_input.py tests/test_io_timing.py tests/test_subsample.py"}
 # shellcheck disable=SC2086
 step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -p no:cacheprovider \
     -k "not gl_texture and not default_is_pocl and not cli_reports_missing and not no_platform" $tests
@@ -46,6 +46,9 @@ for name in fast accurate; do
 done
 step 40 io_slots python3 bench_io_slots.py --device nvidia --json "$res/io_slots.json"
 step "${GV_TRADEOFF_S:-550}" tradeoff python3 bench_tradeoff.py --device nvidia --json "$res/tradeoff.json"
+# adaptive subsampling of the fast and balanced presets, against each traced at every pixel
+step 200 subsample python3 bench_subsample.py --device nvidia --sizes 64x64,512x512,1920x1080 \
+    --subsample 2,4,8 --tolerance 0.1,0.3 --presets fast,balanced --json "$res/subsample.json"
 step 150 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,1920x1080 --empty-runs on,off \
     --json "$res/presets.json"
 step 240 filters python3 -m gv.runtime.cli tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"

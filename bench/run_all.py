@@ -30,6 +30,7 @@ SUITE = [
     ("io_slots", ["--quick"]),
     ("tradeoff", ["--quick"]),
     ("presets", ["--quick", "--frames", "2"]),
+    ("subsample", ["--quick"]),
 ]
 
 

@@ -547,7 +547,8 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
                      GV_POOL_PARAMS, __global const gv_instance *instances, __global const gv_bvh_node *bvh,
                      __global const float *limit, __global const float4 *color_in, __global float4 *rgba,
                      __global float *depth, __global uint *slot_time, __global uchar *requests,
-                     __global uint *counters, __global float *trace)
+                     __global uint *counters, __global float *trace, __global const uint *pixel_list,
+                     uint pixel_stride, uint from_list)
 {
     /* Hit/miss counters: GPUs sum them per work group first (one global atomic per group);
      * on CPUs (PoCL) a barrier costs more than the atomics it saves, twice the frame time. */
@@ -559,8 +560,22 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     }
     barrier(CLK_LOCAL_MEM_FENCE);
 #endif
-    uint x = get_global_id(0), y = get_global_id(1);
-    bool active = x < P->width && y < P->height;
+    /* which pixel: one of a grid (every pixel, or every pixel_stride-th of every
+     * pixel_stride-th row: a subsampled frame's first pass), or, with from_list, one of those
+     * a fill pass listed to be traced (the count first; runtime/subsample.py) */
+    uint x, y;
+    bool active;
+    if (from_list) {
+        uint i = get_global_id(1) * (uint)get_global_size(0) + get_global_id(0);
+        active = i < pixel_list[0];
+        uint listed = active ? pixel_list[1u + i] : 0u;
+        x = listed % P->width;
+        y = listed / P->width;
+    } else {
+        x = get_global_id(0) * pixel_stride;
+        y = get_global_id(1) * pixel_stride;
+        active = x < P->width && y < P->height;
+    }
     gv_ray_state R;
     R.hits = 0u;
     R.misses = 0u;

@@ -22,7 +22,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.cli_tradeoff import add_tradeoff_parser
 from gv.runtime.presets import PRESETS, PresetAction
 from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
-from gv.runtime.settings import FILTERS, LEVEL_FILTERS, RenderSettings
+from gv.runtime.settings import FILTERS, LEVEL_FILTERS, SUBSAMPLES, RenderSettings
 from gv.runtime.view_report import view_report, view_rows
 
 COMMANDS = ("render", "devices", "tradeoff", "scene")
@@ -76,6 +76,8 @@ def settings_from(args: argparse.Namespace) -> RenderSettings:
         density_scale=args.density_scale,
         depth_threshold=args.depth_threshold,
         light=_floats(args.light, 3, "--light") if args.light else None,  # type: ignore[arg-type]
+        subsample=args.subsample,
+        subsample_tolerance=args.subsample_tolerance,
         max_level=args.max_level,
         max_uploads=args.max_uploads,
     )
@@ -202,6 +204,19 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     p.add_argument("--density-scale", type=float, default=d.density_scale, help="extinction per unit density, 1/units")
     p.add_argument("--depth-threshold", type=float, default=d.depth_threshold, help="opacity that defines depth")
     p.add_argument("--light", default=None, help="direction towards a directional light, x,y,z (default: unlit)")
+    p.add_argument(
+        "--subsample",
+        type=int,
+        choices=SUBSAMPLES,
+        default=d.subsample,
+        help="trace one pixel in N x N first, fill the rest where neighbours agree (1: trace all)",
+    )
+    p.add_argument(
+        "--subsample-tolerance",
+        type=float,
+        default=d.subsample_tolerance,
+        help="largest difference of neighbours' RGBA for a pixel to be filled",
+    )
     p.add_argument("--max-level", type=int, default=None, help="deepest level used")
     p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")
     p.add_argument(

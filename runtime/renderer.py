@@ -37,6 +37,7 @@ from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
+from gv.runtime.subsample import Subsampler
 
 MAX_SIDE = 16384  # pixels per image side
 MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
@@ -54,6 +55,7 @@ class FrameStats:
     misses: int = 0  # lookups that fell back to a coarser brick or a node mean
     bytes_read: int = 0  # stored bytes read from the file
     bytes_uploaded: int = 0  # raw brick bytes sent to the device
+    rays: int = 0  # pixels traced (all of them, unless the frame was subsampled)
     wall_s: float = 0.0
     kernels: dict[str, tuple[int, float]] = field(default_factory=dict)  # name -> (launches, seconds)
 
@@ -63,11 +65,16 @@ class FrameStats:
         return self.hits / total if total else 1.0
 
     @property
+    def render_s(self) -> float:
+        """Device seconds of the frame's rays and of its fill passes (subsampled frames)."""
+        return sum(self.kernels.get(name, (0, 0.0))[1] for name in ("render", "render_fill"))
+
+    @property
     def converged(self) -> bool:
         return self.requests == 0
 
     def line(self) -> str:
-        ms = self.kernels.get("render", (0, 0.0))[1] * 1e3
+        ms = self.render_s * 1e3
         return (
             f"frame {self.frame:3d}: {self.requests:6d} requests {self.uploads:6d} uploads "
             f"{self.evictions:6d} evictions  hit rate {100 * self.hit_rate:6.2f}%  "
@@ -159,6 +166,12 @@ class Renderer:
         self.frame = 0
         self.instances = InstanceSet(self.ctx, self.gvo.origin, self.gvo.size, self.occupied[:2])
         self._none = cl.Buffer(c, mf.READ_ONLY, 16)  # stands for an absent depth limit or colour input
+        self._fill: Subsampler | None = None
+
+    def _subsampler(self) -> Subsampler:
+        if self._fill is None:  # built on the first subsampled frame
+            self._fill = Subsampler(self.ctx, self.timer)
+        return self._fill
 
     def _within_device_limit(self, w: int, h: int) -> tuple[int, int]:
         """The work-group shape of the render kernel (pixels x, y): a tuning knob of the device
@@ -274,30 +287,41 @@ class Renderer:
         params["n_bvh"] = n_bvh
         self.timer.record("write_params", cl.enqueue_copy(q, self._params, params.tobytes()))
         self.timer.record("clear_counters", cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 8))
-        lw, lh = self.local_size
-        gsize = (-(-width // lw) * lw, -(-height // lh) * lh)
         cache = self.cache
-        self.timer.launch(
-            "render",
-            self.kernel,
-            gsize,
-            self.local_size,
-            self._params,
-            self._volume,
-            cache.nodes,
-            *cache.pool_args(),
-            cache.zero_masks,
-            inst_buf,
-            bvh_buf,
-            limit_buf,
-            color_buf,
-            self._rgba,
-            self._depth,
-            cache.slot_time,
-            cache.requests,
-            self._counters,
+        args = (
+            *(self._params, self._volume, cache.nodes, *cache.pool_args(), cache.zero_masks, inst_buf, bvh_buf),
+            *(limit_buf, color_buf, self._rgba, self._depth, cache.slot_time, cache.requests, self._counters),
             self._trace,
         )
+
+        def launch_rays(gsize: tuple[int, int], listed: cl.Buffer | None, stride: int) -> None:
+            self.timer.launch(
+                "render",
+                self.kernel,
+                gsize,
+                self.local_size,
+                *args,
+                listed or self._none,
+                np.uint32(stride),
+                np.uint32(listed is not None),
+            )
+
+        lw, lh = self.local_size
+        if settings.subsample == 1:
+            launch_rays((-(-width // lw) * lw, -(-height // lh) * lh), None, 1)
+        else:
+            inputs = (limit_buf, color_buf, depth_limit is not None, color_in is not None)
+            self._subsampler().frame(
+                launch_rays,
+                self.local_size,
+                width,
+                height,
+                settings.subsample,
+                settings.subsample_tolerance,
+                (self._rgba, self._depth),
+                inputs,
+                debug,
+            )
         requested = self.compactor.run(cache.requests)
         shape = (height, width) if download else (0, 0)
         rgba = np.zeros((*shape, 4), dtype=np.float32)
@@ -313,6 +337,7 @@ class Renderer:
             cl.enqueue_copy(q, raw, self._trace)
             n = int(raw[0])
             trace = raw[1 : 1 + n * TRACE_FIELDS].copy().view(TRACE_DTYPE)
+        rays = width * height if settings.subsample == 1 else self._subsampler().rays()
         uploads, evictions, bytes_read, bad = cache.update(requested, self.frame, self.producer, settings.max_uploads)
         q.finish()
         stats = FrameStats(
@@ -325,6 +350,7 @@ class Renderer:
             misses=int(counters[1]),
             bytes_read=bytes_read,
             bytes_uploaded=uploads * cache.raw_size,
+            rays=rays,
             kernels={name: (n, sec) for name, n, sec in self.timer.report()},
         )
         stats.wall_s = time.perf_counter() - start

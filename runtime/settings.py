@@ -10,6 +10,8 @@
 | depth_threshold | depth = first distance where the opacity reaches this |
 | light | unit direction towards a directional light, or None (emission only) |
 | ambient | unlit fraction of the emission when lit |
+| subsample | rays through one pixel in subsample² first, the rest filled where neighbours agree (1: all traced) |
+| subsample_tolerance | how far (each RGBA component) neighbours may differ for a pixel to be filled, not traced |
 | max_level | deepest level used (None: the file's deepest) |
 | max_steps | bound on the steps of one ray |
 | max_uploads | bricks uploaded per frame at most (None: as many as there are free slots) |
@@ -21,6 +23,8 @@ import math
 from dataclasses import dataclass
 
 from gv.errors import GvInputError
+
+SUBSAMPLES = (1, 2, 4, 8)  # pixels between a subsampled frame's first rays (runtime/subsample.py)
 
 LEVEL_FILTERS = ("linear", "nearest")
 FILTERS = ("auto", "hw", "sw")  # brick filters: runtime/cache.py resolve_filter
@@ -36,6 +40,8 @@ class RenderSettings:
     depth_threshold: float = 0.5
     light: tuple[float, float, float] | None = None
     ambient: float = 0.3
+    subsample: int = 1
+    subsample_tolerance: float = 0.05
     max_level: int | None = None
     max_steps: int = 1 << 16
     max_uploads: int | None = None
@@ -53,6 +59,8 @@ class RenderSettings:
         check("density_scale", finite(self.density_scale) and self.density_scale >= 0, "must be finite, >= 0")
         check("depth_threshold", 0 < self.depth_threshold < 1, "must be in (0, 1)")
         check("ambient", 0 <= self.ambient <= 1, "must be in [0, 1]")
+        check("subsample", self.subsample in SUBSAMPLES, f"must be one of {', '.join(map(str, SUBSAMPLES))}")
+        check("subsample_tolerance", 0 <= self.subsample_tolerance <= 1, "must be in [0, 1]")
         check("max_steps", 1 <= self.max_steps <= 1 << 24, "must be in 1..2^24")
         check("max_level", self.max_level is None or 0 <= self.max_level <= 16, "must be in 0..16")
         check("max_uploads", self.max_uploads is None or self.max_uploads >= 1, "must be >= 1")

@@ -11,6 +11,8 @@ to the configuration; without scenes: the torus and nebula scenes of default_sce
     lod_bias = [0.25, 0.5, 1.0]
     opacity_cutoff = [0.98, 0.999]
     level_filter = ["linear", "nearest"]
+    subsample = [1, 4]            # adaptive subsampling's strides (1: every pixel traced)
+    subsample_tolerance = [0.1]
     filter = ["sw", "hw"]         # the first is the one the grid uses
     cache_mb = [256.0, 2.0]       # the first is the one the grid uses
     brick = [8, 16]               # bake knobs; the first value of each is the grid's bake
@@ -24,13 +26,14 @@ the file, the line and the key.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import product
 from pathlib import Path
 from typing import Any
 
 from gv.errors import GvInputError
-from gv.runtime.settings import LEVEL_FILTERS
+from gv.runtime.settings import LEVEL_FILTERS, SUBSAMPLES
 
-RENDER_KNOBS = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter")
+RENDER_KNOBS = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter", "subsample", "subsample_tolerance")
 OTHER_KNOBS = ("filter", "cache_mb", "brick", "max_depth", "early_termination")
 BAKE_KNOBS = ("brick", "max_depth", "early_termination")
 
@@ -45,6 +48,8 @@ class SweepConfig:
     lod_bias: tuple[float, ...] = (0.25, 0.5, 1.0)
     opacity_cutoff: tuple[float, ...] = (0.98, 0.999)
     level_filter: tuple[str, ...] = ("linear", "nearest")
+    subsample: tuple[int, ...] = (1,)  # strides of adaptive subsampling (runtime/subsample.py)
+    subsample_tolerance: tuple[float, ...] = (0.05,)  # with a stride of 1, only the first is used
     filter: tuple[str, ...] = ("sw", "hw")
     cache_mb: tuple[float, ...] = (256.0, 2.0)
     brick: tuple[int, ...] = (8, 16)
@@ -67,12 +72,23 @@ class SweepConfig:
             raise GvInputError(f"filter: each must be 'hw' or 'sw', got {self.filter}")
         if any(f not in LEVEL_FILTERS for f in self.level_filter):
             raise GvInputError(f"level_filter: each must be one of {LEVEL_FILTERS}, got {self.level_filter}")
+        if any(n not in SUBSAMPLES for n in self.subsample):
+            raise GvInputError(f"subsample: each must be one of {SUBSAMPLES}, got {self.subsample}")
+        if any(not 0 <= t <= 1 for t in self.subsample_tolerance):
+            raise GvInputError(f"subsample_tolerance: each must be in [0, 1], got {self.subsample_tolerance}")
         if any(b not in (8, 16) for b in self.brick):
             raise GvInputError(f"brick: each must be 8 or 16, got {self.brick}")
         if self.frames < 1:
             raise GvInputError("frames must be >= 1")
         if not 1 <= self.pixel_samples <= 8:
             raise GvInputError(f"pixel_samples {self.pixel_samples}: must be in 1..8")
+
+    def grid(self) -> list[dict[str, Any]]:
+        """Every combination of the render knobs; a stride of 1 (no subsampling) once, with the
+        first tolerance, which it does not use."""
+        first = self.subsample_tolerance[0]
+        combos = [dict(zip(RENDER_KNOBS, v, strict=True)) for v in product(*(getattr(self, k) for k in RENDER_KNOBS))]
+        return [c for c in combos if c["subsample"] > 1 or c["subsample_tolerance"] == first]
 
     def grid_knobs(self) -> dict[str, Any]:
         return {k: getattr(self, k)[0] for k in OTHER_KNOBS}

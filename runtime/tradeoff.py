@@ -31,7 +31,6 @@ accurate), ``fast`` the fastest reaching ``fast_db``, ``balanced`` the fastest r
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 import time
 from collections.abc import Callable
@@ -205,9 +204,7 @@ class Sweep:
     def run(self) -> dict:
         cfg = self.cfg
         grid_knobs = cfg.grid_knobs()
-        combos = [
-            dict(zip(RENDER_KNOBS, v, strict=True)) for v in itertools.product(*(getattr(cfg, k) for k in RENDER_KNOBS))
-        ]
+        combos = cfg.grid()
         for scene in self.scenes:
             for i, settings in enumerate(combos):
                 rows = self.measure(scene, grid_knobs, settings)
@@ -251,7 +248,7 @@ def warm_render_time(renderer, camera: Camera, width: int, height: int, settings
     best, last = math.inf, cold
     for _ in range(frames):
         last = renderer.render(camera, width, height, settings)
-        best = min(best, last.stats.kernels["render"][1])
+        best = min(best, last.stats.render_s)
     return best, cold, last
 
 

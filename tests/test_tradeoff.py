@@ -93,7 +93,7 @@ def test_presets_are_the_fastest_reaching_each_target() -> None:
         for view in range(2):  # the worst view decides: view 1 is 1 dB worse
             rmse = 10 ** (-(psnr - view) / 20)
             rows.append({"group": "grid", "step_factor": float(i), "lod_bias": 1.0, "opacity_cutoff": 0.99}
-                        | {"level_filter": "linear"}
+                        | {"level_filter": "linear", "subsample": 1, "subsample_tolerance": 0.05}
                         | {"seconds": sec / 2, "psnr": psnr - view, "rmse": rmse, "max_error": rmse}
                         | {"bytes_streamed": 0})  # fmt: skip
     presets, configs = choose_presets(rows, cfg)
@@ -107,7 +107,7 @@ def test_tradeoff_command_end_to_end(tmp_path) -> None:
     cfg.write_text(
         "[sweep]\nwidth = 24\nheight = 24\nviews = [[3.0, 30.0, 35.0]]\nstep_factor = [0.5, 2.0]\n"
         "lod_bias = [0.3, 1.0]\nopacity_cutoff = [0.99]\nlevel_filter = ['linear', 'nearest']\n"
-        "filter = ['sw', 'hw']\ncache_mb = [256.0]\n"
+        "subsample = [1, 2]\nsubsample_tolerance = [0.05, 0.2]\nfilter = ['sw', 'hw']\ncache_mb = [256.0]\n"
         "brick = [8]\nmax_depth = [3]\nearly_termination = [true]\nframes = 1\nreference_dt = 0.005\n"
         "[scenes.torus]\nmax_depth = 3\n"
     )
@@ -115,8 +115,10 @@ def test_tradeoff_command_end_to_end(tmp_path) -> None:
     doc = json.loads((tmp_path / "out" / "tradeoff.json").read_text())
     assert (tmp_path / "out" / "tradeoff.png").stat().st_size > 1000
     lines = (tmp_path / "out" / "tradeoff.csv").read_text().splitlines()
-    assert len(lines) == 1 + len(doc["rows"]) == 1 + 8 + 3  # the grid, then each preset with hw
+    # the grid (8 traced at every pixel, 8 x 2 tolerances subsampled), then each preset with hw
+    assert len(lines) == 1 + len(doc["rows"]) == 1 + 8 * 3 + 3
     assert {r["level_filter"] for r in doc["rows"]} == {"linear", "nearest"}
+    assert {(r["subsample"], r["subsample_tolerance"]) for r in doc["rows"]} >= {(1, 0.05), (2, 0.05), (2, 0.2)}
     for row in doc["rows"]:
         assert row["nan_pixels"] == 0 and math.isfinite(row["psnr"]) and row["seconds"] > 0
         assert 0 < row["bytes_streamed"] <= row["file_bytes"]

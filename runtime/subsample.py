@@ -1,0 +1,110 @@
+"""Adaptive subsampling of a frame: rays through every s-th pixel, the rest filled where it is safe.
+
+``RenderSettings.subsample`` = s > 1 traces one pixel in s x s first, then refines level by
+level (h = s/2, ..., 1): each new pixel takes the mean of its two or four neighbours at
+distance h where they agree within ``subsample_tolerance`` (every premultiplied RGBA
+component), their depths agree within DEPTH_TOLERANCE (a silhouette, an occluder's edge or a
+depth jump is traced), and so do the inputs there (colour and depth behind the volume);
+every other pixel is listed and traced (kernels/render_fill.cl). Smooth regions cost a ray in
+s^2; edges and detail cost what they cost without subsampling. The speed and the error this
+buys are measured by the trade-off sweep (runtime/tradeoff.py), like every other knob.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pyopencl as cl
+
+from gv.cl.device import GvContext
+from gv.cl.programs import build
+from gv.cl.timing import KernelTimer
+from gv.runtime.settings import SUBSAMPLES
+
+SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the largest stride
+DEPTH_TOLERANCE = 0.02  # neighbours' depths may differ by 2 % of the nearest and still be averaged
+
+# launch_rays(global size, pixel list (or None: a grid), grid stride)
+RayLauncher = Callable[[tuple[int, int], "cl.Buffer | None", int], None]
+
+
+def round_up(n: int, m: int) -> int:
+    return -(-n // m) * m
+
+
+class Subsampler:
+    """The fill kernel and the list of pixels to trace, for one renderer."""
+
+    def __init__(self, ctx: GvContext, timer: KernelTimer) -> None:
+        self.ctx = ctx
+        self.timer = timer
+        self.kernel = cl.Kernel(build(ctx, "render_fill.cl"), "fill_level")
+        self._list: cl.Buffer | None = None
+        self._pixels = 0
+        # the list's count after each level's fill, gathered on the device: one read a frame
+        self._listed = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, 4 * len(SUBSAMPLE_LEVELS))
+        self._first_pass = 0
+        self._levels = 0
+
+    def _list_for(self, pixels: int) -> cl.Buffer:
+        if self._list is None or self._pixels < pixels:
+            self._list = cl.Buffer(self.ctx.context, cl.mem_flags.READ_WRITE, 4 * (1 + pixels))
+            self._pixels = pixels
+        return self._list
+
+    def frame(
+        self,
+        launch_rays: RayLauncher,
+        local: tuple[int, int],
+        width: int,
+        height: int,
+        stride: int,
+        tolerance: float,
+        images: tuple[cl.Buffer, cl.Buffer],
+        inputs: tuple[cl.Buffer, cl.Buffer, bool, bool],
+        debug_pixel: int,
+    ) -> None:
+        """Enqueue the passes of one frame of ``stride`` (> 1) into ``images`` (RGBA, depth);
+        ``rays()`` then tells how many pixels were traced."""
+        lw, lh = local
+        q = self.ctx.queue
+        rgba, depth = images
+        limit, color_in, has_limit, has_color_in = inputs
+        grid = (round_up(-(-width // stride), lw), round_up(-(-height // stride), lh))
+        launch_rays(grid, None, stride)
+        self._first_pass = -(-width // stride) * -(-height // stride)
+        listed = self._list_for(width * height)
+        h, self._levels = stride // 2, 0
+        while h >= 1:
+            cols, rows = -(-width // h), -(-height // h)
+            self.timer.record("clear_list", cl.enqueue_fill_buffer(q, listed, np.zeros(1, np.uint32), 0, 4))
+            self.timer.launch(
+                "render_fill",
+                self.kernel,
+                (round_up(cols, 8), round_up(rows, 8)),
+                (8, 8),
+                rgba,
+                depth,
+                limit,
+                color_in,
+                np.uint32(has_limit),
+                np.uint32(has_color_in),
+                np.uint32(width),
+                np.uint32(height),
+                np.uint32(h),
+                np.float32(tolerance),
+                np.float32(DEPTH_TOLERANCE),
+                np.uint32(debug_pixel),
+                listed,
+            )
+            # at most cols * rows pixels are listed: a launch that large, its surplus idle
+            launch_rays((round_up(cols, lw), round_up(-(-cols * rows // round_up(cols, lw)), lh)), listed, 1)
+            cl.enqueue_copy(q, self._listed, listed, byte_count=4, dst_offset=4 * self._levels)
+            h, self._levels = h // 2, self._levels + 1
+
+    def rays(self) -> int:
+        """Pixels traced by the last frame (waits for it)."""
+        counts = np.zeros(len(SUBSAMPLE_LEVELS), dtype=np.uint32)
+        cl.enqueue_copy(self.ctx.queue, counts, self._listed)
+        return self._first_pass + int(counts[: self._levels].sum())

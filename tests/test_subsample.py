@@ -1,0 +1,151 @@
+"""Adaptive subsampling (runtime/subsample.py): exact where it must be, traced where it matters.
+
+Bounds stated here: at tolerance 0 a pixel is filled only where its neighbours are identical
+(an empty background: there the frame is the full frame bit for bit); at a tolerance t a
+filled pixel's components lie within the range of its neighbours; through a uniform slab every
+ray sees the same chord, and the fill is exact to float32 rounding (2e-6); the pixels by a
+silhouette or by an occluder's edge are traced, so they equal the full frame's exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_render_scenes import build_full_tree
+
+from gv.errors import GvInputError
+from gv.runtime.camera import Camera
+from gv.runtime.renderer import Renderer
+from gv.runtime.settings import RenderSettings
+
+
+def blob(p: np.ndarray) -> np.ndarray:
+    r2 = np.sum((p - np.array([0.45, 0.55, 0.5])) ** 2, axis=-1)
+    return np.where(r2 < 0.12, np.exp(-r2 / 0.06) * (0.8 + 0.2 * np.sin(9.0 * p[..., 0])), 0.0)
+
+
+@pytest.fixture(scope="module")
+def blob_file(tmp_path_factory):
+    return build_full_tree(tmp_path_factory.mktemp("sub") / "blob.gvo", blob, depth=2, res=4)
+
+
+@pytest.fixture(scope="module")
+def slab_file(tmp_path_factory):
+    return build_full_tree(tmp_path_factory.mktemp("slab") / "slab.gvo", lambda p: np.full(p.shape[:-1], 0.5), depth=1)
+
+
+CAM = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=45)
+BASE = {"density_scale": 6.0, "step_factor": 0.5}
+
+
+def frame(r: Renderer, cam: Camera, w: int, h: int, s: RenderSettings, **kw):
+    r.render_until_converged(cam, w, h, s, **kw)
+    return r.render(cam, w, h, s, **kw)
+
+
+@pytest.mark.parametrize("stride", [2, 4, 8])
+def test_tolerance_zero_is_the_full_frame(ctx, blob_file, stride) -> None:
+    # odd sizes: pixels at the right and bottom borders have no neighbour and are traced; in
+    # this view the only identical neighbourhoods are the empty background's
+    w, h = 37, 29
+    with Renderer(ctx, blob_file) as r:
+        full = frame(r, CAM, w, h, RenderSettings(**BASE))
+        sub = frame(r, CAM, w, h, RenderSettings(**BASE, subsample=stride, subsample_tolerance=0.0))
+    assert full.stats.rays == w * h
+    first = -(-w // stride) * -(-h // stride)
+    assert first <= sub.stats.rays < w * h  # the empty background is filled, not traced
+    np.testing.assert_array_equal(sub.rgba, full.rgba)
+    np.testing.assert_array_equal(sub.depth, full.depth)
+    assert (full.rgba[..., 3] > 0.5).any() and (full.rgba[..., 3] == 0).any()
+
+
+def test_a_uniform_slab_is_filled_from_one_ray_in_sixteen(ctx, slab_file) -> None:
+    cam = Camera((0.5, 0.5, 4.0), (0.5, 0.5, 0.0), ortho_height=0.8)  # every ray crosses the same chord
+    s = RenderSettings(density_scale=3.0, opacity_cutoff=1.0, subsample=4, subsample_tolerance=1e-4)
+    with Renderer(ctx, slab_file, filter="sw") as r:
+        full = frame(r, cam, 33, 33, RenderSettings(density_scale=3.0, opacity_cutoff=1.0))
+        sub = frame(r, cam, 33, 33, s)
+    assert sub.stats.rays == 9 * 9  # 33 = 4 * 8 + 1: every pixel has its neighbours
+    assert np.abs(sub.rgba - full.rgba).max() < 2e-6
+    assert np.abs(sub.depth - full.depth).max() < 1e-5
+
+
+def test_silhouettes_are_traced(ctx, blob_file) -> None:
+    """With any colour tolerance, a pixel whose neighbours mix background and volume (depth
+    finite for some, infinite for others) is traced: the depth mask equals the full frame's
+    wherever the mask of the first pass's neighbours would have told the two apart."""
+    w = h = 48
+    with Renderer(ctx, blob_file) as r:
+        full = frame(r, CAM, w, h, RenderSettings(**BASE))
+        sub = frame(r, CAM, w, h, RenderSettings(**BASE, subsample=2, subsample_tolerance=1.0))
+    hit_full, hit_sub = np.isfinite(full.depth), np.isfinite(sub.depth)
+    # a pixel can differ only if all its neighbours agree with each other and not with it:
+    # a feature thinner than the stride; the blob has none
+    assert np.count_nonzero(hit_full != hit_sub) == 0
+    edge = hit_full != np.roll(hit_full, 1, axis=1)
+    edge[:, 0] = False
+    assert edge.any()
+    np.testing.assert_array_equal(sub.rgba[edge], full.rgba[edge])
+    assert sub.stats.rays < 0.6 * w * h
+
+
+def test_error_grows_with_the_tolerance_and_stays_bounded(ctx, blob_file) -> None:
+    w = h = 48
+    errors = []
+    with Renderer(ctx, blob_file) as r:
+        full = frame(r, CAM, w, h, RenderSettings(**BASE))
+        rays = []
+        for tol in (0.0, 0.02, 0.1):
+            sub = frame(r, CAM, w, h, RenderSettings(**BASE, subsample=4, subsample_tolerance=tol))
+            errors.append(float(np.abs(sub.rgba - full.rgba).max()))
+            rays.append(sub.stats.rays)
+    assert errors[0] < 1e-4  # identical neighbours about a pixel that is not quite their value
+    assert errors[0] <= errors[1] <= errors[2] < 0.2  # a filled pixel lies within its neighbours' range
+    assert rays[0] > rays[1] > rays[2]
+
+
+def test_an_occluders_edge_is_traced(ctx, blob_file) -> None:
+    """Colour tolerance 1 (any colours agree): the pixels whose neighbours lie on both sides of
+    an occluder's edge are traced all the same, and so is a pixel whose own input differs from
+    its neighbours' (a line one pixel wide that the first pass's rays cannot see)."""
+    w = h = 40
+    edge = w // 2 + 1  # odd: its pixels lie between a neighbour on each side
+    s_full = RenderSettings(**BASE)
+    s_sub = RenderSettings(**BASE, subsample=2, subsample_tolerance=1.0)
+    with Renderer(ctx, blob_file) as r:
+        free_full, free_sub = frame(r, CAM, w, h, s_full), frame(r, CAM, w, h, s_sub)
+        assert not np.array_equal(free_sub.rgba[:, edge], free_full.rgba[:, edge])  # filled there unoccluded
+        for cols in (slice(0, edge), slice(edge, edge + 1)):
+            limit = np.full((h, w), np.inf, np.float32)
+            limit[:, cols] = 2.2  # an occluder in front of the blob's left half, or a thin line
+            full = frame(r, CAM, w, h, s_full, depth_limit=limit)
+            sub = frame(r, CAM, w, h, s_sub, depth_limit=limit)
+            np.testing.assert_array_equal(sub.rgba[:, edge], full.rgba[:, edge])
+            np.testing.assert_array_equal(sub.depth[:, edge], full.depth[:, edge])
+        # a line in the colour behind the volume, brighter than the tolerance
+        color = np.zeros((h, w, 4), np.float32)
+        color[edge] = 1.0
+        s_sub = RenderSettings(**BASE, subsample=2, subsample_tolerance=0.5)
+        full = frame(r, CAM, w, h, s_full, color_in=color)
+        sub = frame(r, CAM, w, h, s_sub, color_in=color)
+    np.testing.assert_array_equal(sub.rgba[edge], full.rgba[edge])
+
+
+def test_the_traced_pixel_is_traced(ctx, blob_file) -> None:
+    s = RenderSettings(**BASE, subsample=4, subsample_tolerance=1.0)
+    with Renderer(ctx, blob_file) as r:
+        frame(r, CAM, 32, 32, s)
+        full = r.render(CAM, 32, 32, RenderSettings(**BASE), pixel=(17, 15))
+        sub = r.render(CAM, 32, 32, s, pixel=(17, 15))
+    assert sub.trace is not None and len(sub.trace) > 0
+    np.testing.assert_array_equal(sub.trace, full.trace)
+    np.testing.assert_array_equal(sub.rgba[15, 17], full.rgba[15, 17])
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [("subsample", 3, "subsample 3: must be one of 1, 2, 4, 8"), ("subsample_tolerance", -0.1, "must be in [0, 1]")],
+)
+def test_bad_subsample_settings_are_refused(key, value, message) -> None:
+    with pytest.raises(GvInputError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        RenderSettings(**{key: value})
