@@ -25,15 +25,12 @@ inline bool gv_fill_depths_agree(float lo, float hi, float rel)
     return !isinf(hi) && hi - lo <= rel * lo;
 }
 
-__kernel void fill_level(__global float4 *rgba, __global float *depth, __global const float *limit,
-                         __global const float4 *color_in, uint has_limit, uint has_color_in, uint width,
-                         uint height, uint h, float tol, float depth_tol, uint debug_pixel, __global uint *list)
+/* Whether pixel (x, y) of level h is filled (its value written) or must be traced. */
+inline bool gv_fill_pixel(__global float4 *rgba, __global float *depth, __global const float *limit,
+                          __global const float4 *color_in, uint has_limit, uint has_color_in, uint width,
+                          uint height, uint x, uint y, uint h, uint odd_x, uint odd_y, float tol, float depth_tol,
+                          uint debug_pixel)
 {
-    uint gx = get_global_id(0), gy = get_global_id(1);
-    uint x = gx * h, y = gy * h;
-    uint odd_x = gx & 1u, odd_y = gy & 1u;
-    if (x >= width || y >= height || (odd_x == 0u && odd_y == 0u))
-        return; /* outside, or done at a coarser level */
     /* neighbours at distance h: left/right, above/below, or the four diagonals */
     int dx[4], dy[4];
     uint n;
@@ -48,18 +45,13 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
         n = 4u;
     }
     uint p = y * width + x;
-    bool ok = p != debug_pixel && (!odd_x || x + h < width) && (!odd_y || y + h < height);
+    if (p == debug_pixel || (odd_x && x + h >= width) || (odd_y && y + h >= height))
+        return false;
     float4 lo = (float4)(INFINITY), hi = (float4)(-INFINITY), sum = (float4)(0.0f);
     float dlo = INFINITY, dhi = -INFINITY, dsum = 0.0f;
-    float4 clo = (float4)(INFINITY), chi = (float4)(-INFINITY);
-    float llo = INFINITY, lhi = -INFINITY;
-    if (has_color_in && ok) {
-        clo = chi = color_in[p];
-    }
-    if (has_limit && ok) {
-        llo = lhi = gv_fill_limit(limit, p);
-    }
-    for (uint k = 0u; k < n && ok; ++k) {
+    float4 clo = has_color_in ? color_in[p] : (float4)(0.0f), chi = clo;
+    float llo = has_limit ? gv_fill_limit(limit, p) : INFINITY, lhi = llo;
+    for (uint k = 0u; k < n; ++k) {
         uint q = (uint)((int)y + dy[k] * (int)h) * width + (uint)((int)x + dx[k] * (int)h);
         float4 c = rgba[q];
         float d = depth[q];
@@ -80,21 +72,45 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
             lhi = fmax(lhi, l);
         }
     }
-    if (ok) {
-        float4 spread = hi - lo;
-        ok = fmax(fmax(spread.x, spread.y), fmax(spread.z, spread.w)) <= tol && gv_fill_depths_agree(dlo, dhi, depth_tol);
-    }
-    if (ok && has_color_in) {
-        float4 spread = chi - clo;
-        ok = fmax(fmax(spread.x, spread.y), fmax(spread.z, spread.w)) <= tol;
-    }
-    if (ok && has_limit)
-        ok = gv_fill_depths_agree(llo, lhi, depth_tol);
-    if (ok) {
-        float inv = 1.0f / (float)n;
-        rgba[p] = sum * inv;
-        depth[p] = isinf(dlo) ? INFINITY : dsum * inv;
-    } else {
-        list[1u + atomic_inc(&list[0])] = p;
-    }
+    float4 spread = fmax(hi - lo, chi - clo);
+    if (fmax(fmax(spread.x, spread.y), fmax(spread.z, spread.w)) > tol)
+        return false;
+    if (!gv_fill_depths_agree(dlo, dhi, depth_tol) || !gv_fill_depths_agree(llo, lhi, depth_tol))
+        return false;
+    float inv = 1.0f / (float)n;
+    rgba[p] = sum * inv;
+    depth[p] = isinf(dlo) ? INFINITY : dsum * inv;
+    return true;
+}
+
+__kernel void fill_level(__global float4 *rgba, __global float *depth, __global const float *limit,
+                         __global const float4 *color_in, uint has_limit, uint has_color_in, uint width,
+                         uint height, uint h, float tol, float depth_tol, uint debug_pixel, __global uint *list)
+{
+    uint gx = get_global_id(0), gy = get_global_id(1);
+    uint x = gx * h, y = gy * h;
+    uint odd_x = gx & 1u, odd_y = gy & 1u;
+    /* outside, or done at a coarser level: nothing to do */
+    bool todo = x < width && y < height && (odd_x || odd_y);
+    bool trace = todo && !gv_fill_pixel(rgba, depth, limit, color_in, has_limit, has_color_in, width, height, x, y,
+                                        h, odd_x, odd_y, tol, depth_tol, debug_pixel);
+#ifdef GV_LOCAL_COUNTERS
+    /* GPUs: one global atomic per work group (a frame lists up to a million pixels); on CPUs
+     * the barriers cost more than the atomics they save */
+    __local uint l_count, l_base;
+    uint lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
+    if (lid == 0u)
+        l_count = 0u;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    uint mine = trace ? atomic_inc(&l_count) : 0u;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (lid == 0u)
+        l_base = l_count ? atomic_add(&list[0], l_count) : 0u;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (trace)
+        list[1u + l_base + mine] = y * width + x;
+#else
+    if (trace)
+        list[1u + atomic_inc(&list[0])] = y * width + x;
+#endif
 }

@@ -39,7 +39,8 @@ class Subsampler:
     def __init__(self, ctx: GvContext, timer: KernelTimer) -> None:
         self.ctx = ctx
         self.timer = timer
-        self.kernel = cl.Kernel(build(ctx, "render_fill.cl"), "fill_level")
+        defines = {"GV_LOCAL_COUNTERS": 1} if ctx.info.kind == "gpu" else {}
+        self.kernel = cl.Kernel(build(ctx, "render_fill.cl", defines), "fill_level")
         self._list: cl.Buffer | None = None
         self._pixels = 0
         # the list's count after each level's fill, gathered on the device: one read a frame
