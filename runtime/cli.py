@@ -104,7 +104,8 @@ def stats_table(history: list[FrameStats], view: dict | None = None) -> str:
         ("bad bricks", f"{total.bad_bricks}"),
         ("hit rate (last frame)", f"{100 * last.hit_rate:.2f}%"),
         *(view_rows(view) if view else [("bytes read", f"{total.bytes_read:,}")]),
-        ("render (last frame)", f"{1e3 * last.kernels.get('render', (0, 0.0))[1]:.3f} ms"),
+        ("render (last frame)", f"{1e3 * last.render_s:.3f} ms"),
+        ("rays (last frame)", f"{last.rays:,}"),
     ]
     lines = ["", "stat                     value"] + [f"{k:<24} {v}" for k, v in rows]
     lines += ["", "kernel / copy            launches   total ms"]
@@ -207,9 +208,8 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--subsample",
         type=int,
-        choices=SUBSAMPLES,
         default=d.subsample,
-        help="trace one pixel in N x N first, fill the rest where neighbours agree (1: trace all)",
+        help=f"trace one pixel in N x N first, fill the rest where neighbours agree (N in {SUBSAMPLES}; 1: all)",
     )
     p.add_argument(
         "--subsample-tolerance",

@@ -42,6 +42,21 @@ def test_render_png_and_explicit_subcommand(sphere, tmp_path) -> None:
     assert names == ["R", "G", "B", "A"] and pixels.shape == (16, 16, 4)
 
 
+def test_subsampled_render_traces_fewer_rays(sphere, tmp_path) -> None:
+    images = {}
+    for n in (1, 4):
+        out = tmp_path / f"s{n}.exr"
+        args = ("--width", "48", "--height", "40", "--density-scale", "20", "--subsample", str(n))
+        res = gv_render(str(sphere), "-o", str(out), *args, "--subsample-tolerance", "0.05")
+        assert res.returncode == 0, res.stderr
+        rays = next(line for line in res.stdout.splitlines() if line.startswith("rays (last frame)"))
+        images[n] = (int(rays.split()[-1].replace(",", "")), read_image(out)[0])
+    assert images[1][0] == 48 * 40 and 12 * 10 <= images[4][0] < 48 * 40 // 2
+    full, sub = images[1][1], images[4][1]
+    assert np.abs(sub[..., :4] - full[..., :4]).max() < 0.2
+    assert np.array_equal(np.isinf(sub[..., 4]), np.isinf(full[..., 4]))  # the silhouette is traced
+
+
 def test_pixel_trace_lists_the_steps(sphere) -> None:
     res = gv_render(str(sphere), "--width", "16", "--height", "16", "--pixel", "8,8", "-q", "--filter", "sw")
     assert res.returncode == 0, res.stderr
@@ -86,6 +101,8 @@ def test_devices_still_works() -> None:
         (["--width", "20000"], "each side must be in 1..16384"),
         (["--width", "16384", "--height", "16384"], "exceeds"),
         (["--step-factor", "0"], "step-factor"),
+        (["--subsample", "3"], "subsample 3: must be one of 1, 2, 4, 8"),
+        (["--subsample", "2", "--subsample-tolerance", "2"], "subsample-tolerance 2.0: must be in [0, 1]"),
         (["--camera", "orbit:zero"], "--camera"),
         (["--pixel", "99,0", "--width", "8", "--height", "8"], "outside"),
         (["-o", "x.tiff"], "must end in"),

@@ -139,6 +139,8 @@ def test_config_errors_name_the_file_line_and_key(tmp_path) -> None:
         ("[sweep]\nfilter = ['linear']\n", 2, "sweep: filter: each must be 'hw' or 'sw'"),
         ("[sweep]\nframes = 2\nlevel_filter = ['cubic']\n", 3, "sweep: level_filter: each must be one of"),
         ("[sweep]\npixel_samples = 0\n", 2, "sweep: pixel_samples 0: must be in 1..8"),
+        ("[sweep]\nsubsample = [1, 3]\n", 2, "sweep: subsample: each must be one of (1, 2, 4, 8)"),
+        ("[sweep]\nsubsample = [2]\nsubsample_tolerance = [2.0]\n", 3, "sweep: subsample_tolerance: each must be in"),
         ("[sweep]\nwidth = 4\n", 2, "sweep: width 4, height 64: each side must be in 8..1024"),
         ("[scenes.torus]\nshell = 0.1\namplitudes = 1.0\n", 3, "unknown key 'scenes.torus.amplitudes'"),
         ("[scenes.torus.noise]\noctaves = 40\n", 2, "scenes.torus.noise: octaves must be in 1..32"),
