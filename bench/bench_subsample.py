@@ -81,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
                 by_name = dict(renderers)
                 full_images: dict[tuple[str, int], object] = {}
                 for name, stride, tol in plans:
-                    knobs = {k: v for k, v in PRESETS[name].items() if k != "filter"}
+                    # the preset's settings with the plan's subsampling (the preset may subsample)
+                    own = ("filter", "subsample", "subsample_tolerance")
+                    knobs = {k: v for k, v in PRESETS[name].items() if k not in own}
                     s = RenderSettings(
                         density_scale=cfg.density_scale, subsample=stride, subsample_tolerance=tol, **knobs
                     )  # type: ignore[arg-type]

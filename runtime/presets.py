@@ -13,12 +13,25 @@ at 31.00 dB and (8, 0.6, 0.95) 21.0 ms at 31.17 dB against the fast preset's 21.
 31.15 dB, which was the quickest of the three sweeps before. The accuracy needs a bake deep
 enough for the view: at depth 5 the accurate preset gave 43.96 dB on the torus.
 
+Adaptive subsampling (runtime/subsample.py) was added to the grid on 2026-12-16
+(``gv-render tradeoff bench/tradeoff_subsample.toml``: steps 2-8, LOD bias 0.25-0.7, cutoffs
+0.95 / 0.995, the nearest level, strides 1 / 2 / 4 and tolerances 0.1 / 0.3, 120 points, the
+same scenes, views and references). Its quickest above 31 dB is the fast preset's settings
+subsampled 2 / 0.3: 18.75 ms at 31.16 dB against 23.58 ms at 31.15 dB traced at every pixel
+in the same sweep, beyond the spread, so the fast preset now subsamples. (4 / 0.3 took
+17.36 ms at 31.00 dB, under the 31 dB margin; with cutoff 0.995 18.83 ms at 31.07 dB.) No
+subsampled configuration reaches 45 dB there, and the balanced preset of that sweep traced at
+every pixel too. Subsampling pays with the image size (docs/GUIDE.md): on the same machine
+(bench/bench_subsample.py, the 3 views a scene) the fast settings subsampled 2 / 0.3 took
+1.2x more time (torus) and 1.07x less (nebula) than traced at every pixel at 64x64, 2.5x /
+2.6x less at 512x512.
+
 The brick filter of every preset is "auto": the software filter the sweep used on CPUs, 3D
 images on GPUs, where the same settings measured the same errors to 0.01 dB with NVIDIA's 8-bit
 filter weights and took 4-14 % less time (H100, bench/tradeoff_filters.toml and
 bench/bench_presets.py --filters auto,sw; bench/RESULTS.md).
 
-A preset sets the step factor, LOD bias, opacity cutoff, level filter and filter; options
+A preset sets the step factor, LOD bias, opacity cutoff, level filter, subsampling and filter; options
 given on the command line before or after ``--preset`` keep their value (an option explicitly
 set to its default cannot be told apart from an unset one, and takes the preset's value).
 The sweep ran on a CPU; the presets' times on GPUs are in bench/RESULTS.md (on an H100 the
@@ -33,8 +46,16 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 21.6 ms, 31.15 dB (torus 31.15, nebula 33.78)
-    "fast": {"step_factor": 8.0, "lod_bias": 0.7, "opacity_cutoff": 0.95, "level_filter": "nearest", "filter": "auto"},
+    # 18.75 ms, 31.16 dB (torus 31.16, nebula 33.48); traced at every pixel 23.58 ms, 31.15 dB
+    "fast": {
+        "step_factor": 8.0,
+        "lod_bias": 0.7,
+        "opacity_cutoff": 0.95,
+        "level_filter": "nearest",
+        "subsample": 2,
+        "subsample_tolerance": 0.3,
+        "filter": "auto",
+    },
     # 42.5 ms, 38.20 dB (torus 38.20, nebula 41.22)
     "balanced": {
         "step_factor": 8.0,

@@ -157,7 +157,7 @@ def test_preset_option() -> None:
     parse = build_parser().parse_args
     fast = PRESETS["fast"]
     a = parse(["render", "f.gvo", "--preset", "fast"])
-    keys = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter", "filter")
+    keys = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter", "subsample", "subsample_tolerance", "filter")
     assert set(fast) == set(keys)
     assert tuple(getattr(a, k) for k in keys) == tuple(fast[k] for k in keys)
     b = parse(["render", "f.gvo", "--step-factor", "0.3", "--preset", "accurate", "--lod-bias", "3"])
