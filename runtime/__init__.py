@@ -9,6 +9,8 @@ Modules, one job each:
 - ``producer``: reads requested bricks from the mapped file, checksums verified.
 - ``compact``: device stream compaction of the request flags (``kernels/render_compact.cl``).
 - ``renderer``: ``Renderer.render`` / ``render_until_converged``, ``FrameResult``, ``FrameStats``.
+- ``subsample``: adaptive subsampling, one ray in N x N pixels first and fill passes
+  (``kernels/render_fill.cl``) that trace only where neighbours disagree.
 - ``image_io``: EXR (R, G, B, A, Z) and PNG output through OpenImageIO.
 - ``cli``: the ``gv-render`` command.
 
