@@ -2,7 +2,7 @@
 
     python bench/bench_subsample.py [--device pocl|nvidia|P:D] [--json OUT] [--frames 5] [--quick]
                                     [--sizes WxH,...] [--subsample 2,4,8] [--tolerance 0.1,0.3]
-                                    [--presets fast,accurate]
+                                    [--depth-tolerance 0.05] [--presets fast,accurate]
 
 On the trade-off sweep's bakes (torus and nebula, depth 6, 8^3 bricks) and views, each preset
 of runtime/presets.py is timed as the sweep times it (render and fill passes, best of
@@ -53,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="64x64", help="image sizes WxH,...")
     ap.add_argument("--subsample", default="2,4", help="strides of the first pass")
     ap.add_argument("--tolerance", default="0.1,0.3", help="subsample tolerances")
+    ap.add_argument("--depth-tolerance", type=float, default=0.05, help="subsample depth tolerance")
     ap.add_argument("--presets", default="fast", help="presets to subsample (accurate is always timed)")
     ap.add_argument("--quick", action="store_true", help="32x32, one stride and tolerance, 2 frames (a smoke run)")
     args = ap.parse_args(argv)
@@ -82,11 +83,15 @@ def main(argv: list[str] | None = None) -> int:
                 full_images: dict[tuple[str, int], object] = {}
                 for name, stride, tol in plans:
                     # the preset's settings with the plan's subsampling (the preset may subsample)
-                    own = ("filter", "subsample", "subsample_tolerance")
+                    own = ("filter", "subsample", "subsample_tolerance", "subsample_depth_tolerance")
                     knobs = {k: v for k, v in PRESETS[name].items() if k not in own}
                     s = RenderSettings(
-                        density_scale=cfg.density_scale, subsample=stride, subsample_tolerance=tol, **knobs
-                    )  # type: ignore[arg-type]
+                        density_scale=cfg.density_scale,
+                        subsample=stride,
+                        subsample_tolerance=tol,
+                        subsample_depth_tolerance=args.depth_tolerance,
+                        **knobs,  # type: ignore[arg-type]
+                    )
                     total, rays, worst = 0.0, 0, float("inf")
                     for view, (r, cam) in enumerate(zip(by_name[name], cams, strict=True)):
                         r.render_until_converged(cam, width, height, s)

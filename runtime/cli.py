@@ -78,6 +78,7 @@ def settings_from(args: argparse.Namespace) -> RenderSettings:
         light=_floats(args.light, 3, "--light") if args.light else None,  # type: ignore[arg-type]
         subsample=args.subsample,
         subsample_tolerance=args.subsample_tolerance,
+        subsample_depth_tolerance=args.subsample_depth_tolerance,
         max_level=args.max_level,
         max_uploads=args.max_uploads,
     )
@@ -216,6 +217,12 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
         type=float,
         default=d.subsample_tolerance,
         help="largest difference of neighbours' RGBA for a pixel to be filled",
+    )
+    p.add_argument(
+        "--subsample-depth-tolerance",
+        type=float,
+        default=d.subsample_depth_tolerance,
+        help="largest difference of neighbours' depths, relative to the nearest, for a pixel to be filled",
     )
     p.add_argument("--max-level", type=int, default=None, help="deepest level used")
     p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")

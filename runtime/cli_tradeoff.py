@@ -124,21 +124,23 @@ def plot(result: dict, path: Path) -> None:
 def _subsample(settings: dict) -> str:
     """'1' (every pixel traced), or stride/tolerance."""
     n = settings.get("subsample", 1)
-    return "1" if n == 1 else f"{n}/{settings['subsample_tolerance']:g}"
+    if n == 1:
+        return "1"
+    return f"{n}/{settings['subsample_tolerance']:g}/{settings.get('subsample_depth_tolerance', 0.05):g}"
 
 
 def preset_table(result: dict) -> str:
     """The presets (time, worst PSNR against the centre ray and, where measured, against the
     pixels' means) and the goals per scene."""
     pixel = all("worst_pixel_psnr" in p for p in result["presets"].values())
-    head = f"{'preset':<9} {'step':>6} {'lod':>6} {'cutoff':>7} {'levels':>7} {'sub':>8} {'filter':>6} {'ms':>9}"
+    head = f"{'preset':<9} {'step':>6} {'lod':>6} {'cutoff':>7} {'levels':>7} {'sub':>13} {'filter':>6} {'ms':>9}"
     head += f" {'worst dB':>9}"
     lines = [head + (f" {'pixel-mean dB':>13}" if pixel else "")]
     for name, p in result["presets"].items():
         s = p["settings"]
         lines.append(
             f"{name:<9} {s['step_factor']:6.3g} {s['lod_bias']:6.3g} {s['opacity_cutoff']:7.4g} "
-            f"{s['level_filter']:>7} {_subsample(s):>8} {s['filter']:>6} "
+            f"{s['level_filter']:>7} {_subsample(s):>13} {s['filter']:>6} "
             f"{1e3 * p['seconds']:9.2f} {p['worst_psnr']:9.2f}" + (f" {p['worst_pixel_psnr']:13.2f}" if pixel else "")
         )
     lines.append("")

@@ -54,6 +54,7 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "subsample": 2,
         "subsample_tolerance": 0.3,
+        "subsample_depth_tolerance": 0.02,
         "filter": "auto",
     },
     # 42.5 ms, 38.20 dB (torus 38.20, nebula 41.22)

@@ -318,6 +318,7 @@ class Renderer:
                 height,
                 settings.subsample,
                 settings.subsample_tolerance,
+                settings.subsample_depth_tolerance,
                 (self._rgba, self._depth),
                 inputs,
                 debug,

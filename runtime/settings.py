@@ -12,6 +12,7 @@
 | ambient | unlit fraction of the emission when lit |
 | subsample | rays through one pixel in subsample² first, the rest filled where neighbours agree (1: all traced) |
 | subsample_tolerance | how far (each RGBA component) neighbours may differ for a pixel to be filled, not traced |
+| subsample_depth_tolerance | how far neighbours' depths may differ, relative to the nearest, for the same |
 | max_level | deepest level used (None: the file's deepest) |
 | max_steps | bound on the steps of one ray |
 | max_uploads | bricks uploaded per frame at most (None: as many as there are free slots) |
@@ -42,6 +43,7 @@ class RenderSettings:
     ambient: float = 0.3
     subsample: int = 1
     subsample_tolerance: float = 0.05
+    subsample_depth_tolerance: float = 0.05
     max_level: int | None = None
     max_steps: int = 1 << 16
     max_uploads: int | None = None
@@ -61,6 +63,7 @@ class RenderSettings:
         check("ambient", 0 <= self.ambient <= 1, "must be in [0, 1]")
         check("subsample", self.subsample in SUBSAMPLES, f"must be one of {', '.join(map(str, SUBSAMPLES))}")
         check("subsample_tolerance", 0 <= self.subsample_tolerance <= 1, "must be in [0, 1]")
+        check("subsample_depth_tolerance", 0 <= self.subsample_depth_tolerance <= 1, "must be in [0, 1]")
         check("max_steps", 1 <= self.max_steps <= 1 << 24, "must be in 1..2^24")
         check("max_level", self.max_level is None or 0 <= self.max_level <= 16, "must be in 0..16")
         check("max_uploads", self.max_uploads is None or self.max_uploads >= 1, "must be >= 1")

@@ -3,10 +3,11 @@
 ``RenderSettings.subsample`` = s > 1 traces one pixel in s x s first, then refines level by
 level (h = s/2, ..., 1): each new pixel takes the mean of its two or four neighbours at
 distance h where they agree within ``subsample_tolerance`` (every premultiplied RGBA
-component), their depths agree within DEPTH_TOLERANCE (a silhouette, an occluder's edge or a
-depth jump is traced), and so do the inputs there (colour and depth behind the volume);
-every other pixel is listed and traced (kernels/render_fill.cl). Smooth regions cost a ray in
-s^2; edges and detail cost what they cost without subsampling. The speed and the error this
+component), their depths agree within ``subsample_depth_tolerance`` of the nearest (a
+silhouette, an occluder's edge or a depth jump is traced), and so do the inputs there
+(colour and depth behind the volume); every other pixel is listed and traced
+(kernels/render_fill.cl). Smooth regions cost a ray in s^2; edges and detail cost what they
+cost without subsampling. The speed and the error this
 buys are measured by the trade-off sweep (runtime/tradeoff.py), like every other knob.
 """
 
@@ -23,7 +24,6 @@ from gv.cl.timing import KernelTimer
 from gv.runtime.settings import SUBSAMPLES
 
 SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the largest stride
-DEPTH_TOLERANCE = 0.02  # neighbours' depths may differ by 2 % of the nearest and still be averaged
 
 # launch_rays(global size, pixel list (or None: a grid), grid stride)
 RayLauncher = Callable[[tuple[int, int], "cl.Buffer | None", int], None]
@@ -62,6 +62,7 @@ class Subsampler:
         height: int,
         stride: int,
         tolerance: float,
+        depth_tolerance: float,
         images: tuple[cl.Buffer, cl.Buffer],
         inputs: tuple[cl.Buffer, cl.Buffer, bool, bool],
         debug_pixel: int,
@@ -95,7 +96,7 @@ class Subsampler:
                 np.uint32(height),
                 np.uint32(h),
                 np.float32(tolerance),
-                np.float32(DEPTH_TOLERANCE),
+                np.float32(depth_tolerance),
                 np.uint32(debug_pixel),
                 listed,
             )

@@ -13,6 +13,7 @@ to the configuration; without scenes: the torus and nebula scenes of default_sce
     level_filter = ["linear", "nearest"]
     subsample = [1, 4]            # adaptive subsampling's strides (1: every pixel traced)
     subsample_tolerance = [0.1]
+    subsample_depth_tolerance = [0.05]
     filter = ["sw", "hw"]         # the first is the one the grid uses
     cache_mb = [256.0, 2.0]       # the first is the one the grid uses
     brick = [8, 16]               # bake knobs; the first value of each is the grid's bake
@@ -33,7 +34,10 @@ from typing import Any
 from gv.errors import GvInputError
 from gv.runtime.settings import LEVEL_FILTERS, SUBSAMPLES
 
-RENDER_KNOBS = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter", "subsample", "subsample_tolerance")
+RENDER_KNOBS = (
+    *("step_factor", "lod_bias", "opacity_cutoff", "level_filter"),
+    *("subsample", "subsample_tolerance", "subsample_depth_tolerance"),
+)
 OTHER_KNOBS = ("filter", "cache_mb", "brick", "max_depth", "early_termination")
 BAKE_KNOBS = ("brick", "max_depth", "early_termination")
 
@@ -50,6 +54,7 @@ class SweepConfig:
     level_filter: tuple[str, ...] = ("linear", "nearest")
     subsample: tuple[int, ...] = (1,)  # strides of adaptive subsampling (runtime/subsample.py)
     subsample_tolerance: tuple[float, ...] = (0.05,)  # with a stride of 1, only the first is used
+    subsample_depth_tolerance: tuple[float, ...] = (0.05,)  # likewise
     filter: tuple[str, ...] = ("sw", "hw")
     cache_mb: tuple[float, ...] = (256.0, 2.0)
     brick: tuple[int, ...] = (8, 16)
@@ -76,6 +81,10 @@ class SweepConfig:
             raise GvInputError(f"subsample: each must be one of {SUBSAMPLES}, got {self.subsample}")
         if any(not 0 <= t <= 1 for t in self.subsample_tolerance):
             raise GvInputError(f"subsample_tolerance: each must be in [0, 1], got {self.subsample_tolerance}")
+        if any(not 0 <= t <= 1 for t in self.subsample_depth_tolerance):
+            raise GvInputError(
+                f"subsample_depth_tolerance: each must be in [0, 1], got {self.subsample_depth_tolerance}"
+            )
         if any(b not in (8, 16) for b in self.brick):
             raise GvInputError(f"brick: each must be 8 or 16, got {self.brick}")
         if self.frames < 1:
@@ -85,10 +94,10 @@ class SweepConfig:
 
     def grid(self) -> list[dict[str, Any]]:
         """Every combination of the render knobs; a stride of 1 (no subsampling) once, with the
-        first tolerance, which it does not use."""
-        first = self.subsample_tolerance[0]
+        first of each tolerance, which it does not use."""
+        unused = {k: getattr(self, k)[0] for k in ("subsample_tolerance", "subsample_depth_tolerance")}
         combos = [dict(zip(RENDER_KNOBS, v, strict=True)) for v in product(*(getattr(self, k) for k in RENDER_KNOBS))]
-        return [c for c in combos if c["subsample"] > 1 or c["subsample_tolerance"] == first]
+        return [c for c in combos if c["subsample"] > 1 or all(c[k] == v for k, v in unused.items())]
 
     def grid_knobs(self) -> dict[str, Any]:
         return {k: getattr(self, k)[0] for k in OTHER_KNOBS}

@@ -82,10 +82,12 @@ def test_silhouettes_are_traced(ctx, blob_file) -> None:
     # a pixel can differ only if all its neighbours agree with each other and not with it:
     # a feature thinner than the stride; the blob has none
     assert np.count_nonzero(hit_full != hit_sub) == 0
-    edge = hit_full != np.roll(hit_full, 1, axis=1)
-    edge[:, 0] = False
-    assert edge.any()
-    np.testing.assert_array_equal(sub.rgba[edge], full.rgba[edge])
+    # the pixels between a left and a right neighbour (odd column, even row) one of which the
+    # volume covers and the other not: traced, so exact
+    left, right = hit_full[0::2, 0:-2:2], hit_full[0::2, 2::2]
+    mixed = left != right
+    assert mixed.any()
+    np.testing.assert_array_equal(sub.rgba[0::2, 1:-1:2][mixed], full.rgba[0::2, 1:-1:2][mixed])
     assert sub.stats.rays < 0.6 * w * h
 
 
@@ -144,7 +146,11 @@ def test_the_traced_pixel_is_traced(ctx, blob_file) -> None:
 
 @pytest.mark.parametrize(
     ("key", "value", "message"),
-    [("subsample", 3, "subsample 3: must be one of 1, 2, 4, 8"), ("subsample_tolerance", -0.1, "must be in [0, 1]")],
+    [
+        ("subsample", 3, "subsample 3: must be one of 1, 2, 4, 8"),
+        ("subsample_tolerance", -0.1, "must be in [0, 1]"),
+        ("subsample_depth_tolerance", 2.0, "subsample-depth-tolerance 2.0: must be in [0, 1]"),
+    ],
 )
 def test_bad_subsample_settings_are_refused(key, value, message) -> None:
     with pytest.raises(GvInputError, match=message.replace("[", r"\[").replace("]", r"\]")):

@@ -94,6 +94,7 @@ def test_presets_are_the_fastest_reaching_each_target() -> None:
             rmse = 10 ** (-(psnr - view) / 20)
             rows.append({"group": "grid", "step_factor": float(i), "lod_bias": 1.0, "opacity_cutoff": 0.99}
                         | {"level_filter": "linear", "subsample": 1, "subsample_tolerance": 0.05}
+                        | {"subsample_depth_tolerance": 0.05}
                         | {"seconds": sec / 2, "psnr": psnr - view, "rmse": rmse, "max_error": rmse}
                         | {"bytes_streamed": 0})  # fmt: skip
     presets, configs = choose_presets(rows, cfg)
@@ -157,7 +158,8 @@ def test_preset_option() -> None:
     parse = build_parser().parse_args
     fast = PRESETS["fast"]
     a = parse(["render", "f.gvo", "--preset", "fast"])
-    keys = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter", "subsample", "subsample_tolerance", "filter")
+    keys = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter", "filter")
+    keys += ("subsample", "subsample_tolerance", "subsample_depth_tolerance")
     assert set(fast) == set(keys)
     assert tuple(getattr(a, k) for k in keys) == tuple(fast[k] for k in keys)
     b = parse(["render", "f.gvo", "--step-factor", "0.3", "--preset", "accurate", "--lod-bias", "3"])
