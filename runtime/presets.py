@@ -14,17 +14,16 @@ at 31.00 dB and (8, 0.6, 0.95) 21.0 ms at 31.17 dB against the fast preset's 21.
 enough for the view: at depth 5 the accurate preset gave 43.96 dB on the torus.
 
 Adaptive subsampling (runtime/subsample.py) was added to the grid on 2026-12-16
-(``gv-render tradeoff bench/tradeoff_subsample.toml``: steps 2-8, LOD bias 0.25-0.7, cutoffs
-0.95 / 0.995, the nearest level, strides 1 / 2 / 4 and tolerances 0.1 / 0.3, 120 points, the
-same scenes, views and references). Its quickest above 31 dB is the fast preset's settings
-subsampled 2 / 0.3: 18.75 ms at 31.16 dB against 23.58 ms at 31.15 dB traced at every pixel
-in the same sweep, beyond the spread, so the fast preset now subsamples. (4 / 0.3 took
-17.36 ms at 31.00 dB, under the 31 dB margin; with cutoff 0.995 18.83 ms at 31.07 dB.) No
-subsampled configuration reaches 45 dB there, and the balanced preset of that sweep traced at
-every pixel too. Subsampling pays with the image size (docs/GUIDE.md): on the same machine
-(bench/bench_subsample.py, the 3 views a scene) the fast settings subsampled 2 / 0.3 took
-1.2x more time (torus) and 1.07x less (nebula) than traced at every pixel at 64x64, 2.5x /
-2.6x less at 512x512.
+(``gv-render tradeoff bench/tradeoff_subsample.toml``: steps 2 / 4 / 8, LOD bias 0.25-0.7,
+cutoffs 0.95 / 0.995, the nearest level, strides 1 / 2 / 4 at colour tolerance 0.3 and depth
+tolerances 2 / 5 / 10 %, 168 points, the same scenes, views and references). Its quickest above
+31 dB is the fast preset: (8, 0.5, 0.995, nearest) subsampled 4 / 0.3 / 10 %, 12.98 ms at
+31.11 dB, against 21.07 ms at 31.15 dB for the quickest traced at every pixel, (8, 0.7, 0.95)
+(the fast preset before); next, (8, 0.7, 0.95) subsampled 2 / 0.3 / 5 %, 13.80 ms at 31.17 dB.
+The accurate preset took 69.23 ms in that sweep (fast 5.3x quicker; torus 4.80x, nebula
+5.89x); nothing subsampled reaches 45 dB, and the balanced preset of that smaller grid
+((8, 0.25, 0.995), 44.31 ms at 38.42 dB) is traced at every pixel too. Subsampling pays more
+with the image size (docs/GUIDE.md, bench/bench_subsample.py).
 
 The brick filter of every preset is "auto": the software filter the sweep used on CPUs, 3D
 images on GPUs, where the same settings measured the same errors to 0.01 dB with NVIDIA's 8-bit
@@ -46,15 +45,15 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 18.75 ms, 31.16 dB (torus 31.16, nebula 33.48); traced at every pixel 23.58 ms, 31.15 dB
+    # 12.98 ms, 31.11 dB (torus 31.11, nebula 32.91) in the subsampling sweep, accurate 69.23 ms
     "fast": {
         "step_factor": 8.0,
-        "lod_bias": 0.7,
-        "opacity_cutoff": 0.95,
+        "lod_bias": 0.5,
+        "opacity_cutoff": 0.995,
         "level_filter": "nearest",
-        "subsample": 2,
+        "subsample": 4,
         "subsample_tolerance": 0.3,
-        "subsample_depth_tolerance": 0.02,
+        "subsample_depth_tolerance": 0.1,
         "filter": "auto",
     },
     # 42.5 ms, 38.20 dB (torus 38.20, nebula 41.22)
