@@ -34,8 +34,9 @@ A preset sets the step factor, LOD bias, opacity cutoff, level filter, subsampli
 given on the command line before or after ``--preset`` keep their value (an option explicitly
 set to its default cannot be told apart from an unset one, and takes the preset's value).
 The sweep ran on a CPU; the presets' times on GPUs are in bench/RESULTS.md (on an H100 the
-fast preset is 2.8-3.1x quicker than the accurate one at 64x64 and 1.6-1.8x at 1920x1080,
-where every preset samples the finest level and only the step and cutoff differ).
+fast preset of before subsampling was 2.8-3.1x quicker than the accurate one at 64x64 and
+1.6-1.8x at 1920x1080, where every preset samples the finest level and only the step and
+cutoff differ; the subsampled one has not been timed on a GPU yet).
 """
 
 from __future__ import annotations
