@@ -301,7 +301,7 @@ class Renderer:
                 gsize,
                 self.local_size,
                 *args,
-                listed or self._none,
+                self._none if listed is None else listed,
                 np.uint32(stride),
                 np.uint32(listed is not None),
             )
