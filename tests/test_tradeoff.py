@@ -302,3 +302,20 @@ def test_file_scenes_are_checked_before_the_sweep(tmp_path) -> None:
         message = str(err.value)
         assert message.startswith(f"{cfg}:{line}: ") and words in message and more in message, message
         assert "\n" not in message
+
+
+def test_the_grid_measures_a_stride_of_one_once() -> None:
+    cfg = SweepConfig(
+        step_factor=(2.0, 8.0),
+        lod_bias=(0.5,),
+        opacity_cutoff=(0.99,),
+        level_filter=("nearest",),
+        subsample=(1, 2),
+        subsample_tolerance=(0.1, 0.3),
+        subsample_depth_tolerance=(0.05, 0.1),
+    )
+    grid = cfg.grid()
+    assert len(grid) == 2 * (1 + 2 * 2)  # traced once a setting, subsampled with each tolerance pair
+    traced = [c for c in grid if c["subsample"] == 1]
+    assert all((c["subsample_tolerance"], c["subsample_depth_tolerance"]) == (0.1, 0.05) for c in traced)
+    assert len({tuple(c.values()) for c in grid}) == len(grid)
