@@ -19,6 +19,7 @@ from pathlib import Path
 
 from gv.atomic import atomic_output, check_output_path
 from gv.errors import EXIT_OK, GvError
+from gv.runtime.settings import RenderSettings
 
 OUTPUTS = ("tradeoff.json", "tradeoff.csv", "tradeoff.png")
 
@@ -122,11 +123,12 @@ def plot(result: dict, path: Path) -> None:
 
 
 def _subsample(settings: dict) -> str:
-    """'1' (every pixel traced), or stride/tolerance."""
+    """'1' (every pixel traced), or stride/tolerance/depth tolerance."""
     n = settings.get("subsample", 1)
     if n == 1:
         return "1"
-    return f"{n}/{settings['subsample_tolerance']:g}/{settings.get('subsample_depth_tolerance', 0.05):g}"
+    depth = settings.get("subsample_depth_tolerance", RenderSettings.subsample_depth_tolerance)  # older JSON
+    return f"{n}/{settings['subsample_tolerance']:g}/{depth:g}"
 
 
 def preset_table(result: dict) -> str:

@@ -37,7 +37,7 @@ from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
-from gv.runtime.subsample import Subsampler
+from gv.runtime.subsample import Subsampler, round_up
 
 MAX_SIDE = 16384  # pixels per image side
 MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
@@ -308,7 +308,7 @@ class Renderer:
 
         lw, lh = self.local_size
         if settings.subsample == 1:
-            launch_rays((-(-width // lw) * lw, -(-height // lh) * lh), None, 1)
+            launch_rays((round_up(width, lw), round_up(height, lh)), None, 1)
         else:
             inputs = (limit_buf, color_buf, depth_limit is not None, color_in is not None)
             self._subsampler().frame(
@@ -338,9 +338,9 @@ class Renderer:
             cl.enqueue_copy(q, raw, self._trace)
             n = int(raw[0])
             trace = raw[1 : 1 + n * TRACE_FIELDS].copy().view(TRACE_DTYPE)
-        rays = width * height if settings.subsample == 1 else self._subsampler().rays()
         uploads, evictions, bytes_read, bad = cache.update(requested, self.frame, self.producer, settings.max_uploads)
         q.finish()
+        rays = width * height if settings.subsample == 1 else self._subsampler().rays()
         stats = FrameStats(
             frame=self.frame,
             requests=len(requested),

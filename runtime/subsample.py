@@ -43,8 +43,10 @@ class Subsampler:
         self.kernel = cl.Kernel(build(ctx, "render_fill.cl", defines), "fill_level")
         self._list: cl.Buffer | None = None
         self._pixels = 0
-        # the list's count after each level's fill, gathered on the device: one read a frame
+        # the list's count after each level's fill, gathered on the device and read back with
+        # the frame's other results (no round trip of its own)
         self._listed = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, 4 * len(SUBSAMPLE_LEVELS))
+        self._counts = np.zeros(len(SUBSAMPLE_LEVELS), dtype=np.uint32)
         self._first_pass = 0
         self._levels = 0
 
@@ -68,14 +70,14 @@ class Subsampler:
         debug_pixel: int,
     ) -> None:
         """Enqueue the passes of one frame of ``stride`` (> 1) into ``images`` (RGBA, depth);
-        ``rays()`` then tells how many pixels were traced."""
+        ``rays()``, once the queue is finished, tells how many pixels were traced."""
         lw, lh = local
         q = self.ctx.queue
         rgba, depth = images
         limit, color_in, has_limit, has_color_in = inputs
-        grid = (round_up(-(-width // stride), lw), round_up(-(-height // stride), lh))
-        launch_rays(grid, None, stride)
-        self._first_pass = -(-width // stride) * -(-height // stride)
+        cols, rows = -(-width // stride), -(-height // stride)  # the first pass's rays
+        launch_rays((round_up(cols, lw), round_up(rows, lh)), None, stride)
+        self._first_pass = cols * rows
         listed = self._list_for(width * height)
         h, self._levels = stride // 2, 0
         while h >= 1:
@@ -104,9 +106,8 @@ class Subsampler:
             launch_rays((round_up(cols, lw), round_up(-(-cols * rows // round_up(cols, lw)), lh)), listed, 1)
             cl.enqueue_copy(q, self._listed, listed, byte_count=4, dst_offset=4 * self._levels)
             h, self._levels = h // 2, self._levels + 1
+        cl.enqueue_copy(q, self._counts, self._listed, is_blocking=False)
 
     def rays(self) -> int:
-        """Pixels traced by the last frame (waits for it)."""
-        counts = np.zeros(len(SUBSAMPLE_LEVELS), dtype=np.uint32)
-        cl.enqueue_copy(self.ctx.queue, counts, self._listed)
-        return self._first_pass + int(counts[: self._levels].sum())
+        """Pixels traced by the last frame (after the queue has finished it)."""
+        return self._first_pass + int(self._counts[: self._levels].sum())
