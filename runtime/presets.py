@@ -65,10 +65,9 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "filter": "auto",
     },
-    # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66): 3.1x the time of fast (torus 3.32x,
-    # nebula 2.94x), not the 5x hoped for: reading one level instead of two, refining long
-    # steps at density jumps, jumping zero blocks and cheaper steps on CPUs made this preset
-    # cheaper by more than they made the fast one
+    # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66); 69.23 ms in the subsampling sweep, 5.3x
+    # the time of fast there (torus 4.80x, nebula 5.89x; the torus's ratio moves by about
+    # 10 % from run to run at these 1-15 ms views)
     "accurate": {
         "step_factor": 2.0,
         "lod_bias": 0.25,
