@@ -65,9 +65,9 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "filter": "auto",
     },
-    # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66); 69.23 ms in the subsampling sweep, 5.3x
-    # the time of fast there (torus 4.80x, nebula 5.89x; the torus's ratio moves by about
-    # 10 % from run to run at these 1-15 ms views)
+    # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66); in the subsampling sweep 69.23 ms, 5.3x
+    # the time of fast (torus 4.80x, nebula 5.89x), run again 77.09 ms, 6.2x (7.75x, 5.04x):
+    # at these 1-15 ms views the ratio moves from run to run (bench/RESULTS.md)
     "accurate": {
         "step_factor": 2.0,
         "lod_bias": 0.25,
