@@ -10,9 +10,11 @@ silhouette or by an occluder's edge are traced, so they equal the full frame's e
 from __future__ import annotations
 
 import numpy as np
+import pyopencl as cl
 import pytest
 from test_render_scenes import build_full_tree
 
+from gv.cl.programs import build
 from gv.errors import GvInputError
 from gv.runtime.camera import Camera
 from gv.runtime.renderer import Renderer
@@ -155,3 +157,49 @@ def test_the_traced_pixel_is_traced(ctx, blob_file) -> None:
 def test_bad_subsample_settings_are_refused(key, value, message) -> None:
     with pytest.raises(GvInputError, match=message.replace("[", r"\[").replace("]", r"\]")):
         RenderSettings(**{key: value})
+
+
+def run_fill(ctx, defines: dict, rgba: np.ndarray, depth: np.ndarray, h: int, tol: float) -> tuple:
+    """One fill pass of kernels/render_fill.cl on host arrays: (image, depth, listed pixels)."""
+    mf = cl.mem_flags
+    height, width = depth.shape
+    kernel = cl.Kernel(build(ctx, "render_fill.cl", defines), "fill_level")
+    img = cl.Buffer(ctx.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=rgba)
+    dep = cl.Buffer(ctx.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=depth)
+    dummy = cl.Buffer(ctx.context, mf.READ_ONLY, 16)
+    listed = cl.Buffer(ctx.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(1 + width * height, np.uint32))
+    cols, rows = -(-width // h), -(-height // h)
+    gsize = (-(-cols // 8) * 8, -(-rows // 8) * 8)
+    args = (img, dep, dummy, dummy, np.uint32(0), np.uint32(0), np.uint32(width), np.uint32(height))
+    args += (np.uint32(h), np.float32(tol), np.float32(0.1), np.uint32(0xFFFFFFFF), listed)
+    kernel(ctx.queue, gsize, (8, 8), *args)
+    out_rgba, out_depth = np.empty_like(rgba), np.empty_like(depth)
+    out_list = np.empty(1 + width * height, np.uint32)
+    cl.enqueue_copy(ctx.queue, out_rgba, img)
+    cl.enqueue_copy(ctx.queue, out_depth, dep)
+    cl.enqueue_copy(ctx.queue, out_list, listed)
+    return out_rgba, out_depth, out_list[1 : 1 + out_list[0]]
+
+
+@pytest.mark.parametrize("h", [1, 2])
+def test_the_work_group_list_matches_the_per_pixel_list(ctx, h) -> None:
+    """GPUs gather the pixels to trace per work group (GV_LOCAL_COUNTERS) before one global
+    atomic; the list must hold the same pixels, and the filled image be the same, as with one
+    atomic per pixel (the CPU build): in any order, none lost or repeated."""
+    rng = np.random.default_rng(5)
+    height, width = 45, 70  # not multiples of the 8x8 work groups
+    smooth = np.linspace(0.0, 1.0, width, dtype=np.float32)[None, :, None] * np.ones((height, 1, 4), np.float32)
+    noisy = rng.random((height, width, 4), dtype=np.float32)
+    rgba = np.where((np.arange(width) < width // 2)[None, :, None], smooth, noisy).astype(np.float32)
+    depth = np.where(rng.random((height, width)) < 0.1, np.inf, 2.0 + 0.01 * rng.random((height, width)))
+    depth = depth.astype(np.float32)
+    per_pixel = run_fill(ctx, {}, rgba, depth, h, 0.05)
+    grouped = run_fill(ctx, {"GV_LOCAL_COUNTERS": 1}, rgba, depth, h, 0.05)
+    np.testing.assert_array_equal(grouped[0], per_pixel[0])
+    np.testing.assert_array_equal(grouped[1], per_pixel[1])
+    assert len(np.unique(grouped[2])) == len(grouped[2])
+    np.testing.assert_array_equal(np.sort(grouped[2]), np.sort(per_pixel[2]))
+    # both kinds of pixel occur: some filled, some listed
+    todo = ((np.arange(height)[:, None] // h) % 2 == 1) | ((np.arange(width)[None, :] // h) % 2 == 1)
+    todo &= (np.arange(height)[:, None] % h == 0) & (np.arange(width)[None, :] % h == 0)
+    assert 0 < len(per_pixel[2]) < np.count_nonzero(todo)
