@@ -1,11 +1,13 @@
 """Run every benchmark of the project on one device and print one table last.
 
     python bench/run_all.py [--device pocl|nvidia|P:D] [--quick] [--json OUT.json] [--only NAME ...]
+                            [--skip NAME ...] [--limit SECONDS]
 
 Each benchmark is a script ``bench/bench_NAME.py`` taking ``--device`` and ``--json PATH``
 (and ``--quick`` for a reduced size); it prints its own detailed table and writes its rows
 as JSON. This runner collects them into one machine-readable file and a summary table:
-name, size, time, throughput, device.
+name, size, time, throughput, device. ``--limit`` stops a benchmark that runs longer (it is
+listed as failed) so that the table of the others is still printed.
 """
 
 from __future__ import annotations
@@ -60,13 +62,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="reduced sizes (a smoke run)")
     ap.add_argument("--json", default=None, help="write every benchmark's rows here")
     ap.add_argument("--only", nargs="*", default=None, help="run only these benchmarks")
+    ap.add_argument("--skip", nargs="*", default=[], help="leave these benchmarks out")
+    ap.add_argument("--limit", type=float, default=None, help="seconds a benchmark may run (default: no limit)")
     args = ap.parse_args(argv)
+    unknown = sorted(set(args.only or []).union(args.skip) - {name for name, _ in SUITE})
+    if unknown:
+        ap.error(f"no benchmark named {', '.join(unknown)} (the suite: {', '.join(name for name, _ in SUITE)})")
     results, table, failed = {}, [], []
     device_label = args.device or "default (PoCL)"
     with tempfile.TemporaryDirectory() as tmp:
         for name, quick_args in SUITE:
             script = HERE / f"bench_{name}.py"
-            if args.only is not None and name not in args.only:
+            if (args.only is not None and name not in args.only) or name in args.skip:
                 continue
             if not script.exists():
                 print(f"== {name}: no bench/bench_{name}.py", file=sys.stderr)
@@ -80,9 +87,14 @@ def main(argv: list[str] | None = None) -> int:
                 cmd += quick_args
             print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
             t0 = time.perf_counter()
-            proc = subprocess.run(cmd)
-            if proc.returncode != 0 or not out.exists():
-                print(f"== {name}: failed (exit {proc.returncode})", file=sys.stderr)
+            try:
+                returncode = subprocess.run(cmd, timeout=args.limit).returncode
+            except subprocess.TimeoutExpired:
+                print(f"== {name}: stopped after {args.limit:g} s", file=sys.stderr)
+                failed.append(name)
+                continue
+            if returncode != 0 or not out.exists():
+                print(f"== {name}: failed (exit {returncode})", file=sys.stderr)
                 failed.append(name)
                 continue
             doc = json.loads(out.read_text())
