@@ -304,6 +304,7 @@ inline void gv_trace(__global float *trace, uint *count, float ev, float t, floa
 typedef struct {
     gv_accum acc;
     uint hits, misses, n_trace;
+    uint steps; /* march iterations: the work of the ray, free of timing noise */
     bool tracing;
     gv_anchor anchor; /* the tree is the same in every instance: it serves them all */
 } gv_ray_state;
@@ -384,7 +385,8 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
     /* exp(-sigma_prev * ds_prev) of the last sample composited, ds_prev < 0 when the last step
      * was not a sample: a step as long as the last one reuses it in the refinement test */
     float trans_prev = 1.0f, ds_prev = -1.0f;
-    for (uint step = 0u; s < L && step < P->max_steps; ++step) {
+    uint step = 0u;
+    for (; s < L && step < P->max_steps; ++step) {
         float tcam = t0 + s;
         /* the cone's diameter is a world length; in model units it shrinks with the scale */
         float diam = (P->diam0 + P->spread * tcam * sc) / sc;
@@ -517,9 +519,12 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                          V->origin.xyz + um * size, sm.d, 1.0f - R->acc.T, ds * sc);
             s += ds;
         }
-        if (1.0f - R->acc.T >= P->opacity_cutoff)
+        if (1.0f - R->acc.T >= P->opacity_cutoff) {
+            ++step;
             break;
+        }
     }
+    R->steps += step; /* counted once: an increment through R in the loop slows PoCL's loop */
 }
 
 /* Slab test of a BVH box: (entry, exit) world distances along the ray, entry clamped at 0. */
@@ -543,6 +548,16 @@ inline bool gv_box_useful(float2 span, float after, float before, float tlim)
 #define GV_BVH_STACK 64
 #define GV_BATCH 8 /* instances ordered per BVH pass */
 
+/* Adds v to the 64-bit count c[0] + 2^32 c[1]: a frame's steps can pass 2^32 (4K, long rays);
+ * each add that wraps the low word carries one into the high word, so the sum is exact once
+ * every add is done (no 64-bit atomics needed). */
+inline void gv_add_wide(__global uint *c, uint v)
+{
+    uint old = atomic_add(c, v);
+    if (old + v < old)
+        atomic_inc(c + 1);
+}
+
 __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
                      GV_POOL_PARAMS, __global const gv_instance *instances, __global const gv_bvh_node *bvh,
                      __global const float *limit, __global const float4 *color_in, __global float4 *rgba,
@@ -553,10 +568,11 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     /* Hit/miss counters: GPUs sum them per work group first (one global atomic per group);
      * on CPUs (PoCL) a barrier costs more than the atomics it saves, twice the frame time. */
 #ifdef GV_LOCAL_COUNTERS
-    __local uint l_hits, l_misses;
+    __local uint l_hits, l_misses, l_steps;
     if (get_local_id(0) == 0 && get_local_id(1) == 0) {
         l_hits = 0u;
         l_misses = 0u;
+        l_steps = 0u;
     }
     barrier(CLK_LOCAL_MEM_FENCE);
 #endif
@@ -579,6 +595,7 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     gv_ray_state R;
     R.hits = 0u;
     R.misses = 0u;
+    R.steps = 0u;
     R.anchor.node = GV_NONE;
 
     if (active) {
@@ -720,25 +737,31 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
         rgba[pixel] = (float4)(R.acc.C + R.acc.T * behind.xyz, 1.0f - R.acc.T * (1.0f - behind.w));
         depth[pixel] = isinf(R.acc.depth) ? tlim : R.acc.depth;
     }
-    uint hits = R.hits, misses = R.misses;
+    uint hits = R.hits, misses = R.misses, steps = R.steps;
 
 #ifdef GV_LOCAL_COUNTERS
     if (hits)
         atomic_add(&l_hits, hits);
     if (misses)
         atomic_add(&l_misses, misses);
+    if (steps)
+        atomic_add(&l_steps, steps);
     barrier(CLK_LOCAL_MEM_FENCE);
     if (get_local_id(0) == 0 && get_local_id(1) == 0) {
         if (l_hits)
             atomic_add(&counters[0], l_hits);
         if (l_misses)
             atomic_add(&counters[1], l_misses);
+        if (l_steps)
+            gv_add_wide(counters + 2, l_steps);
     }
 #else
     if (hits)
         atomic_add(&counters[0], hits);
     if (misses)
         atomic_add(&counters[1], misses);
+    if (steps)
+        gv_add_wide(counters + 2, steps);
 #endif
 }
 

@@ -56,6 +56,7 @@ class FrameStats:
     bytes_read: int = 0  # stored bytes read from the file
     bytes_uploaded: int = 0  # raw brick bytes sent to the device
     rays: int = 0  # pixels traced (all of them, unless the frame was subsampled)
+    steps: int = 0  # march iterations of all rays: their work, which timing noise does not blur
     wall_s: float = 0.0
     kernels: dict[str, tuple[int, float]] = field(default_factory=dict)  # name -> (launches, seconds)
 
@@ -160,7 +161,8 @@ class Renderer:
         )
         self._volume = cl.Buffer(c, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.asarray(vol, dtype=VOLUME_DTYPE))
         self._params = cl.Buffer(c, mf.READ_ONLY, PARAMS_DTYPE.itemsize)
-        self._counters = cl.Buffer(c, mf.READ_WRITE, 8)
+        # hits, misses, march steps (low and high words)
+        self._counters = cl.Buffer(c, mf.READ_WRITE, 16)
         self._trace = cl.Buffer(c, mf.READ_WRITE, 4 * (1 + TRACE_MAX * TRACE_FIELDS))
         self._size = (0, 0)
         self.frame = 0
@@ -286,7 +288,7 @@ class Renderer:
         inst_buf, bvh_buf, n_bvh = self.instances.device_buffers(np.asarray(camera.position, dtype=np.float64))
         params["n_bvh"] = n_bvh
         self.timer.record("write_params", cl.enqueue_copy(q, self._params, params.tobytes()))
-        self.timer.record("clear_counters", cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 8))
+        self.timer.record("clear_counters", cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 16))
         cache = self.cache
         args = (
             *(self._params, self._volume, cache.nodes, *cache.pool_args(), cache.zero_masks, inst_buf, bvh_buf),
@@ -327,7 +329,7 @@ class Renderer:
         shape = (height, width) if download else (0, 0)
         rgba = np.zeros((*shape, 4), dtype=np.float32)
         depth = np.zeros(shape, dtype=np.float32)
-        counters = np.zeros(2, dtype=np.uint32)
+        counters = np.zeros(4, dtype=np.uint32)
         if download:
             self.timer.record("read_rgba", cl.enqueue_copy(q, rgba, self._rgba))
             self.timer.record("read_depth", cl.enqueue_copy(q, depth, self._depth))
@@ -349,6 +351,7 @@ class Renderer:
             bad_bricks=bad,
             hits=int(counters[0]),
             misses=int(counters[1]),
+            steps=int(counters[2]) + (int(counters[3]) << 32),
             bytes_read=bytes_read,
             bytes_uploaded=uploads * cache.raw_size,
             rays=rays,

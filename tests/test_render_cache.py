@@ -200,7 +200,7 @@ def test_auto_filter_is_the_software_one_on_cpus_and_images_on_gpus(ctx, sphere)
 
 def test_work_group_shape_changes_no_pixel(ctx, sphere) -> None:
     """The render kernel's work-group shape is a tuning knob of the device: every shape draws
-    the same image and counts the same hits (the counters are summed per group on GPUs); a
+    the same image and counts the same hits and steps (the counters are summed per group on GPUs); a
     shape of no pixels or larger than the device takes is refused naming the limit."""
     from gv.errors import GvInputError
 
@@ -209,10 +209,10 @@ def test_work_group_shape_changes_no_pixel(ctx, sphere) -> None:
         with Renderer(ctx, sphere, local_size=shape) as r:
             r.render_until_converged(VIEWS[0], W, H, SETTINGS)
             frame = r.render(VIEWS[0], W, H, SETTINGS)
-            results.append((frame.rgba, frame.depth, frame.stats.hits, frame.stats.misses))
-    for rgba, depth, hits, misses in results[1:]:
+            results.append((frame.rgba, frame.depth, frame.stats.hits, frame.stats.misses, frame.stats.steps))
+    for rgba, depth, hits, misses, steps in results[1:]:
         assert np.array_equal(rgba, results[0][0]) and np.array_equal(depth, results[0][1])
-        assert (hits, misses) == results[0][2:]
+        assert (hits, misses, steps) == results[0][2:] and steps > 0
     with pytest.raises(GvInputError, match="local size"):
         Renderer(ctx, sphere, local_size=(0, 8))
     with pytest.raises(GvInputError, match="work items on"):

@@ -153,3 +153,36 @@ def test_nearest_level_filter_reads_one_level_and_stays_exact_on_a_linear_field(
     assert np.abs(res.rgba[..., 3] - expected).max() < 10 * tol(ctx, "sw")
     with pytest.raises(GvInputError, match="level-filter"):
         RenderSettings(level_filter="cubic")
+
+
+@pytest.mark.parametrize("step_factor", [0.25, 1.0])
+def test_march_steps_are_counted(ctx, slab_file, step_factor) -> None:
+    """FrameStats.steps sums the march iterations of every ray: through the slab's unit chord at
+    its finest level (voxels of 1/8), a step factor f takes 8/f steps a ray; a view that misses
+    the object takes none."""
+    cam = Camera((0.5, 0.5, 4.0), (0.5, 0.5, 0.0), ortho_height=0.8)
+    s = RenderSettings(step_factor=step_factor, density_scale=3.0, opacity_cutoff=1.0)
+    with Renderer(ctx, slab_file, filter="sw") as r:
+        res = converged(r, cam, 8, 8, s)
+        away = r.render(Camera((0.5, 0.5, 4.0), (0.5, 0.5, 8.0), ortho_height=0.8), 8, 8, s)
+    per_ray = 8 / step_factor
+    assert 64 * per_ray <= res.stats.steps <= 64 * (per_ray + 1)
+    assert away.stats.steps == 0
+
+
+def test_the_wide_step_count_carries(ctx) -> None:
+    """The frame's step count is two 32-bit words added with a carry (kernels/render.cl): adds
+    that pass 2^32 carry into the high word, exactly."""
+    import pyopencl as cl
+
+    from gv.cl.programs import build_source, kernel_source
+
+    source = kernel_source("render.cl")
+    start = source.index("inline void gv_add_wide")
+    helper = source[start : source.index("}", start) + 1]
+    program = build_source(ctx, helper + "\n__kernel void add(__global uint *c, uint v) { gv_add_wide(c, v); }", "wide")
+    counts = np.array([0xFFFF_0000, 7], dtype=np.uint32)
+    buf = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR, hostbuf=counts)
+    program.add(ctx.queue, (4096,), None, buf, np.uint32(1000))
+    cl.enqueue_copy(ctx.queue, counts, buf)
+    assert int(counts[0]) + (int(counts[1]) << 32) == 0xFFFF_0000 + (7 << 32) + 4096 * 1000
