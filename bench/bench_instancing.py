@@ -30,7 +30,9 @@ time with the image left on the device (``download=False``; this includes rebuil
 camera-relative instance records and BVH boxes on the host). ``ratio`` is render time over
 the one-instance time of the same path; ``ns/px`` is the render time per covered pixel (opacity
 above 0.05) and ``px ratio`` that over the one-instance figure: the cost of instancing itself,
-with the pixels each case covers divided out. Goals: 27 instances <= 1.2x one instance,
+with the pixels each case covers divided out; ``Msteps`` counts the march steps of all rays
+of a frame (FrameStats.steps: the work, which timing noise does not blur) and ``st ratio``
+that over the one-instance count. Goals: 27 instances <= 1.2x one instance,
 10,000 at >= 60 fps at 1920x1080 on one H100/H200.
 """
 
@@ -162,12 +164,14 @@ class Case:
         self.cold_s = time.perf_counter() - t
         self.render_s: list[float] = []
         self.wall_s: list[float] = []
+        self.steps = 0  # march steps of a warm frame (the same every frame: the work, without noise)
 
     def frame(self) -> None:
         t = time.perf_counter()
         res = self.renderer.render(self.cam, self.w, self.h, self.settings, download=False)
         self.wall_s.append(time.perf_counter() - t)
         self.render_s.append(res.stats.render_s)
+        self.steps = res.stats.steps
 
     def row(self) -> dict:
         self.renderer.close()
@@ -189,6 +193,7 @@ class Case:
             "cold_converged": self.cold.stats.converged,
             "cold_wall_s": self.cold_s,
             "coverage": float((self.cold.rgba[..., 3] > 0.05).mean()),
+            "steps": self.steps,
         }
 
 
@@ -240,13 +245,16 @@ def main(argv: list[str] | None = None) -> int:
                 for case in cases:
                     case.frame()
             base: dict[bool, float] = {}
+            base_steps: dict[bool, int] = {}
             base_px: dict[bool, float | None] = {}
             for case in cases:
                 row = case.row()
                 row["scene"] = object_name
                 if case.count == 1:
                     base[case.bvh] = row["seconds"]
+                    base_steps[case.bvh] = row["steps"]
                 row["ratio"] = row["seconds"] / base[case.bvh] if case.bvh in base else None
+                row["steps_ratio"] = row["steps"] / base_steps[case.bvh] if base_steps.get(case.bvh) else None
                 covered = row["coverage"] * w * h
                 row["ns_per_covered_pixel"] = 1e9 * row["seconds"] / covered if covered else None
                 if case.count == 1:
@@ -258,15 +266,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\ndevice: {ctx.info.label}\nobject: {object_name}\n")
         print(
             f"{'instances':>9} {'path':>5} {'size':>10} {'render ms':>10} {'fps':>8} {'ratio':>6} "
-            f"{'frame ms':>9} {'wall fps':>8} {'cold fr':>7} {'coverage':>8} {'ns/px':>7} {'px ratio':>8}"
+            f"{'frame ms':>9} {'wall fps':>8} {'cold fr':>7} {'coverage':>8} {'ns/px':>7} {'px ratio':>8} "
+            f"{'Msteps':>8} {'st ratio':>8}"
         )
         for r in rows:
             ratio = f"{r['ratio']:.2f}x" if r["ratio"] is not None else ""
             px_ratio = f"{r['ratio_per_covered_pixel']:.2f}x" if r["ratio_per_covered_pixel"] else ""
+            steps_ratio = f"{r['steps_ratio']:.2f}x" if r["steps_ratio"] else ""
             print(
                 f"{r['instances']:>9} {r['path']:>5} {r['size']:>10} {r['render_ms_median']:10.2f} {r['fps']:8.2f} "
                 f"{ratio:>6} {r['frame_wall_ms_median']:9.1f} {r['wall_fps']:8.2f} {r['cold_frames']:7d} "
-                f"{r['coverage']:8.3f} {r['ns_per_covered_pixel'] or 0:7.2f} {px_ratio:>8}"
+                f"{r['coverage']:8.3f} {r['ns_per_covered_pixel'] or 0:7.2f} {px_ratio:>8} "
+                f"{r['steps'] / 1e6:8.3f} {steps_ratio:>8}"
             )
         if args.json:
             doc = {"bench": "instancing", "device": ctx.info.label, "scene": object_name, "rows": rows}
