@@ -152,7 +152,8 @@ def preset_table(result: dict) -> str:
         lines.append(
             f"{scene}: accurate {acc:.2f} dB ({'met' if g['accurate_45db'] else 'NOT met'} 45 dB), fast "
             f"{fast:.2f} dB ({'met' if g['fast_30db'] else 'NOT met'} 30 dB), {sp:.2f}x quicker "
-            f"({'met' if g['fast_5x'] else 'NOT met'} 5x)" + ("" if math.isfinite(sp) else " (no timing)")
+            f"({'met' if g['fast_5x'] else 'NOT met'} 5x; {g['steps_fast_vs_accurate']:.2f}x fewer march steps)"
+            + ("" if math.isfinite(sp) else " (no timing)")
         )
     refs = [r for r in result.get("references", []) if "centre_vs_pixel_psnr" in r]
     if refs:

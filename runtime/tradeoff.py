@@ -188,6 +188,7 @@ class Sweep:
             out.append(
                 {"scene": scene, "view": view} | knobs | settings
                 | {"seconds": best, "frames_to_converge": len(cold.history), "converged": cold.stats.converged}
+                | {"rays": last.stats.rays, "steps": last.stats.steps}
                 | {"bytes_streamed": v["bytes_read"], "file_bytes": v["file_bytes"]}
                 | {k: v[k] for k in ("bricks_resident", "bricks_in_file", "deepest_level_resident")}
                 | image_errors(last.rgba, ref.rgba)
@@ -268,6 +269,7 @@ def choose_presets(rows: list[dict], cfg: SweepConfig) -> tuple[dict, list[dict]
             groups.setdefault(_settings_key(r), []).append(r)
     configs = [
         {"settings": dict(zip(RENDER_KNOBS, key, strict=True)), "seconds": sum(r["seconds"] for r in g)}
+        | {"steps": sum(r["steps"] for r in g)}
         | {"worst_psnr": min(r["psnr"] for r in g), "worst_rmse": max(r["rmse"] for r in g)}
         | {"max_error": max(r["max_error"] for r in g), "bytes_streamed": sum(r["bytes_streamed"] for r in g)}
         | ({"worst_pixel_psnr": min(r["pixel_psnr"] for r in g)} if "pixel_psnr" in g[0] else {})
@@ -303,11 +305,14 @@ def goals(rows: list[dict], presets: dict, scenes: list[str]) -> dict:
             key = tuple(p["settings"][k] for k in RENDER_KNOBS)
             g = [r for r in rows if r["group"] == "grid" and r["scene"] == scene and _settings_key(r) == key]
             per[name] = {"seconds": sum(r["seconds"] for r in g), "worst_psnr": min(r["psnr"] for r in g)}
+            per[name]["steps"] = sum(r["steps"] for r in g)
             if "pixel_psnr" in g[0]:
                 per[name]["worst_pixel_psnr"] = min(r["pixel_psnr"] for r in g)
         speedup = per["accurate"]["seconds"] / per["fast"]["seconds"]
         out[scene] = per | {
             "speedup_fast_vs_accurate": speedup,
+            # the same in march steps: the work the presets do, free of timing noise
+            "steps_fast_vs_accurate": per["accurate"]["steps"] / max(per["fast"]["steps"], 1),
             "accurate_45db": per["accurate"]["worst_psnr"] >= 45.0,
             "fast_30db": per["fast"]["worst_psnr"] > 30.0,
             "fast_5x": speedup >= 5.0,

@@ -26,7 +26,7 @@ from gv.runtime.reference import image_errors, march, pixel_average, reference_g
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.sweep_config import FileScene, SweepConfig, default_scenes, load_config
-from gv.runtime.tradeoff import Sweep, choose_presets, pareto_front
+from gv.runtime.tradeoff import RENDER_KNOBS, Sweep, choose_presets, pareto_front
 
 RMSE_45DB = 10 ** (-45 / 20)
 
@@ -96,7 +96,7 @@ def test_presets_are_the_fastest_reaching_each_target() -> None:
                         | {"level_filter": "linear", "subsample": 1, "subsample_tolerance": 0.05}
                         | {"subsample_depth_tolerance": 0.05}
                         | {"seconds": sec / 2, "psnr": psnr - view, "rmse": rmse, "max_error": rmse}
-                        | {"bytes_streamed": 0})  # fmt: skip
+                        | {"bytes_streamed": 0, "steps": 100})  # fmt: skip
     presets, configs = choose_presets(rows, cfg)
     assert [presets[n]["settings"]["step_factor"] for n in ("fast", "balanced", "accurate")] == [0.0, 2.0, 3.0]
     assert all(p["target_met"] for p in presets.values())
@@ -125,6 +125,17 @@ def test_tradeoff_command_end_to_end(tmp_path) -> None:
         assert 0 < row["bytes_streamed"] <= row["file_bytes"]
         # a measured error must stand above the reference's own step-halving change
         assert row["rmse"] > 3 * doc["references"][0]["rmse"]
+    # the work of each configuration, counted: shorter steps take more of them; subsampled
+    # frames trace fewer rays
+    grid = [r for r in doc["rows"] if r["group"] == "grid"]
+    for r in grid:
+        like = dict(r, step_factor=2.0)
+        longer = [q for q in grid if all(q[k] == like[k] for k in RENDER_KNOBS)]
+        if r["step_factor"] == 0.5:
+            assert r["steps"] > 1.5 * longer[0]["steps"]
+        assert r["rays"] == 24 * 24 if r["subsample"] == 1 else r["rays"] < 24 * 24
+    goal = doc["goals"]["torus"]
+    assert goal["steps_fast_vs_accurate"] == goal["accurate"]["steps"] / goal["fast"]["steps"]
     fine = [r for r in doc["rows"] if r["group"] == "grid" and r["lod_bias"] == 0.3]
     coarse = [r for r in doc["rows"] if r["group"] == "grid" and r["lod_bias"] == 1.0]
     assert min(r["psnr"] for r in fine) > max(r["psnr"] for r in coarse)  # finer levels, less error
