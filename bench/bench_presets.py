@@ -8,7 +8,8 @@ the presets; the error of a configuration does not depend on the device (the sam
 software filter), its time does. This times the three presets of runtime/presets.py alone on
 the sweep's bakes (torus and nebula, depth 6, 8^3 bricks) and views (three 64x64 views), as
 the sweep does: the render kernel's device time, best of ``--frames`` warm frames, summed over
-the views; then the fast preset's speed-up over the accurate one per scene. ``--sizes`` times
+the views; then the fast preset's speed-up over the accurate one per scene, and its ratio of
+march steps (FrameStats.steps: the work, which timing noise does not blur). ``--sizes`` times
 the same views at other image sizes too (on a GPU the sweep's 64x64 keeps only a few warps
 busy, so its times are the latency of the longest rays; larger images show the throughput).
 ``--filters`` times each preset with each of these brick filters instead of its own ("auto":
@@ -66,35 +67,42 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--empty-runs {args.empty_runs}: a list of on and off")
     ctx = get_context(args.device)
     cams = [orbit(d, az, el) for d, az, el in cfg.views]
-    rows, speedups = [], {}
+    rows, speedups, step_ratios = [], {}, {}
     with tempfile.TemporaryDirectory(prefix="gv-bench-presets-") as tmp:
         for scene, params in default_scenes().items():
             path = Path(tmp) / f"{scene}.gvo"
             bake(ctx, dataclasses.replace(params, brick=cfg.brick[0], max_depth=cfg.max_depth[0]), path)
             for (width, height), chosen, empty_runs in itertools.product(sizes, filters, runs):
-                seconds = {}
+                seconds: dict[str, float] = {}
+                steps: dict[str, int] = {}
                 size = f"{width}x{height}x{len(cams)} views"
                 tag = ("" if chosen is None else f" {chosen}") + ("" if empty_runs else " no-runs")
                 for name, preset in PRESETS.items():
                     knobs = {k: v for k, v in preset.items() if k != "filter"}
                     s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
                     filter = resolve_filter(ctx, str(preset["filter"] if chosen is None else chosen))
-                    total = 0.0
+                    total, total_steps = 0.0, 0
                     for cam in cams:
                         with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=filter, empty_runs=empty_runs) as r:
-                            total += warm_render_time(r, cam, width, height, s, args.frames)[0]
-                    seconds[name] = total
+                            best, _, last = warm_render_time(r, cam, width, height, s, args.frames)
+                            total += best
+                            total_steps += last.stats.steps
+                    seconds[name], steps[name] = total, total_steps
                     case = f"{scene} {name}{tag}"
                     row = {"case": case, "size": size, "filter": filter, "empty_runs": empty_runs}
-                    row |= {"seconds": total, "fps": len(cams) / total}
+                    row |= {"seconds": total, "fps": len(cams) / total, "steps": total_steps}
                     rows.append(row)
-                    print(f"{scene:>7} {width}x{height} {name:>9}{tag} ({filter}): {total * 1e3:8.3f} ms", flush=True)
-                speedups[f"{scene} {width}x{height}{tag}"] = seconds["accurate"] / seconds["fast"]
+                    print(f"{scene:>7} {width}x{height} {name:>9}{tag} ({filter}): {total * 1e3:8.3f} ms, "
+                          f"{total_steps / 1e6:8.3f} M steps", flush=True)  # fmt: skip
+                key = f"{scene} {width}x{height}{tag}"
+                speedups[key] = seconds["accurate"] / seconds["fast"]
+                step_ratios[key] = steps["accurate"] / max(steps["fast"], 1)
     print(f"\ndevice: {ctx.info.label}")
     for case, x in speedups.items():
-        print(f"{case}: fast is {x:.2f}x quicker than accurate (goal 5x)")
+        print(f"{case}: fast is {x:.2f}x quicker than accurate (goal 5x), {step_ratios[case]:.2f}x fewer march steps")
     if args.json:
         doc = {"bench": "presets", "device": ctx.info.label, "rows": rows, "speedup_fast_vs_accurate": speedups}
+        doc["steps_fast_vs_accurate"] = step_ratios
         Path(args.json).write_text(json.dumps(doc, indent=1))
     return 0
 
