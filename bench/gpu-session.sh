@@ -49,6 +49,9 @@ step "${GV_TRADEOFF_S:-550}" tradeoff python3 bench_tradeoff.py --device nvidia 
 # adaptive subsampling of the fast preset's settings, against them traced at every pixel
 step 200 subsample python3 bench_subsample.py --device nvidia --sizes 64x64,512x512,1920x1080 \
     --subsample 2,4,8 --tolerance 0.3 --depth-tolerance 0.1 --json "$res/subsample.json"
+# the same for the fast preset's stride alone (a shorter call)
+step 90 subsample4 python3 bench_subsample.py --device nvidia --sizes 64x64,512x512,1920x1080 \
+    --subsample 4 --tolerance 0.3 --depth-tolerance 0.1 --json "$res/subsample4.json"
 # (with and without empty runs: `--empty-runs on,off`, H200 2026-12-16 in bench/RESULTS.md)
 step 100 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,1920x1080 --json "$res/presets.json"
 step 240 filters python3 -m gv.runtime.cli tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"
