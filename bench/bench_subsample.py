@@ -92,12 +92,13 @@ def main(argv: list[str] | None = None) -> int:
                         subsample_depth_tolerance=args.depth_tolerance,
                         **knobs,  # type: ignore[arg-type]
                     )
-                    total, rays, worst = 0.0, 0, float("inf")
+                    total, rays, steps, worst = 0.0, 0, 0, float("inf")
                     for view, (r, cam) in enumerate(zip(by_name[name], cams, strict=True)):
                         r.render_until_converged(cam, width, height, s)
                         frames = [r.render(cam, width, height, s) for _ in range(args.frames)]
                         total += min(f.stats.render_s for f in frames)
                         rays += frames[-1].stats.rays
+                        steps += frames[-1].stats.steps
                         if stride == 1:
                             full_images[(name, view)] = frames[-1].rgba
                         else:
@@ -107,11 +108,12 @@ def main(argv: list[str] | None = None) -> int:
                     row = {"case": case, "scene": scene, "size": f"{width}x{height}", "preset": name}
                     row |= {"subsample": stride}
                     row |= {"tolerance": tol, "seconds": total, "rays": rays / (width * height * len(cams))}
-                    row |= {"psnr_vs_full": worst if stride > 1 else None}
+                    row |= {"psnr_vs_full": worst if stride > 1 else None, "steps": steps}
                     rows.append(row)
                     db = f"{worst:6.2f} dB" if stride > 1 else "    full"
                     print(f"{scene:>7} {width}x{height} {name:>9} subsample {stride} tol {tol:4.2f}: "
-                          f"{total * 1e3:8.3f} ms  rays {100 * row['rays']:5.1f} %  {db}", flush=True)  # fmt: skip
+                          f"{total * 1e3:8.3f} ms  rays {100 * row['rays']:5.1f} %  {steps / 1e6:8.3f} M steps  {db}",
+                          flush=True)  # fmt: skip
                 for _, rs in renderers:
                     for r in rs:
                         r.close()
@@ -120,9 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         if row["preset"] == "accurate" and row["subsample"] == 1:
             base = row
         else:
-            x = base["seconds"] / row["seconds"]
+            x, w = base["seconds"] / row["seconds"], base["steps"] / max(row["steps"], 1)
             print(f"{row['scene']} {row['size']} {row['preset']} subsample {row['subsample']} "
-                  f"tol {row['tolerance']}: {x:.2f}x quicker than accurate")  # fmt: skip
+                  f"tol {row['tolerance']}: {x:.2f}x quicker than accurate, {w:.2f}x fewer march steps")  # fmt: skip
     if args.json:
         doc = {"bench": "subsample", "device": ctx.info.label, "rows": rows}
         Path(args.json).write_text(json.dumps(doc, indent=1))
