@@ -39,6 +39,11 @@ FULL = SweepConfig(
     lod_bias=(0.25, 0.35, 0.5, 0.6, 0.7, 1.0),
     opacity_cutoff=(0.95, 0.98, 0.995),
     level_filter=("linear", "nearest"),
+    # traced at every pixel, and subsampled as the fast preset is (bench/tradeoff_subsample.toml
+    # sweeps the strides and tolerances): the suite's sweep then holds the presets' settings
+    subsample=(1, 4),
+    subsample_tolerance=(0.3,),
+    subsample_depth_tolerance=(0.1,),
     max_depth=(6, 5),  # depth 5 leaves the torus 0.6 dB short of 45 dB at lod_bias 0.25
     frames=5,  # the best of 5 warm frames: robust to other processes on a shared CPU
     reference_dt=0.002,  # halving it changes the image by ~70 dB (reported in the JSON)
