@@ -67,7 +67,8 @@ PRESETS: dict[str, dict[str, object]] = {
     },
     # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66); in the subsampling sweep 69.23 ms, 5.3x
     # the time of fast (torus 4.80x, nebula 5.89x), run again 77.09 ms, 6.2x (7.75x, 5.04x):
-    # at these 1-15 ms views the ratio moves from run to run (bench/RESULTS.md)
+    # at these 1-15 ms views the ratio moves from run to run; the march steps, which do not,
+    # are 10x fewer for fast on both scenes (bench/RESULTS.md)
     "accurate": {
         "step_factor": 2.0,
         "lod_bias": 0.25,
