@@ -524,7 +524,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
             break;
         }
     }
-    R->steps += step; /* counted once: an increment through R in the loop slows PoCL's loop */
+    R->steps += step; /* once per instance, not through R at every iteration */
 }
 
 /* Slab test of a BVH box: (entry, exit) world distances along the ray, entry clamped at 0. */
