@@ -55,4 +55,14 @@ inline int3 gv_clamp3i(int3 v, int lo, int hi)
                   v.z < lo ? lo : (v.z > hi ? hi : v.z));
 }
 
+/* Adds v to the 64-bit count c[0] + 2^32 c[1]: a frame's steps can pass 2^32 (4K, long rays);
+ * each add that wraps the low word carries one into the high word, so the sum is exact once
+ * every add is done (no 64-bit atomics needed). */
+inline void gv_add_wide(__global uint *c, uint v)
+{
+    uint old = atomic_add(c, v);
+    if (old + v < old)
+        atomic_inc(c + 1);
+}
+
 #endif

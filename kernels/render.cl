@@ -548,16 +548,6 @@ inline bool gv_box_useful(float2 span, float after, float before, float tlim)
 #define GV_BVH_STACK 64
 #define GV_BATCH 8 /* instances ordered per BVH pass */
 
-/* Adds v to the 64-bit count c[0] + 2^32 c[1]: a frame's steps can pass 2^32 (4K, long rays);
- * each add that wraps the low word carries one into the high word, so the sum is exact once
- * every add is done (no 64-bit atomics needed). */
-inline void gv_add_wide(__global uint *c, uint v)
-{
-    uint old = atomic_add(c, v);
-    if (old + v < old)
-        atomic_inc(c + 1);
-}
-
 __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
                      GV_POOL_PARAMS, __global const gv_instance *instances, __global const gv_bvh_node *bvh,
                      __global const float *limit, __global const float4 *color_in, __global float4 *rgba,

@@ -44,6 +44,10 @@ MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
 LOCAL = (8, 8)  # work-group shape of the render kernel: a warp is 8 x 4 pixels (bench/RESULTS.md)
 
 
+# the render kernel's frame counters (uint32): brick hits, misses, march steps (low, high word)
+COUNTERS = 4
+
+
 @dataclass
 class FrameStats:
     frame: int
@@ -161,8 +165,7 @@ class Renderer:
         )
         self._volume = cl.Buffer(c, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.asarray(vol, dtype=VOLUME_DTYPE))
         self._params = cl.Buffer(c, mf.READ_ONLY, PARAMS_DTYPE.itemsize)
-        # hits, misses, march steps (low and high words)
-        self._counters = cl.Buffer(c, mf.READ_WRITE, 16)
+        self._counters = cl.Buffer(c, mf.READ_WRITE, 4 * COUNTERS)
         self._trace = cl.Buffer(c, mf.READ_WRITE, 4 * (1 + TRACE_MAX * TRACE_FIELDS))
         self._size = (0, 0)
         self.frame = 0
@@ -288,7 +291,8 @@ class Renderer:
         inst_buf, bvh_buf, n_bvh = self.instances.device_buffers(np.asarray(camera.position, dtype=np.float64))
         params["n_bvh"] = n_bvh
         self.timer.record("write_params", cl.enqueue_copy(q, self._params, params.tobytes()))
-        self.timer.record("clear_counters", cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 16))
+        clear = cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 4 * COUNTERS)
+        self.timer.record("clear_counters", clear)
         cache = self.cache
         args = (
             *(self._params, self._volume, cache.nodes, *cache.pool_args(), cache.zero_masks, inst_buf, bvh_buf),
@@ -329,7 +333,7 @@ class Renderer:
         shape = (height, width) if download else (0, 0)
         rgba = np.zeros((*shape, 4), dtype=np.float32)
         depth = np.zeros(shape, dtype=np.float32)
-        counters = np.zeros(4, dtype=np.uint32)
+        counters = np.zeros(COUNTERS, dtype=np.uint32)
         if download:
             self.timer.record("read_rgba", cl.enqueue_copy(q, rgba, self._rgba))
             self.timer.record("read_depth", cl.enqueue_copy(q, depth, self._depth))

@@ -11,10 +11,12 @@ import dataclasses
 import math
 
 import numpy as np
+import pyopencl as cl
 import pytest
 from test_render_scenes import build_full_tree, build_level2_blocks, unit_cube_chords
 
 from gv.cl.device import POCL_PLATFORM
+from gv.cl.programs import build_source
 from gv.errors import GvInputError
 from gv.runtime.camera import Camera
 from gv.runtime.renderer import Renderer
@@ -171,16 +173,10 @@ def test_march_steps_are_counted(ctx, slab_file, step_factor) -> None:
 
 
 def test_the_wide_step_count_carries(ctx) -> None:
-    """The frame's step count is two 32-bit words added with a carry (kernels/render.cl): adds
+    """The frame's step count is two 32-bit words added with a carry (kernels/gv_common.h): adds
     that pass 2^32 carry into the high word, exactly."""
-    import pyopencl as cl
-
-    from gv.cl.programs import build_source, kernel_source
-
-    source = kernel_source("render.cl")
-    start = source.index("inline void gv_add_wide")
-    helper = source[start : source.index("}", start) + 1]
-    program = build_source(ctx, helper + "\n__kernel void add(__global uint *c, uint v) { gv_add_wide(c, v); }", "wide")
+    source = '#include "gv_common.h"\n__kernel void add(__global uint *c, uint v) { gv_add_wide(c, v); }'
+    program = build_source(ctx, source, "wide")
     counts = np.array([0xFFFF_0000, 7], dtype=np.uint32)
     buf = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR, hostbuf=counts)
     program.add(ctx.queue, (4096,), None, buf, np.uint32(1000))
