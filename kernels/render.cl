@@ -572,7 +572,17 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     uint x, y;
     bool active;
     if (from_list) {
-        uint i = get_global_id(1) * (uint)get_global_size(0) + get_global_id(0);
+#ifdef GV_SPREAD_LIST
+        /* list entry j to lane j / G of work group j mod G: CPUs hand each thread a run of
+         * consecutive groups, so a list packed into the first groups would run on one thread
+         * (on PoCL, 2 cores, the fast preset's frames took 1.4x as long) */
+        uint groups = (uint)(get_num_groups(0) * get_num_groups(1));
+        uint group = (uint)(get_group_id(1) * get_num_groups(0) + get_group_id(0));
+        uint i = (uint)(get_local_id(1) * get_local_size(0) + get_local_id(0)) * groups + group;
+#else
+        /* GPUs: the list packed into the first groups, whose warps are then full */
+        uint i = (uint)(get_global_id(1) * get_global_size(0) + get_global_id(0));
+#endif
         active = i < pixel_list[0];
         uint listed = active ? pixel_list[1u + i] : 0u;
         x = listed % P->width;

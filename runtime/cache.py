@@ -288,6 +288,7 @@ class BrickCache:
             d["GV_LOCAL_COUNTERS"] = 1
         else:
             d["GV_HALF_BITS"] = 1  # halves decoded with integer operations (kernels/render_sample.h)
+            d["GV_SPREAD_LIST"] = 1  # the subsampled frame's listed rays over every thread (render.cl)
         if self.zero_blocks:
             d["GV_ZERO_BLOCKS"] = 1
         if self.filter == "sw":

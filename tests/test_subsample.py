@@ -203,3 +203,23 @@ def test_the_work_group_list_matches_the_per_pixel_list(ctx, h) -> None:
     todo = ((np.arange(height)[:, None] // h) % 2 == 1) | ((np.arange(width)[None, :] // h) % 2 == 1)
     todo &= (np.arange(height)[:, None] % h == 0) & (np.arange(width)[None, :] % h == 0)
     assert 0 < len(per_pixel[2]) < np.count_nonzero(todo)
+
+
+@pytest.mark.parametrize("shape", [(8, 8), (3, 5)])
+def test_spread_and_packed_lists_trace_the_same_rays(ctx, blob_file, shape) -> None:
+    """CPUs spread a fill pass's list over the work groups (GV_SPREAD_LIST), GPUs pack it into
+    the first ones: both must trace every listed pixel once, so the frame and its work agree
+    exactly, for any work-group shape (3x5: the list's length is no multiple of it)."""
+    s = RenderSettings(**BASE, subsample=4, subsample_tolerance=0.05)
+    results = {}
+    for spread in (True, False):
+        with Renderer(ctx, blob_file, local_size=shape) as r:
+            defines = {k: v for k, v in r.cache.defines().items() if k != "GV_SPREAD_LIST"}
+            defines |= {"GV_SPREAD_LIST": 1} if spread else {}
+            r.kernel = cl.Kernel(build(ctx, "render.cl", defines), "render")
+            results[spread] = frame(r, CAM, 41, 33, s)
+    spread, packed = results[True], results[False]
+    assert spread.stats.rays == packed.stats.rays and spread.stats.steps == packed.stats.steps
+    assert 41 * 33 // 16 < packed.stats.rays < 41 * 33  # some pixels listed, some filled
+    np.testing.assert_array_equal(spread.rgba, packed.rgba)
+    np.testing.assert_array_equal(spread.depth, packed.depth)
