@@ -13,17 +13,16 @@ at 31.00 dB and (8, 0.6, 0.95) 21.0 ms at 31.17 dB against the fast preset's 21.
 31.15 dB, which was the quickest of the three sweeps before. The accuracy needs a bake deep
 enough for the view: at depth 5 the accurate preset gave 43.96 dB on the torus.
 
-Adaptive subsampling (runtime/subsample.py) was added to the grid on 2026-12-16
-(``gv-render tradeoff bench/tradeoff_subsample.toml``: steps 2 / 4 / 8, LOD bias 0.25-0.7,
-cutoffs 0.95 / 0.995, the nearest level, strides 1 / 2 / 4 at colour tolerance 0.3 and depth
-tolerances 2 / 5 / 10 %, 168 points, the same scenes, views and references). Its quickest above
-31 dB is the fast preset: (8, 0.5, 0.995, nearest) subsampled 4 / 0.3 / 10 %, 12.98 ms at
-31.11 dB, against 21.07 ms at 31.15 dB for the quickest traced at every pixel, (8, 0.7, 0.95)
-(the fast preset before); next, (8, 0.7, 0.95) subsampled 2 / 0.3 / 5 %, 13.80 ms at 31.17 dB.
-The accurate preset took 69.23 ms in that sweep (fast 5.3x quicker; torus 4.80x, nebula
-5.89x); nothing subsampled reaches 45 dB, and the balanced preset of that smaller grid
-((8, 0.25, 0.995), 44.31 ms at 38.42 dB) is traced at every pixel too. Subsampling pays more
-with the image size (docs/GUIDE.md, bench/bench_subsample.py).
+Adaptive subsampling (runtime/subsample.py) was added to the grid on 2026-12-16; the
+suite's sweep (``bench/bench_tradeoff.py --grid-only``: the 180 points above, each traced at
+every pixel and subsampled 4 / 0.3 / 10 %, 360 points) picked the fast preset, (8, 0.5, 0.98,
+nearest) subsampled, in both of its runs: 12.99 ms at 31.10 dB (torus 31.10, nebula 32.79)
+on 2026-12-17, and 9.18 ms after the listed rays were spread over the CPU's threads (render.cl,
+GV_SPREAD_LIST), against 63.82 ms for the accurate preset in that run: 6.95x (torus 6.21x,
+nebula 7.65x), with 10x fewer march steps. The same settings at cutoff 0.995 took 10.15 ms at
+31.11 dB; the smaller subsampling grid without cutoff 0.98 (bench/tradeoff_subsample.toml,
+168 points) had picked them. Nothing subsampled reaches 45 dB, nor is the balanced preset
+subsampled. Subsampling pays more with the image size (docs/GUIDE.md, bench/bench_subsample.py).
 
 The brick filter of every preset is "auto": the software filter the sweep used on CPUs, 3D
 images on GPUs, where the same settings measured the same errors to 0.01 dB with NVIDIA's 8-bit
@@ -46,11 +45,11 @@ import argparse
 from gv.errors import GvInputError
 
 PRESETS: dict[str, dict[str, object]] = {
-    # 12.98 ms, 31.11 dB (torus 31.11, nebula 32.91) in the subsampling sweep, accurate 69.23 ms
+    # 9.18 ms, 31.10 dB (torus 31.10, nebula 32.79) in the suite's sweep, accurate 63.82 ms
     "fast": {
         "step_factor": 8.0,
         "lod_bias": 0.5,
-        "opacity_cutoff": 0.995,
+        "opacity_cutoff": 0.98,
         "level_filter": "nearest",
         "subsample": 4,
         "subsample_tolerance": 0.3,
@@ -65,10 +64,10 @@ PRESETS: dict[str, dict[str, object]] = {
         "level_filter": "nearest",
         "filter": "auto",
     },
-    # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66); in the subsampling sweep 69.23 ms, 5.3x
-    # the time of fast (torus 4.80x, nebula 5.89x), run again 77.09 ms, 6.2x (7.75x, 5.04x):
-    # at these 1-15 ms views the ratio moves from run to run; the march steps, which do not,
-    # are 10x fewer for fast on both scenes (bench/RESULTS.md)
+    # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66); in the suite's sweep 63.82 ms, 6.95x the
+    # time of fast (torus 6.21x, nebula 7.65x). At these 1-15 ms views the ratio moves from run
+    # to run; the march steps, which do not, are 10x fewer for fast on both scenes
+    # (bench/RESULTS.md)
     "accurate": {
         "step_factor": 2.0,
         "lod_bias": 0.25,
