@@ -2,6 +2,7 @@
 
     python bench/bench_presets.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--frames 5]
                                   [--sizes WxH,WxH...] [--filters auto,hw,sw] [--empty-runs on,off]
+                                  [--zero-blocks auto,on,off]
 
 The sweep (bench/bench_tradeoff.py) measures time and error for every configuration and picks
 the presets; the error of a configuration does not depend on the device (the same kernels, the
@@ -15,6 +16,8 @@ busy, so its times are the latency of the longest rays; larger images show the t
 ``--filters`` times each preset with each of these brick filters instead of its own ("auto":
 images on GPUs, software on CPUs). ``--empty-runs on,off`` times each with and without the
 empty runs (runtime/empty_runs.py: empty nodes crossed a cube at a time, or one by one).
+``--zero-blocks on,off`` times each with rays jumping the zero blocks of bricks and without
+(runtime/zero_blocks.py; "auto", the default, is the renderer's choice: on CPUs only).
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default=None, help="image sizes WxH,... (default: the sweep's)")
     ap.add_argument("--filters", default=None, help="brick filters to time each preset with (default: its own)")
     ap.add_argument("--empty-runs", default="on", help="on, off or on,off: empty runs in the node table")
+    ap.add_argument("--zero-blocks", default="auto", help="auto, on, off or a list: zero-block jumps")
     args = ap.parse_args(argv)
     from gv.tools.hypertexture import bake
 
@@ -65,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     runs = [v == "on" for v in args.empty_runs.split(",")]
     if not set(args.empty_runs.split(",")) <= {"on", "off"}:
         ap.error(f"--empty-runs {args.empty_runs}: a list of on and off")
+    zero_choices = {"auto": None, "on": True, "off": False}
+    if not set(args.zero_blocks.split(",")) <= set(zero_choices):
+        ap.error(f"--zero-blocks {args.zero_blocks}: a list of auto, on and off")
+    zeros = [zero_choices[v] for v in args.zero_blocks.split(",")]
     ctx = get_context(args.device)
     cams = [orbit(d, az, el) for d, az, el in cfg.views]
     rows, speedups, step_ratios = [], {}, {}
@@ -72,24 +80,27 @@ def main(argv: list[str] | None = None) -> int:
         for scene, params in default_scenes().items():
             path = Path(tmp) / f"{scene}.gvo"
             bake(ctx, dataclasses.replace(params, brick=cfg.brick[0], max_depth=cfg.max_depth[0]), path)
-            for (width, height), chosen, empty_runs in itertools.product(sizes, filters, runs):
+            for (width, height), chosen, empty_runs, zero in itertools.product(sizes, filters, runs, zeros):
                 seconds: dict[str, float] = {}
                 steps: dict[str, int] = {}
                 size = f"{width}x{height}x{len(cams)} views"
                 tag = ("" if chosen is None else f" {chosen}") + ("" if empty_runs else " no-runs")
+                tag += {None: "", True: " zero-blocks", False: " no-zero-blocks"}[zero]
                 for name, preset in PRESETS.items():
                     knobs = {k: v for k, v in preset.items() if k != "filter"}
                     s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
                     filter = resolve_filter(ctx, str(preset["filter"] if chosen is None else chosen))
                     total, total_steps = 0.0, 0
                     for cam in cams:
-                        with Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=filter, empty_runs=empty_runs) as r:
+                        with Renderer(
+                            ctx, path, cache_mb=cfg.cache_mb[0], filter=filter, empty_runs=empty_runs, zero_blocks=zero
+                        ) as r:
                             best, _, last = warm_render_time(r, cam, width, height, s, args.frames)
                             total += best
                             total_steps += last.stats.steps
                     seconds[name], steps[name] = total, total_steps
                     case = f"{scene} {name}{tag}"
-                    row = {"case": case, "size": size, "filter": filter, "empty_runs": empty_runs}
+                    row = {"case": case, "size": size, "filter": filter, "empty_runs": empty_runs, "zero_blocks": zero}
                     row |= {"seconds": total, "fps": len(cams) / total, "steps": total_steps}
                     rows.append(row)
                     print(f"{scene:>7} {width}x{height} {name:>9}{tag} ({filter}): {total * 1e3:8.3f} ms, "

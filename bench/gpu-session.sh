@@ -54,6 +54,9 @@ step 90 subsample4 python3 bench_subsample.py --device nvidia --sizes 64x64,512x
     --subsample 4 --tolerance 0.3 --depth-tolerance 0.1 --json "$res/subsample4.json"
 # (with and without empty runs: `--empty-runs on,off`, H200 2026-12-16 in bench/RESULTS.md)
 step 100 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,1920x1080 --json "$res/presets.json"
+# zero-block jumps (off on GPUs since 2026-12-14, when they were tried at every step length)
+step 150 presets_zero python3 bench_presets.py --device nvidia --sizes 512x512,1920x1080 --zero-blocks off,on \
+    --json "$res/presets_zero.json"
 step 240 filters python3 -m gv.runtime.cli tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"
 step 30 upload python3 bench_upload.py --device nvidia --json "$res/upload.json"
 # the grid that picks the presets, without the bake/filter/cache variants (a shorter call)
