@@ -35,11 +35,10 @@ from functools import cache
 import numpy as np
 
 from gv.errors import GvInputError
+from gv.format.builder import CHILD_OFFSETS
 from gv.format.layout import MAX_DEPTH
 from gv.tools.noise import FractalParams
 from gv.tools.shapes import Shape
-
-CHILD_OFFSETS = np.array([(c & 1, (c >> 1) & 1, (c >> 2) & 1) for c in range(8)], dtype=np.int64)
 
 # Colour maps over the shell coordinate u in [0, 1] (0 = core side): control points.
 COLORMAPS = {
@@ -417,19 +416,16 @@ class HypertextureBaker:
             ]
         return PendingBricks(self, out, counts, events, out.size * n_oct, (bufs, shell_out, oct_out))
 
-    def brick_channels(self, u: np.ndarray, pad: int) -> list[dict[str, np.ndarray]]:
-        """Channel arrays of each brick from shell coordinates grown by ``pad`` (1 with normals)."""
+    def brick_channels(self, u: np.ndarray, pad: int) -> dict[str, np.ndarray]:
+        """Channel arrays of the bricks, stacked, from shell coordinates grown by ``pad`` (1 with normals)."""
         density = transfer(u)
         inner = (slice(None),) + (slice(pad, u.shape[1] - pad),) * 3
-        rgba = colour(self.params, u[inner])
-        out = [{"density": density[inner][b], "color": rgba[b]} for b in range(len(u))]
+        out = {"density": density[inner], "color": colour(self.params, u[inner])}
         if self.params.normals:
             gz, gy, gx = np.gradient(density, axis=(1, 2, 3))
             g = -np.stack([gx, gy, gz], axis=-1)[inner]
             norm = np.linalg.norm(g, axis=-1, keepdims=True)
-            normal = np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0).astype(np.float32)
-            for b, channels in enumerate(out):
-                channels["normal"] = normal[b]
+            out["normal"] = np.where(norm > 1e-6, g / np.maximum(norm, 1e-12), 0.0).astype(np.float32)
         return out
 
 
@@ -471,10 +467,8 @@ def bake(
             stats = LevelStats()
             summary.levels.append(stats)
             kinds = baker.classify(level, coords) if len(coords) else np.zeros(0, dtype=np.int64)
-            for node in nodes[kinds == EMPTY]:
-                builder.set_empty(int(node))
-            for node in nodes[kinds == TERMINAL]:
-                builder.set_terminal(int(node), core)
+            builder.set_empties(nodes[kinds == EMPTY])
+            builder.set_terminals(nodes[kinds == TERMINAL], core)
             stats.empty, stats.terminal = int((kinds == EMPTY).sum()), int((kinds == TERMINAL).sum())
             shell = np.flatnonzero(kinds == BRICK)
             next_nodes, next_coords = [], []
@@ -497,25 +491,21 @@ def bake(
                 inner = u[:, pad : u.shape[1] - pad, pad : u.shape[2] - pad, pad : u.shape[3] - pad]
                 void = np.all(inner >= 1.0, axis=(1, 2, 3)) & last
                 solid = np.all(inner <= 0.0, axis=(1, 2, 3)) & last & ~void
-                brick_voxels = iter(baker.brick_channels(u[~(void | solid)], pad))
-                for node, c, is_void, is_solid in zip(nodes[batch], coords[batch], void, solid, strict=True):
-                    if is_void:
-                        builder.set_empty(int(node))
-                        stats.empty_sampled += 1
-                    elif is_solid:
-                        builder.set_terminal(int(node), core)
-                        stats.terminal_sampled += 1
-                    else:
-                        builder.set_brick(int(node), next(brick_voxels))
-                        stats.brick += 1
-                        if not last:
-                            next_nodes.extend(builder.subdivide(int(node)))
-                            next_coords.append(2 * c + CHILD_OFFSETS)
+                stored = ~(void | solid)
+                builder.set_empties(nodes[batch][void])
+                builder.set_terminals(nodes[batch][solid], core)
+                builder.set_bricks(nodes[batch][stored], baker.brick_channels(u[stored], pad))
+                stats.empty_sampled += int(void.sum())
+                stats.terminal_sampled += int(solid.sum())
+                stats.brick += int(stored.sum())
+                if not last:
+                    next_nodes.append(builder.subdivide_many(nodes[batch][stored]).reshape(-1))
+                    next_coords.append((2 * coords[batch][stored][:, None, :] + CHILD_OFFSETS[None]).reshape(-1, 3))
                 if progress:
                     progress(level, start + len(batch), len(shell))
             if progress and not len(shell):
                 progress(level, 0, 0)
-            nodes = np.array(next_nodes, dtype=np.int64)
+            nodes = np.concatenate(next_nodes) if next_nodes else np.zeros(0, dtype=np.int64)
             coords = np.concatenate(next_coords) if next_coords else np.zeros((0, 3), dtype=np.int64)
         provenance = {
             "tool": "gv-bake hypertexture",

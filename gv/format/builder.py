@@ -76,11 +76,15 @@ class OctreeBuilder:
         self._count += n
         return ids
 
-    def _check_undecided(self, node: int) -> None:
-        if not 0 <= node < self._count:
-            raise GvError(f"node {node} does not exist")
-        if self._nodes["kind"][node] != UNDECIDED:
-            raise GvError(f"node {node} was already decided")
+    def _check_undecided(self, nodes: np.ndarray) -> None:
+        bad = (nodes < 0) | (nodes >= self._count)
+        if bad.any():
+            raise GvError(f"node {int(nodes[bad][0])} does not exist")
+        decided = self._nodes["kind"][nodes] != UNDECIDED
+        if decided.any():
+            raise GvError(f"node {int(nodes[decided][0])} was already decided")
+        if len(np.unique(nodes)) != len(nodes):
+            raise GvError("a node is decided twice in one call")
 
     # -- queries ----------------------------------------------------------------------------
     @property
@@ -133,47 +137,74 @@ class OctreeBuilder:
 
     def set_empty(self, node: int) -> None:
         """Nothing there: density and every other channel read as zero."""
-        self._check_undecided(node)
-        self._nodes["kind"][node] = EMPTY
+        self.set_empties([node])
+
+    def set_empties(self, nodes) -> None:
+        """``set_empty`` for many nodes at once."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        self._check_undecided(nodes)
+        self._nodes["kind"][nodes] = EMPTY
 
     def set_terminal(self, node: int, values: dict[str, object]) -> None:
         """Constant over the whole node (e.g. the dense core); channels not given are zero."""
-        self._check_undecided(node)
+        self.set_terminals([node], values)
+
+    def set_terminals(self, nodes, values: dict[str, object]) -> None:
+        """``set_terminal`` for many nodes with the same values."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        self._check_undecided(nodes)
         vec = self._values(values)
-        rec = self._nodes[node : node + 1]
-        rec["kind"] = TERMINAL
-        rec["value"] = vec
-        rec["min"] = vec
-        rec["max"] = vec
+        self._nodes["kind"][nodes] = TERMINAL
+        for field in ("value", "min", "max"):
+            self._nodes[field][nodes] = vec
 
     def set_brick(self, node: int, voxels: dict[str, np.ndarray]) -> int:
         """Store a brick for the node (streamed to the file now); returns its brick index."""
-        self._check_undecided(node)
-        brick = self._writer.add_brick(voxels)
-        mean, lo, hi = self.layout.stats(voxels)
-        rec = self._nodes[node : node + 1]
-        rec["kind"] = BRICK
-        rec["brick"] = brick
-        rec["value"] = mean
-        rec["min"] = lo
-        rec["max"] = hi
-        return brick
+        return int(self.set_bricks([node], {k: np.asarray(v)[None] for k, v in voxels.items()})[0])
+
+    def set_bricks(self, nodes, voxels: dict[str, np.ndarray]) -> np.ndarray:
+        """``set_brick`` for n nodes: ``voxels[name]`` holds their bricks stacked, (n, S, S, S[, C]).
+        Encoded in one pass over the batch; returns their brick indices."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        self._check_undecided(nodes)
+        encoded = self.layout.encode_many(voxels)
+        if len(encoded.raw) != len(nodes):
+            raise GvInputError(f"{len(encoded.raw)} bricks given for {len(nodes)} nodes")
+        bricks = self._writer.add_raw_bricks(encoded.raw)
+        rec = self._nodes
+        rec["kind"][nodes] = BRICK
+        rec["brick"][nodes] = bricks
+        rec["value"][nodes] = encoded.mean
+        rec["min"][nodes] = encoded.min
+        rec["max"][nodes] = encoded.max
+        return bricks
 
     def subdivide(self, node: int) -> list[int]:
         """Create the 2³ children of a brick node; returns their ids (x fastest)."""
-        if not 0 <= node < self._count:
-            raise GvError(f"node {node} does not exist")
-        if self._nodes["kind"][node] != BRICK:
-            raise GvError(f"only brick nodes are subdivided (node {node} is not one)")
-        if self._nodes["child"][node] != NONE:
-            raise GvError(f"node {node} is already subdivided")
-        level = self.level(node) + 1
-        if level > MAX_DEPTH:
+        return [int(i) for i in self.subdivide_many([node])[0]]
+
+    def subdivide_many(self, nodes) -> np.ndarray:
+        """``subdivide`` for many brick nodes of one level: their children's ids, (n, 8)."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        bad = (nodes < 0) | (nodes >= self._count)
+        if bad.any():
+            raise GvError(f"node {int(nodes[bad][0])} does not exist")
+        not_brick = self._nodes["kind"][nodes] != BRICK
+        if not_brick.any():
+            raise GvError(f"only brick nodes are subdivided (node {int(nodes[not_brick][0])} is not one)")
+        done = self._nodes["child"][nodes] != NONE
+        if done.any() or len(np.unique(nodes)) != len(nodes):
+            raise GvError(f"node {int(nodes[done][0]) if done.any() else int(nodes[0])} is already subdivided")
+        levels = self._nodes["level"][nodes]
+        if len(nodes) and (levels != levels[0]).any():
+            raise GvError("nodes subdivided together must be of one level")
+        level = int(levels[0]) + 1 if len(nodes) else 1
+        if len(nodes) and level > MAX_DEPTH:
             raise GvInputError(f"depth {level} exceeds the format's maximum {MAX_DEPTH}")
-        coords = 2 * self._coords[node] + CHILD_OFFSETS
-        ids = self._new_nodes(8, level, coords)
-        self._nodes["child"][node] = ids[0]
-        return [int(i) for i in ids]
+        coords = (2 * self._coords[nodes][:, None, :] + CHILD_OFFSETS[None]).reshape(-1, 3)
+        ids = self._new_nodes(8 * len(nodes), level, coords).reshape(-1, 8)
+        self._nodes["child"][nodes] = ids[:, 0]
+        return ids
 
     # -- output -----------------------------------------------------------------------------
     def _bfs_order(self) -> np.ndarray:

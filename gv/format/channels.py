@@ -69,6 +69,17 @@ NORMAL = Channel("normal", "s8", 3)
 
 
 @dataclass(frozen=True)
+class EncodedBricks:
+    """n bricks as stored: their raw bytes, and per component their mean over the interior
+    and their min and max over every voxel (border included), as a reader decodes them."""
+
+    raw: np.ndarray  # uint8 (n, raw_size)
+    mean: np.ndarray  # float32 (n, components)
+    min: np.ndarray
+    max: np.ndarray
+
+
+@dataclass(frozen=True)
 class BrickLayout:
     brick_res: int
     border: int
@@ -120,21 +131,42 @@ class BrickLayout:
 
     def encode(self, voxels: dict[str, np.ndarray]) -> bytes:
         """Quantize and serialise one brick; ``voxels[name]`` has shape (S,S,S) or (S,S,S,C)."""
+        return self.encode_many({k: np.asarray(v)[None] for k, v in voxels.items()}).raw[0].tobytes()
+
+    def encode_many(self, voxels: dict[str, np.ndarray]) -> EncodedBricks:
+        """Quantize and serialise n bricks at once; ``voxels[name]`` has shape (n,S,S,S) or
+        (n,S,S,S,C). Also gives each brick's (interior mean, min, max) per component for the
+        node table, computed on the values as stored, so min/max bound what a reader samples."""
         missing = [c.name for c in self.channels if c.name not in voxels]
         extra = sorted(set(voxels) - {c.name for c in self.channels})
         if missing or extra:
             raise GvInputError(f"brick channels: missing {missing}, unexpected {extra}")
-        parts = []
-        for c in self.channels:
-            v = np.asarray(voxels[c.name])
-            if v.ndim == 3 and c.components == 1:
+        arrays = [np.asarray(voxels[c.name]) for c in self.channels]
+        n = len(arrays[0]) if arrays[0].ndim else 0
+        parts, means, mins, maxs = [], [], [], []
+        b, r = self.border, self.brick_res
+        for c, v in zip(self.channels, arrays, strict=True):
+            if v.ndim == 4 and c.components == 1:
                 v = v[..., None]
-            if v.shape != self._shape(c):
-                raise GvInputError(f"brick channel {c.name}: shape {v.shape}, expected {self._shape(c)}")
+            if v.shape[1:] != self._shape(c) or len(v) != n:
+                raise GvInputError(f"brick channel {c.name}: shape {v.shape[1:]}, expected {self._shape(c)}")
             if not np.all(np.isfinite(v)):
                 raise GvInputError(f"brick channel {c.name}: non-finite voxel values")
-            parts.append(np.ascontiguousarray(c.quantize(v)).tobytes())
-        return b"".join(parts)
+            stored = np.ascontiguousarray(c.quantize(v))
+            voxel_count = self.side**3  # explicit shapes: n may be 0
+            parts.append(stored.reshape(n, voxel_count * c.components).view(np.uint8))
+            q = c.dequantize(stored)
+            interior = q[:, b : b + r, b : b + r, b : b + r].reshape(n, r**3, c.components)
+            means.append(interior.mean(axis=1, dtype=np.float64))
+            flat = q.reshape(n, voxel_count, c.components)
+            mins.append(flat.min(axis=1))
+            maxs.append(flat.max(axis=1))
+        return EncodedBricks(
+            np.concatenate(parts, axis=1),
+            np.concatenate(means, axis=1).astype(np.float32),
+            np.concatenate(mins, axis=1).astype(np.float32),
+            np.concatenate(maxs, axis=1).astype(np.float32),
+        )
 
     def decode(self, raw: bytes | memoryview) -> dict[str, np.ndarray]:
         """Raw brick bytes → {name: float32 (S,S,S,C)}; ``len(raw)`` must be raw_size."""
@@ -145,25 +177,3 @@ class BrickLayout:
             out[c.name] = c.dequantize(stored).reshape(self._shape(c))
             start += n
         return out
-
-    def stats(self, voxels: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(interior mean, min, max) per component of the quantized brick, for the node table.
-
-        Computed on the values as stored, so min/max bound what a reader will sample.
-        """
-        means, mins, maxs = [], [], []
-        b, r = self.border, self.brick_res
-        for c in self.channels:
-            v = np.asarray(voxels[c.name], dtype=np.float32)
-            if v.ndim == 3:
-                v = v[..., None]
-            q = c.dequantize(c.quantize(v))
-            interior = q[b : b + r, b : b + r, b : b + r]
-            means.append(interior.reshape(-1, c.components).mean(axis=0))
-            mins.append(q.reshape(-1, c.components).min(axis=0))
-            maxs.append(q.reshape(-1, c.components).max(axis=0))
-        return (
-            np.concatenate(means).astype(np.float32),
-            np.concatenate(mins).astype(np.float32),
-            np.concatenate(maxs).astype(np.float32),
-        )

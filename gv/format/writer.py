@@ -112,22 +112,28 @@ class GvoWriter:
 
     def add_brick(self, voxels: dict[str, np.ndarray]) -> int:
         """Encode, compress and append one brick; returns its index in the brick table."""
-        raw = self.layout.encode(voxels)
-        return self.add_raw_brick(raw)
+        return self.add_raw_brick(self.layout.encode(voxels))
 
     def add_raw_brick(self, raw: bytes) -> int:
-        if len(raw) != self.layout.raw_size:
-            raise GvError(f"brick of {len(raw)} bytes, layout says {self.layout.raw_size}")
-        stored, codec = raw, CODEC_NONE
-        if self.codec == CODEC_ZSTD:
-            packed = self._compressor.compress(raw)
-            if len(packed) < len(raw):  # incompressible bricks stay raw: cheaper to read
-                stored, codec = packed, CODEC_ZSTD
-        self._bricks.append((self._pos, len(stored), _crc(stored), codec))
-        self._write_aligned(stored)
-        return len(self._bricks) - 1
+        return int(self.add_raw_bricks(np.frombuffer(raw, dtype=np.uint8)[None])[0])
 
-    def _write_aligned(self, data: bytes) -> int:
+    def add_raw_bricks(self, raws: np.ndarray) -> np.ndarray:
+        """Compress and append n raw bricks (uint8 rows of ``raw_size`` bytes); their indices."""
+        raws = np.asarray(raws)
+        if raws.ndim != 2 or raws.shape[1] != self.layout.raw_size:
+            raise GvError(f"brick of {raws.shape[-1] if raws.ndim else 0} bytes, layout says {self.layout.raw_size}")
+        first = len(self._bricks)
+        for row in raws:
+            stored, codec = row.data, CODEC_NONE
+            if self.codec == CODEC_ZSTD:
+                packed = self._compressor.compress(stored)
+                if len(packed) < len(stored):  # incompressible bricks stay raw: cheaper to read
+                    stored, codec = packed, CODEC_ZSTD
+            self._bricks.append((self._pos, len(stored), _crc(stored), codec))
+            self._write_aligned(stored)
+        return np.arange(first, len(self._bricks))
+
+    def _write_aligned(self, data: bytes | memoryview) -> int:
         start = self._pos
         self._file.write(data)
         end = align(start + len(data), SECTION_ALIGN)
