@@ -4,6 +4,9 @@ Nodes are decided top-down. The root exists from the start; for each node a tool
 exactly one of ``set_empty``, ``set_terminal`` or ``set_brick``, and may ``subdivide`` a
 brick node into its 2³ children, which must then be decided in turn. Bricks go to the
 streaming writer as soon as they are given, so only the node table stays in memory.
+``set_bricks``, ``set_empties``, ``set_terminals`` and ``subdivide_many`` do the same for many
+nodes in one call (bricks stacked along a first axis), which is how a baker that computes
+bricks in batches keeps the host from costing more than the device.
 
     layout = BrickLayout(8, 1, (DENSITY,))
     with OctreeBuilder("out.gvo", layout, origin=(-1, -1, -1), size=2.0) as b:
