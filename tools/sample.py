@@ -20,6 +20,9 @@ from gv.format.channels import COLOR, DENSITY, BrickLayout
 from gv.format.layout import MAX_DEPTH
 from gv.version import __version__
 
+COLOUR = (1.0, 0.6, 0.2, 1.0)
+BATCH = 2048  # nodes decided together: their voxel positions take 24 kB each
+
 
 def sphere_density(points: np.ndarray, radius: float, shell: float) -> np.ndarray:
     r = np.linalg.norm(points, axis=-1)
@@ -48,32 +51,26 @@ def bake_sphere(
     if not (math.isfinite(scale) and scale > 0):
         raise GvInputError(f"scale must be finite and > 0, not {scale}")
     with OctreeBuilder(path, layout, origin=(-scale, -scale, -scale), size=2.0 * scale, codec=codec) as b:
-        frontier = [b.root]
-        while frontier:
+        core = {"density": 1.0, "color": COLOUR}
+        frontier = np.array([b.root])
+        while len(frontier):
             next_frontier = []
-            for node in frontier:
-                lo, edge = b.node_box(node)
+            for nodes in np.array_split(frontier, -(-len(frontier) // BATCH)):
+                lo, edge = b.node_boxes(nodes)
                 lo, edge = lo / scale, edge / scale  # decide in the unit sphere's space
-                centre = np.linalg.norm(lo + edge / 2)
+                centre = np.linalg.norm(lo + edge[:, None] / 2, axis=1)
                 half_diag = edge * math.sqrt(3) / 2
-                if centre - half_diag > radius + shell / 2:
-                    b.set_empty(node)
-                elif centre + half_diag < radius - shell / 2:
-                    b.set_terminal(node, {"density": 1.0, "color": (1.0, 0.6, 0.2, 1.0)})
-                else:
-                    pts = b.voxel_centers(node) / scale
-                    d = sphere_density(pts, radius, shell)
-                    colour = np.zeros(d.shape + (4,), dtype=np.float32)
-                    colour[..., 0], colour[..., 1], colour[..., 2], colour[..., 3] = (
-                        1.0,
-                        0.6,
-                        0.2,
-                        1.0,
-                    )
-                    b.set_brick(node, {"density": d, "color": colour})
-                    if b.level(node) < depth:
-                        next_frontier.extend(b.subdivide(node))
-            frontier = next_frontier
+                empty = centre - half_diag > radius + shell / 2
+                core_nodes = ~empty & (centre + half_diag < radius - shell / 2)
+                shell_nodes = nodes[~empty & ~core_nodes]
+                b.set_empties(nodes[empty])
+                b.set_terminals(nodes[core_nodes], core)
+                d = sphere_density(b.voxel_centers_many(shell_nodes) / scale, radius, shell)
+                colour = np.broadcast_to(np.asarray(COLOUR, dtype=np.float32), d.shape + (4,))
+                b.set_bricks(shell_nodes, {"density": d, "color": colour})
+                if len(shell_nodes) and b.level(int(shell_nodes[0])) < depth:
+                    next_frontier.append(b.subdivide_many(shell_nodes).reshape(-1))
+            frontier = np.concatenate(next_frontier) if next_frontier else np.zeros(0, dtype=np.int64)
         prov = {
             "tool": "gv-bake sample",
             "version": __version__,

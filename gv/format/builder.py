@@ -112,16 +112,27 @@ class OctreeBuilder:
 
     def node_box(self, node: int) -> tuple[np.ndarray, float]:
         """(world-space min corner, edge length) of the node's cube."""
-        edge = self.size / (1 << self.level(node))
-        return self.origin + edge * self._coords[node].astype(np.float64), edge
+        lo, edge = self.node_boxes([node])
+        return lo[0], float(edge[0])
+
+    def node_boxes(self, nodes) -> tuple[np.ndarray, np.ndarray]:
+        """``node_box`` of many nodes: min corners (n, 3) and edge lengths (n,)."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        edge = self.size / (1 << self._nodes["level"][nodes].astype(np.int64))
+        return self.origin + edge[:, None] * self._coords[nodes].astype(np.float64), edge
 
     def voxel_centers(self, node: int) -> np.ndarray:
         """World positions (S, S, S, 3) of the node's brick voxels, border included, [z, y, x]."""
-        lo, edge = self.node_box(node)
+        return self.voxel_centers_many([node])[0]
+
+    def voxel_centers_many(self, nodes) -> np.ndarray:
+        """``voxel_centers`` of many nodes, (n, S, S, S, 3)."""
+        lo, edge = self.node_boxes(nodes)
         b, r = self.layout.border, self.layout.brick_res
-        t = (np.arange(-b, r + b, dtype=np.float64) + 0.5) / r * edge
+        t = (np.arange(-b, r + b, dtype=np.float64) + 0.5) / r
         z, y, x = np.meshgrid(t, t, t, indexing="ij")
-        return np.stack([x + lo[0], y + lo[1], z + lo[2]], axis=-1)
+        unit = np.stack([x, y, z], axis=-1)
+        return lo[:, None, None, None, :] + edge[:, None, None, None, None] * unit[None]
 
     # -- decisions --------------------------------------------------------------------------
     def _values(self, values: dict[str, object]) -> np.ndarray:
