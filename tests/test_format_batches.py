@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gv.errors import GvError, GvInputError
-from gv.format.builder import OctreeBuilder
+from gv.format.builder import BrickQueue, OctreeBuilder
 from gv.format.channels import COLOR, DENSITY, NORMAL, BrickLayout
 from gv.format.reader import GvoFile
 
@@ -107,3 +107,26 @@ def test_bad_batches_are_refused_before_anything_is_written(tmp_path: Path) -> N
         with pytest.raises(GvError, match="already subdivided"):
             b.subdivide_many(kids[:2])
         assert b.brick_count == 3
+
+
+@pytest.mark.parametrize("size", [1, 3, 100])
+def test_a_queue_of_bricks_writes_what_single_calls_write(tmp_path: Path, size: int) -> None:
+    voxels = bricks(9)
+    with OctreeBuilder(tmp_path / "one.gvo", LAYOUT, origin=(0, 0, 0), size=1.0) as b:
+        b.set_brick(b.root, {k: v[0] for k, v in voxels.items()})
+        for i, kid in enumerate(b.subdivide(b.root)):
+            b.set_brick(kid, {k: v[1 + i] for k, v in voxels.items()})
+            for grand in b.subdivide(kid):
+                b.set_empty(grand)
+        b.finish()
+    with OctreeBuilder(tmp_path / "queued.gvo", LAYOUT, origin=(0, 0, 0), size=1.0) as b:
+        queue = BrickQueue(b, subdivide=True, size=size)
+        queue.add(b.root, {k: v[0] for k, v in voxels.items()})
+        kids = queue.finish()
+        assert kids == list(range(1, 9))
+        queue = BrickQueue(b, subdivide=True, size=size)
+        for i, kid in enumerate(kids):
+            queue.add(kid, {k: v[1 + i] for k, v in voxels.items()})
+        b.set_empties(queue.finish())
+        b.finish()
+    assert (tmp_path / "one.gvo").read_bytes() == (tmp_path / "queued.gvo").read_bytes()

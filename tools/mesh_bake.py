@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from gv.errors import GvInputError
-from gv.format.builder import OctreeBuilder
+from gv.format.builder import BrickQueue, OctreeBuilder
 from gv.format.channels import COLOR, DENSITY, BrickLayout
 from gv.format.layout import MAX_DEPTH
 from gv.tools.mesh_color import LevelColour, SurfaceSamples
@@ -87,7 +87,7 @@ def bake_mesh(
             grid = level_set(vertices, faces, origin, h)
             colours = LevelColour(samples, origin, h, brick_res << level) if samples is not None else None
             counts = {"empty": 0, "terminal": 0, "brick": 0}
-            next_frontier: list[int] = []
+            queue = BrickQueue(b, subdivide=level < depth)
             margin = CLASSIFY_MARGIN * h
             for node in frontier:
                 ijk0 = np.asarray(b.coords(node), dtype=np.int64) * brick_res - layout.border
@@ -102,10 +102,9 @@ def bake_mesh(
                     rgba = (
                         colours.block(ijk0, side) if colours is not None else np.broadcast_to(base, (side,) * 3 + (4,))
                     )
-                    b.set_brick(node, {"density": density_from_distance(phi, h), "color": rgba})
+                    queue.add(node, {"density": density_from_distance(phi, h), "color": rgba})
                     counts["brick"] += 1
-                    if level < depth:
-                        next_frontier.extend(b.subdivide(node))
+            next_frontier = queue.finish()
             del grid, colours
             report.per_level.append(counts)
             if progress is not None:

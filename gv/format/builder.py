@@ -86,7 +86,7 @@ class OctreeBuilder:
         decided = self._nodes["kind"][nodes] != UNDECIDED
         if decided.any():
             raise GvError(f"node {int(nodes[decided][0])} was already decided")
-        if len(np.unique(nodes)) != len(nodes):
+        if len(nodes) > 1 and len(np.unique(nodes)) != len(nodes):
             raise GvError("a node is decided twice in one call")
 
     # -- queries ----------------------------------------------------------------------------
@@ -264,3 +264,34 @@ class OctreeBuilder:
             self.abort()
         elif not self._writer.finished:
             self.abort()
+
+
+class BrickQueue:
+    """Bricks given one node at a time and stored ``size`` at a time (``set_bricks``), for
+    bakers whose nodes come one by one. With ``subdivide`` each stored node is subdivided;
+    ``finish()`` stores what is left and returns those children, in the order the nodes came."""
+
+    def __init__(self, builder: OctreeBuilder, *, subdivide: bool, size: int = 1024) -> None:
+        self.builder, self.subdivide, self.size = builder, subdivide, size
+        self._nodes: list[int] = []
+        self._voxels: list[dict[str, np.ndarray]] = []
+        self._children: list[np.ndarray] = []
+
+    def add(self, node: int, voxels: dict[str, np.ndarray]) -> None:
+        self._nodes.append(node)
+        self._voxels.append(voxels)
+        if len(self._nodes) >= self.size:
+            self._store()
+
+    def _store(self) -> None:
+        if not self._nodes:
+            return
+        stacked = {name: np.stack([v[name] for v in self._voxels]) for name in self._voxels[0]}
+        self.builder.set_bricks(self._nodes, stacked)
+        if self.subdivide:
+            self._children.append(self.builder.subdivide_many(self._nodes).reshape(-1))
+        self._nodes, self._voxels = [], []
+
+    def finish(self) -> list[int]:
+        self._store()
+        return [int(i) for part in self._children for i in part]
