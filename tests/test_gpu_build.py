@@ -1,0 +1,69 @@
+"""The render kernel as GPUs build it, run here: the frames of the CPU build, exactly.
+
+GPUs build render.cl with per-work-group counters (GV_LOCAL_COUNTERS), halves read by
+vload_half rather than decoded with integer operations (no GV_HALF_BITS), the subsampled
+frame's list packed into the first work groups (no GV_SPREAD_LIST) and no zero-block jumps
+(runtime/cache.py ``defines``). CI has no GPU, so these paths are built on PoCL too, and
+every frame, counter and request must agree with the CPU build's.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyopencl as cl
+import pytest
+
+from gv.cl.programs import build
+from gv.runtime.camera import Camera
+from gv.runtime.presets import preset
+from gv.runtime.renderer import Renderer
+from gv.runtime.settings import RenderSettings
+from gv.tools.hypertexture import HypertextureParams, bake
+from gv.tools.noise import FractalParams
+
+CPU_ONLY = ("GV_HALF_BITS", "GV_SPREAD_LIST")
+
+
+@pytest.fixture(scope="module")
+def torus(ctx, tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("gpu-build") / "torus.gvo"
+    params = HypertextureParams(noise=FractalParams(seed=3, octaves=6, persistence=0.5), brick=8)
+    bake(ctx, params, path, depth=3)
+    return path
+
+
+def gpu_kernel(ctx, r: Renderer) -> cl.Kernel:
+    defines = {k: v for k, v in r.cache.defines().items() if k not in CPU_ONLY}
+    return cl.Kernel(build(ctx, "render.cl", defines | {"GV_LOCAL_COUNTERS": 1}), "render")
+
+
+def frames(ctx, path: Path, settings: RenderSettings, gpu: bool) -> list:
+    """Every frame from a cold cache until it converges, then one more (the warm one)."""
+    cam = Camera((2.2, 1.3, 2.6), (0.0, 0.0, 0.0), fov=40)
+    with Renderer(ctx, path, filter="sw", zero_blocks=False, cache_mb=64) as r:
+        if gpu:
+            r.kernel = gpu_kernel(ctx, r)
+        out = [r.render(cam, 45, 37, settings) for _ in range(12)]
+    assert out[-1].stats.converged
+    return out
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        RenderSettings(density_scale=20.0, light=(0.5, 0.8, 0.3)),
+        RenderSettings(density_scale=20.0, **{k: v for k, v in preset("fast").items() if k != "filter"}),
+    ],
+    ids=["defaults lit", "fast preset (subsampled)"],
+)
+def test_the_gpu_build_draws_what_the_cpu_build_draws(ctx, torus, settings) -> None:
+    cpu, gpu = frames(ctx, torus, settings, False), frames(ctx, torus, settings, True)
+    for a, b in zip(cpu, gpu, strict=True):
+        for field in ("hits", "misses", "steps", "rays", "requests", "uploads"):
+            assert getattr(a.stats, field) == getattr(b.stats, field), field
+        np.testing.assert_array_equal(a.rgba, b.rgba)
+        np.testing.assert_array_equal(a.depth, b.depth)
+    assert cpu[0].stats.misses > 0 and cpu[-1].stats.misses == 0  # cold, then converged
+    assert cpu[-1].stats.steps > 0 and (cpu[-1].rgba[..., 3] > 0.5).mean() > 0.1
