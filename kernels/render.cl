@@ -225,6 +225,32 @@ inline float gv_zero_run(__global const gv_rnode *nodes, GV_POOL_PARAMS, gv_path
     return fmin(run, L - s);
 }
 
+/* Whether the sample at u reads only zero blocks of resident bricks (of both levels when it
+ * blends two, or a finer level that is an empty node): it is then <= 0 and nothing needs
+ * fetching (at step factor 8, 43 % of the samples of the fast preset's views are <= 0).
+ * The bricks are marked used and counted as hits, as the fetch would have. */
+inline bool gv_zero_sample(__global const gv_rnode *nodes, GV_POOL_PARAMS, gv_path p, float frac, float3 u,
+                           uint frame, __global uint *slot_time, uint *hits)
+{
+    gv_rnode na = nodes[p.na];
+    if (GV_NODE_KIND(na) != GV_BRICK || na.slot >= GV_SLOT_BAD || !gv_in_zero_block(GV_POOL_ARGS, na.slot, u, GV_NODE_LEVEL(na)))
+        return false;
+    if (frac > 0.0f && p.nb != p.na) {
+        gv_rnode nb = nodes[p.nb];
+        if (GV_NODE_KIND(nb) == GV_BRICK) {
+            if (nb.slot >= GV_SLOT_BAD || !gv_in_zero_block(GV_POOL_ARGS, nb.slot, u, GV_NODE_LEVEL(nb)))
+                return false;
+            slot_time[nb.slot] = frame;
+            ++*hits;
+        } else if (GV_NODE_KIND(nb) != GV_EMPTY) {
+            return false;
+        }
+    }
+    slot_time[na.slot] = frame;
+    ++*hits;
+    return true;
+}
+
 /* Lambert factor from the density gradient in one brick (central differences over one voxel,
  * which stay inside the brick's border wherever lc is in the node). */
 inline float gv_shade(GV_POOL_PARAMS, uint slot, float3 lc, float3 light, float ambient)
@@ -484,15 +510,25 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                     path_cell = gv_cell(um2, pm.level_b);
                 }
             }
-            uint slot_a, slot_b;
-            gv_samp sa = gv_node_sample(nodes, GV_POOL_ARGS, sp.na, sp.ba, um, P->frame, slot_time, requests,
-                                        &R->hits, &R->misses, &slot_a);
-            gv_samp sm = sa;
-            if (frac > 0.0f && sp.nb != sp.na) {
-                gv_samp sb = gv_node_sample(nodes, GV_POOL_ARGS, sp.nb, sp.bb, um, P->frame, slot_time,
-                                            requests, &R->hits, &R->misses, &slot_b);
-                sm.d = GV_LERP(sa.d, sb.d, frac);
-                sm.c = GV_LERP(sa.c, sb.c, frac);
+            uint slot_a = GV_NONE, slot_b;
+            gv_samp sm;
+            bool zero = false;
+#ifdef GV_ZERO_BLOCKS
+            zero = gv_zero_sample(nodes, GV_POOL_ARGS, sp, frac, um, P->frame, slot_time, &R->hits);
+#endif
+            if (zero) {
+                sm.d = 0.0f;
+                sm.c = (float3)(0.0f);
+            } else {
+                gv_samp sa = gv_node_sample(nodes, GV_POOL_ARGS, sp.na, sp.ba, um, P->frame, slot_time, requests,
+                                            &R->hits, &R->misses, &slot_a);
+                sm = sa;
+                if (frac > 0.0f && sp.nb != sp.na) {
+                    gv_samp sb = gv_node_sample(nodes, GV_POOL_ARGS, sp.nb, sp.bb, um, P->frame, slot_time,
+                                                requests, &R->hits, &R->misses, &slot_b);
+                    sm.d = GV_LERP(sa.d, sb.d, frac);
+                    sm.c = GV_LERP(sa.c, sb.c, frac);
+                }
             }
             float sigma = fmax(sm.d, 0.0f) * ext;
             float trans = sigma > 0.0f ? exp(-sigma * ds) : 1.0f;

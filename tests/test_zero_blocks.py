@@ -119,6 +119,26 @@ def test_jumps_only_for_steps_up_to_a_block_and_only_where_asked(ctx, tmp_path) 
         assert r.cache.zero_blocks == (ctx.info.kind == "cpu")
 
 
+@pytest.mark.parametrize("level_filter", ["nearest", "linear"])
+@pytest.mark.parametrize("factor", [8.0, 4.0])
+def test_samples_in_zero_blocks_read_nothing_and_change_nothing(ctx, tmp_path, factor, level_filter) -> None:
+    """Steps longer than a block take no jumps, but a sample that falls in zero blocks of every
+    brick it would read is not fetched (its value is <= 0): the frames, their depth and their
+    counters are exactly those of a cache without zero blocks, from cold to converged."""
+    path = build_full_tree(tmp_path / "ball.gvo", ball, depth=2, res=8)
+    cam = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=40)
+    s = RenderSettings(density_scale=25.0, step_factor=factor, level_filter=level_filter, lod_bias=0.6)
+    frames = {}
+    for zero_blocks in (True, False):
+        with Renderer(ctx, path, filter="sw", zero_blocks=zero_blocks) as r:
+            frames[zero_blocks] = [r.render(cam, 48, 40, s) for _ in range(6)]
+    for a, b in zip(frames[True], frames[False], strict=True):
+        assert (a.stats.hits, a.stats.misses, a.stats.steps) == (b.stats.hits, b.stats.misses, b.stats.steps)
+        np.testing.assert_array_equal(a.rgba, b.rgba)
+        np.testing.assert_array_equal(a.depth, b.depth)
+    assert frames[True][-1].stats.converged and (frames[True][-1].rgba[..., 3] > 0.5).any()
+
+
 @pytest.mark.parametrize(
     "eye, target, up",
     [
