@@ -233,7 +233,8 @@ inline bool gv_zero_sample(__global const gv_rnode *nodes, GV_POOL_PARAMS, gv_pa
                            uint frame, __global uint *slot_time, uint *hits)
 {
     gv_rnode na = nodes[p.na];
-    if (GV_NODE_KIND(na) != GV_BRICK || na.slot >= GV_SLOT_BAD || !gv_in_zero_block(GV_POOL_ARGS, na.slot, u, GV_NODE_LEVEL(na)))
+    if (GV_NODE_KIND(na) != GV_BRICK || na.slot >= GV_SLOT_BAD ||
+        !gv_in_zero_block(GV_POOL_ARGS, na.slot, u, GV_NODE_LEVEL(na)))
         return false;
     if (frac > 0.0f && p.nb != p.na) {
         gv_rnode nb = nodes[p.nb];
