@@ -59,6 +59,7 @@ step 150 presets_zero python3 bench_presets.py --device nvidia --sizes 512x512,1
     --json "$res/presets_zero.json"
 step 240 filters python3 -m gv.runtime.cli tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"
 step 30 upload python3 bench_upload.py --device nvidia --json "$res/upload.json"
-# the grid that picks the presets, without the bake/filter/cache variants (a shorter call)
-step 420 tradeoff_grid python3 bench_tradeoff.py --device nvidia --grid-only --json "$res/tradeoff_grid.json"
+# the grid that picks the presets, without the bake/filter/cache variants (a shorter call;
+# 360 points since subsampling joined it: give it a call of its own)
+step "${GV_GRID_S:-560}" tradeoff_grid python3 bench_tradeoff.py --device nvidia --grid-only --json "$res/tradeoff_grid.json"
 } 2>&1 | tee "$out/log.txt"
