@@ -79,15 +79,23 @@ class OctreeBuilder:
         self._count += n
         return ids
 
-    def _check_undecided(self, nodes: np.ndarray) -> None:
+    def _existing(self, nodes) -> np.ndarray:
+        """The node ids as a flat int64 array; an error names the first that does not exist."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
         bad = (nodes < 0) | (nodes >= self._count)
         if bad.any():
             raise GvError(f"node {int(nodes[bad][0])} does not exist")
+        return nodes
+
+    def _undecided(self, nodes) -> np.ndarray:
+        """The node ids, checked to exist, to be undecided and to be given once."""
+        nodes = self._existing(nodes)
         decided = self._nodes["kind"][nodes] != UNDECIDED
         if decided.any():
             raise GvError(f"node {int(nodes[decided][0])} was already decided")
         if len(nodes) > 1 and len(np.unique(nodes)) != len(nodes):
             raise GvError("a node is decided twice in one call")
+        return nodes
 
     # -- queries ----------------------------------------------------------------------------
     @property
@@ -155,8 +163,7 @@ class OctreeBuilder:
 
     def set_empties(self, nodes) -> None:
         """``set_empty`` for many nodes at once."""
-        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
-        self._check_undecided(nodes)
+        nodes = self._undecided(nodes)
         self._nodes["kind"][nodes] = EMPTY
 
     def set_terminal(self, node: int, values: dict[str, object]) -> None:
@@ -165,8 +172,7 @@ class OctreeBuilder:
 
     def set_terminals(self, nodes, values: dict[str, object]) -> None:
         """``set_terminal`` for many nodes with the same values."""
-        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
-        self._check_undecided(nodes)
+        nodes = self._undecided(nodes)
         vec = self._values(values)
         self._nodes["kind"][nodes] = TERMINAL
         for field in ("value", "min", "max"):
@@ -179,8 +185,7 @@ class OctreeBuilder:
     def set_bricks(self, nodes, voxels: dict[str, np.ndarray]) -> np.ndarray:
         """``set_brick`` for n nodes: ``voxels[name]`` holds their bricks stacked, (n, S, S, S[, C]).
         Encoded in one pass over the batch; returns their brick indices."""
-        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
-        self._check_undecided(nodes)
+        nodes = self._undecided(nodes)
         encoded = self.layout.encode_many(voxels)
         if len(encoded.raw) != len(nodes):
             raise GvInputError(f"{len(encoded.raw)} bricks given for {len(nodes)} nodes")
@@ -199,10 +204,7 @@ class OctreeBuilder:
 
     def subdivide_many(self, nodes) -> np.ndarray:
         """``subdivide`` for many brick nodes of one level: their children's ids, (n, 8)."""
-        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
-        bad = (nodes < 0) | (nodes >= self._count)
-        if bad.any():
-            raise GvError(f"node {int(nodes[bad][0])} does not exist")
+        nodes = self._existing(nodes)
         not_brick = self._nodes["kind"][nodes] != BRICK
         if not_brick.any():
             raise GvError(f"only brick nodes are subdivided (node {int(nodes[not_brick][0])} is not one)")
