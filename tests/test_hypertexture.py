@@ -12,6 +12,7 @@ import pytest
 
 import gv.tools.hypertexture as H
 from gv.errors import GvError, GvInputError
+from gv.format.builder import CHILD_OFFSETS
 from gv.format.layout import BRICK, EMPTY, TERMINAL
 from gv.format.reader import GvoFile
 from gv.format.verify import verify
@@ -252,10 +253,10 @@ def test_level_agrees_with_box_filtered_next_level(ctx, level):
     shell = coords[baker.classify(level, coords) == BRICK]
     shell = shell[np.random.default_rng(0).permutation(len(shell))[:48]]
     parent = H.transfer(baker.shell_coords(level, shell)[0][:, 1:-1, 1:-1, 1:-1])
-    kids = (2 * shell[:, None, :] + H.CHILD_OFFSETS[None]).reshape(-1, 3)
+    kids = (2 * shell[:, None, :] + CHILD_OFFSETS[None]).reshape(-1, 3)
     child = H.transfer(baker.shell_coords(level + 1, kids)[0][:, 1:-1, 1:-1, 1:-1]).reshape(len(shell), 8, 8, 8, 8)
     fine = np.zeros((len(shell), 16, 16, 16))
-    for c, (ox, oy, oz) in enumerate(H.CHILD_OFFSETS):
+    for c, (ox, oy, oz) in enumerate(CHILD_OFFSETS):
         fine[:, oz * 8 : oz * 8 + 8, oy * 8 : oy * 8 + 8, ox * 8 : ox * 8 + 8] = child[:, c]
     filtered = fine.reshape(len(shell), 8, 2, 8, 2, 8, 2).mean(axis=(2, 4, 6))
     diff = filtered - parent
@@ -321,7 +322,7 @@ def node_box(f, baker, node):
         child = int(f.nodes["child"][parent])
         if child != 0xFFFFFFFF and parent in coords:
             for c in range(8):
-                coords[child + c] = 2 * coords[parent] + H.CHILD_OFFSETS[c]
+                coords[child + c] = 2 * coords[parent] + CHILD_OFFSETS[c]
     return baker.origin + coords[node] * baker.edge(level), level
 
 

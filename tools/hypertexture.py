@@ -35,7 +35,6 @@ from functools import cache
 import numpy as np
 
 from gv.errors import GvInputError
-from gv.format.builder import CHILD_OFFSETS
 from gv.format.layout import MAX_DEPTH
 from gv.tools.noise import FractalParams
 from gv.tools.shapes import Shape
@@ -499,8 +498,9 @@ def bake(
                 stats.terminal_sampled += int(solid.sum())
                 stats.brick += int(stored.sum())
                 if not last:
-                    next_nodes.append(builder.subdivide_many(nodes[batch][stored]).reshape(-1))
-                    next_coords.append((2 * coords[batch][stored][:, None, :] + CHILD_OFFSETS[None]).reshape(-1, 3))
+                    children = builder.subdivide_many(nodes[batch][stored]).reshape(-1)
+                    next_nodes.append(children)
+                    next_coords.append(builder.coords_many(children))
                 if progress:
                     progress(level, start + len(batch), len(shell))
             if progress and not len(shell):

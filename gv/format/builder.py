@@ -115,8 +115,12 @@ class OctreeBuilder:
 
     def coords(self, node: int) -> tuple[int, int, int]:
         """Integer coordinates (i, j, k) of the node within its level."""
-        i, j, k = self._coords[node]
+        i, j, k = self.coords_many([node])[0]
         return int(i), int(j), int(k)
+
+    def coords_many(self, nodes) -> np.ndarray:
+        """``coords`` of many nodes, (n, 3) int64."""
+        return self._coords[self._existing(nodes)].copy()
 
     def node_box(self, node: int) -> tuple[np.ndarray, float]:
         """(world-space min corner, edge length) of the node's cube."""
