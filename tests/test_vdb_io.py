@@ -108,6 +108,9 @@ def test_only_active_blocks_are_bricks_and_constant_is_terminal(fog) -> None:
                 stack.extend((int(n["child"]) + k, 2 * c + [k & 1, (k >> 1) & 1, k >> 2]) for k in range(8))
         assert deepest and set(deepest) <= active
         assert terminal_deepest >= 1  # the interior of the constant tile
+        # ... and every active block whose values vary is one of them.
+        varying = {key for key in active if np.ptp(dense(g, index0 + b * np.asarray(key), (b, b, b))) > 0}
+        assert varying <= set(deepest)
 
 
 def test_coarser_levels_are_box_filtered(fog) -> None:

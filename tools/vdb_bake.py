@@ -5,13 +5,14 @@ voxel v is VDB voxel v + I0 (I0 chosen so the active bounding box sits centred i
 cube), so no resampling happens at the finest level. Level sets become density with the
 mesh transfer (``gv.tools.mesh_sdf.density_from_distance``).
 
-Only blocks (one brick's interior, B³ voxels) that hold active values are read; the rest
-of the grid is inactive, hence constant (background, or −background inside a level set),
-and is probed with one voxel. The pyramid is built sparse and bottom-up: each coarser block
-is the 2× box filter of its 8 children, and a block whose 8 children are the same constant
-is that constant. Then the tree is emitted top-down through the builder: constant blocks
-become terminal (or empty for zero), the others bricks, whose border comes from the
-neighbouring blocks of the same level.
+Only blocks (one brick's interior, B³ voxels) that overlap the grid's leaf nodes or active
+tiles are read; the rest of the grid is inactive tiles or background, hence constant
+(background, or −background inside a level set), and is probed with one voxel. The pyramid
+is built sparse and bottom-up: each coarser block is the 2× box filter of its 8 children,
+and a block whose 8 children are the same constant is that constant. Then the tree is
+emitted top-down, a level at a time, through the builder: constant blocks become terminal
+(or empty for zero), the others bricks, whose border comes from the neighbouring blocks of
+the same level.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from gv.errors import GvInputError
-from gv.format.builder import CHILD_OFFSETS, OctreeBuilder
+from gv.format.builder import CHILD_OFFSETS, BrickQueue, OctreeBuilder
 from gv.format.channels import DENSITY, BrickLayout
 from gv.format.layout import MAX_DEPTH
 from gv.tools.mesh_sdf import density_from_distance, read_block
@@ -43,6 +44,7 @@ class SparsePyramid:
         self.src, self.b = src, brick_res
         lo, hi = src.grid.evalActiveVoxelBoundingBox()
         lo, hi = np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)
+        self.active_lo, self.active_hi = lo, hi
         if src.grid.activeVoxelCount() == 0 or np.any(hi < lo):
             raise GvInputError(f"grid {src.name!r} has no active voxels")
         extent = int((hi - lo + 1).max())
@@ -68,16 +70,37 @@ class SparsePyramid:
         return np.asarray(values, dtype=np.float32)
 
     def _touched_blocks(self) -> set[Key]:
-        b, i0, top = self.b, self.index0, (self.b << self.depth) - 1
+        """Blocks that overlap a leaf node or an active tile of the grid.
+
+        The tree is probed one node at a time, from the root's children down, rather than
+        iterated voxel by voxel: a level set of a million active voxels has only a few
+        thousand leaves. Leaves can hold inactive voxels too; blocks made only of those
+        come out constant when read, as an untouched block would."""
+        acc, lo, hi = self._accessor, self.active_lo, self.active_hi
+        spans = [1 << bits for bits in itertools.accumulate(reversed(self.src.grid.nodeLog2Dims()[1:]))]
+        spans.reverse()  # cell span of each tree depth's values: 4096, 128, 8 for the usual 5-4-3 tree
         out: set[Key] = set()
-        for item in self.src.grid.citerOnValues():
-            lo = (np.asarray(item["min"]) - i0).clip(0, top) // b
-            hi = (np.asarray(item["max"]) - i0).clip(0, top) // b
-            if item["count"] == 1:
-                out.add((int(lo[0]), int(lo[1]), int(lo[2])))
-            else:  # an active tile: every block it overlaps
-                xs, ys, zs = (range(int(a), int(z) + 1) for a, z in zip(lo, hi, strict=True))
-                out.update(itertools.product(xs, ys, zs))
+
+        def cover(c_lo: np.ndarray, c_hi: np.ndarray) -> None:
+            b, top = self.b, (self.b << self.depth) - 1
+            k_lo = (np.maximum(c_lo, lo) - self.index0).clip(0, top) // b
+            k_hi = (np.minimum(c_hi, hi) - self.index0).clip(0, top) // b
+            out.update(itertools.product(*(range(int(a), int(z) + 1) for a, z in zip(k_lo, k_hi, strict=True))))
+
+        def visit(depth: int, box_lo: np.ndarray, box_hi: np.ndarray) -> None:
+            span = spans[depth]
+            first, last = np.maximum(box_lo, lo) // span, np.minimum(box_hi, hi) // span
+            for cell in itertools.product(*(range(int(a), int(z) + 1) for a, z in zip(first, last, strict=True))):
+                c_lo = np.asarray(cell, dtype=np.int64) * span
+                c_hi = c_lo + span - 1
+                probe = tuple(int(v) for v in np.maximum(c_lo, lo))
+                held_at = acc.getValueDepth(probe)
+                if held_at > depth and depth + 1 < len(spans):
+                    visit(depth + 1, c_lo, c_hi)  # a child node: look inside
+                elif held_at > depth or (held_at == depth and acc.isValueOn(probe)):
+                    cover(c_lo, c_hi)  # a leaf, or an active tile of this cell's size
+
+        visit(0, lo, hi)
         return out
 
     def _build_finest(self) -> None:
@@ -161,21 +184,20 @@ def bake_vdb(
     layout = BrickLayout(brick_res, 1, (DENSITY,))
     pyr = SparsePyramid(src, brick_res)
     with OctreeBuilder(path_out, layout, origin=tuple(pyr.origin), size=pyr.size, codec=codec) as b:
-        stack: list[tuple[int, Key]] = [(b.root, (0, 0, 0))]
-        while stack:
-            node, key = stack.pop()
-            level = b.level(node)
-            if key in pyr.bricks[level]:
-                b.set_brick(node, {"density": pyr.padded(level, key)})
-                if level < pyr.depth:
-                    kids = b.subdivide(node)
-                    stack.extend((kid, b.coords(kid)) for kid in kids)
-                continue
-            value = pyr.block_value(level, key)
-            if value == 0.0:
-                b.set_empty(node)
-            else:
-                b.set_terminal(node, {"density": value})
+        frontier = [b.root]
+        for level in range(pyr.depth + 1):  # a level at a time, so that bricks are stored in batches
+            queue = BrickQueue(b, subdivide=level < pyr.depth)
+            for node, ijk in zip(frontier, b.coords_many(frontier).tolist(), strict=True):
+                key = (ijk[0], ijk[1], ijk[2])
+                if key in pyr.bricks[level]:
+                    queue.add(node, {"density": pyr.padded(level, key)})
+                    continue
+                value = pyr.block_value(level, key)
+                if value == 0.0:
+                    b.set_empty(node)
+                else:
+                    b.set_terminal(node, {"density": value})
+            frontier = queue.finish()
         prov = {
             "tool": "gv-bake vdb",
             "version": __version__,
