@@ -85,7 +85,8 @@ class SparsePyramid:
             b, top = self.b, (self.b << self.depth) - 1
             k_lo = (np.maximum(c_lo, lo) - self.index0).clip(0, top) // b
             k_hi = (np.minimum(c_hi, hi) - self.index0).clip(0, top) // b
-            out.update(itertools.product(*(range(int(a), int(z) + 1) for a, z in zip(k_lo, k_hi, strict=True))))
+            xs, ys, zs = (range(int(a), int(z) + 1) for a, z in zip(k_lo, k_hi, strict=True))
+            out.update(itertools.product(xs, ys, zs))
 
         def visit(depth: int, box_lo: np.ndarray, box_hi: np.ndarray) -> None:
             span = spans[depth]
