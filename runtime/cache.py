@@ -20,7 +20,9 @@ set settles (requests stay unmet, evictions stop) instead of thrashing.
 
 from __future__ import annotations
 
+import hashlib
 import math
+from collections import OrderedDict
 
 import numpy as np
 import pyopencl as cl
@@ -92,12 +94,37 @@ def resolve_filter(ctx: GvContext, filter: str) -> str:
     return "hw" if ctx.info.kind == "gpu" and ctx.supports_images else "sw"
 
 
+_RECORDS_KEPT = 4  # node tables whose records are kept: a sweep or a scene opens one file many times
+_records_by_table: OrderedDict[tuple, np.ndarray] = OrderedDict()
+
+
 def node_records(gvo: GvoFile, runs: bool = True) -> np.ndarray:
     """The file's node table as gv_rnode records, every slot NONE; empty nodes with their runs
-    (runtime/empty_runs.py), or none when ``runs`` is off."""
-    nodes = gvo.nodes
-    out = np.zeros(len(nodes), dtype=RNODE_DTYPE)
+    (runtime/empty_runs.py), or none when ``runs`` is off.
+
+    The empty runs take most of a renderer's set-up (0.1 s for a depth-6 torus on two CPU
+    cores), so the records of the last few node tables are kept, keyed by a hash of the
+    table and the layout, and each caller gets its own copy (its slots change)."""
+    nodes = np.ascontiguousarray(gvo.nodes)
     sl = gvo.layout.component_slices()
+    key = (
+        hashlib.blake2b(memoryview(nodes), digest_size=16).digest(),
+        str(nodes.dtype),
+        tuple(sorted((name, s.start, s.stop) for name, s in sl.items())),
+        runs,
+    )
+    kept = _records_by_table.get(key)
+    if kept is None:
+        kept = _records_of(nodes, sl, runs)
+        _records_by_table[key] = kept
+        while len(_records_by_table) > _RECORDS_KEPT:
+            _records_by_table.popitem(last=False)
+    _records_by_table.move_to_end(key)
+    return kept.copy()
+
+
+def _records_of(nodes: np.ndarray, sl: dict[str, slice], runs: bool) -> np.ndarray:
+    out = np.zeros(len(nodes), dtype=RNODE_DTYPE)
     out["density"] = nodes["value"][:, sl["density"].start]
     if "color" in sl and sl["color"].stop - sl["color"].start == 4:
         out["color"] = nodes["value"][:, sl["color"]]

@@ -199,3 +199,24 @@ def test_runs_keep_the_image_and_cross_fewer_nodes(ctx, torus, step_factor) -> N
         assert np.abs(images[True].rgba - images[False].rgba).max() < 2e-3, turn
         assert np.isfinite(images[True].rgba).all()
         assert 0 < empties[True] < empties[False], (turn, empties)
+
+
+def test_node_records_are_kept_per_table_and_handed_out_as_copies(torus, tmp_path) -> None:
+    """Renderers of one file share the records computed once; each gets its own copy (its
+    slots change), and another table or the runs turned off get records of their own."""
+    from gv.format.reader import GvoFile
+    from gv.runtime.cache import node_records
+
+    other = build_level3_cells(tmp_path / "cells.gvo", {(1, 2, 3), (4, 4, 4)})
+    with GvoFile(torus) as f, GvoFile(torus) as g, GvoFile(other) as h:
+        first = node_records(f)
+        first["slot"][:] = 7  # what an upload does to a renderer's copy
+        second = node_records(g)
+        assert (second["slot"] == NONE).all()
+        empty = (second["kind_level"] & 0xFF) == EMPTY
+        assert (second["child"][empty] != 0).any()
+        assert (node_records(g, runs=False)["child"][empty] == 0).all()
+        cells = node_records(h)
+        assert len(cells) != len(second) or (cells != second).any()
+        with GvoFile(other) as again:
+            assert (node_records(again) == cells).all()
