@@ -108,7 +108,7 @@ def node_records(gvo: GvoFile, runs: bool = True) -> np.ndarray:
     nodes = np.ascontiguousarray(gvo.nodes)
     sl = gvo.layout.component_slices()
     key = (
-        hashlib.blake2b(memoryview(nodes), digest_size=16).digest(),
+        hashlib.blake2b(nodes.data, digest_size=16).digest(),
         str(nodes.dtype),
         tuple(sorted((name, s.start, s.stop) for name, s in sl.items())),
         runs,
