@@ -106,13 +106,11 @@ def instance_records(instances: list[Instance], origin: np.ndarray) -> tuple[np.
     return out, corners
 
 
-def place_records(records: np.ndarray, corners: np.ndarray, camera_position: np.ndarray) -> np.ndarray:
-    """Records whose translations are the corners relative to the camera, subtracted in
-    float64 before rounding: the kernel never subtracts two large float32 numbers, however
-    far from the world origin the scene is."""
-    placed = records.copy()
-    placed["translate"][:, :3] = corners - np.asarray(camera_position, dtype=np.float64)
-    return placed
+def place_records(records: np.ndarray, corners: np.ndarray, camera_position: np.ndarray) -> None:
+    """Set the records' translations (in place) to the corners relative to the camera,
+    subtracted in float64 before rounding: the kernel never subtracts two large float32
+    numbers, however far from the world origin the scene is."""
+    records["translate"][:, :3] = corners - np.asarray(camera_position, dtype=np.float64)
 
 
 def world_boxes(
@@ -208,13 +206,19 @@ class InstanceSet:
             self.instances = list(instances)
         self.use_bvh = bool(bvh)
         self._boxes = boxes
-        self._records, self._corners = instance_records(self.instances, self.origin)
-        # device buffers made once per instance set; each frame only writes into them
+        records, self._corners = instance_records(self.instances, self.origin)
+        # Device buffers made once per instance set; each frame writes the camera-relative
+        # records into one of two host copies in place (a forest's records are a megabyte)
+        # while the other may still be read by the last frame's copy to the device.
         import pyopencl as cl
 
         mf = cl.mem_flags
-        self._inst_buf = cl.Buffer(self.ctx.context, mf.READ_ONLY, self._records.nbytes)
+        self._inst_buf = cl.Buffer(self.ctx.context, mf.READ_ONLY, records.nbytes)
         self._bvh_buf = cl.Buffer(self.ctx.context, mf.READ_ONLY, self._bvh.nbytes)
+        self._staged: list[tuple[np.ndarray, np.ndarray, list]] = [
+            (records.copy(), self._bvh.copy(), []) for _ in range(2)
+        ]
+        self._next = 0
 
     def __len__(self) -> int:
         return len(self.instances)
@@ -224,13 +228,18 @@ class InstanceSet:
         import pyopencl as cl
 
         eye = np.asarray(eye, dtype=np.float64)
-        records = place_records(self._records, self._corners, eye)
-        nodes = self._bvh.copy()
+        records, nodes, copies = self._staged[self._next]
+        self._next ^= 1
+        if copies:
+            cl.wait_for_events(copies)  # the frame before last has read this pair
+        place_records(records, self._corners, eye)
         if self.use_bvh:
+            # round outwards: the float32 boxes must still contain what they bound
             nodes["lo"][:, :3] = np.nextafter((self._lo - eye).astype(np.float32), np.float32(-np.inf))
             nodes["hi"][:, :3] = np.nextafter((self._hi - eye).astype(np.float32), np.float32(np.inf))
         q = self.ctx.queue
-        cl.enqueue_copy(q, self._inst_buf, records, is_blocking=False)  # in order before the render
-        cl.enqueue_copy(q, self._bvh_buf, nodes, is_blocking=False)
-        self._pending = (records, nodes)  # kept alive until the copies have read them
+        copies[:] = [
+            cl.enqueue_copy(q, self._inst_buf, records, is_blocking=False),  # in order before the render
+            cl.enqueue_copy(q, self._bvh_buf, nodes, is_blocking=False),
+        ]
         return self._inst_buf, self._bvh_buf, len(nodes) if self.use_bvh else 0

@@ -73,6 +73,21 @@ def test_bvh_matches_the_reference_loop_on_27_instances(ctx, sphere) -> None:
     assert (looped.rgba[..., 3] > 0.5).mean() > 0.2  # the grid covers the image well
 
 
+def test_cameras_taken_in_turn_each_get_their_own_placement(ctx, sphere) -> None:
+    """Each frame places the instances for its own camera in one of two host copies: views
+    taken in turn give each view's picture every time (a copy placed for the other camera,
+    or not the one sent, would show the other view's instances)."""
+    cams = [Camera((2.5, 2.0, 6.0), (0.0, 0.0, 0.0), fov=45.0), Camera((-5.0, 1.0, 3.5), (0.3, 0.0, 0.0), fov=45.0)]
+    with Renderer(ctx, sphere, cache_mb=64) as r:
+        r.set_instances(grid(3, 1.0))
+        for cam in cams:
+            r.render_until_converged(cam, 48, 48, SETTINGS)
+        frames = [r.render(cams[k % 2], 48, 48, SETTINGS).rgba for k in range(5)]
+    assert np.abs(frames[0] - frames[1]).max() > 0.1
+    for k in range(2, 5):
+        np.testing.assert_array_equal(frames[k], frames[k % 2])
+
+
 def test_bvh_matches_the_loop_when_rays_cross_many_batches(ctx, sphere) -> None:
     """Rows of faint overlapping instances seen end-on: each ray enters up to ~40 of them,
     several BVH passes of GV_BATCH each, and the passes must neither skip nor repeat one."""
