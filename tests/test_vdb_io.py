@@ -160,6 +160,37 @@ def test_round_trip_within_f16(fog) -> None:
     assert back.activeVoxelCount() == np.count_nonzero(a)
 
 
+def test_active_tiles_of_every_size_are_baked(tmp_path: Path) -> None:
+    """Values held by tiles of the tree's upper nodes (128³ and 8³ here) and by leaves all
+    come back: the blocks to read are found by probing the tree's nodes, not its voxels."""
+    from gv.tools.vdb_bake import bake_vdb
+    from gv.tools.vdb_export import export_level
+
+    g = vdb.FloatGrid()
+    g.name = "density"
+    g.gridClass = vdb.GridClass.FOG_VOLUME
+    g.fill((0, 0, 0), (127, 127, 127), 0.5, True)  # one tile of a 4096³ node
+    g.fill((128, 0, 0), (135, 7, 7), 0.75, True)  # one tile of a 128³ node
+    i = np.arange(12, dtype=np.float32)
+    g.copyFromArray((0.1 + 0.05 * np.add.outer(np.add.outer(i, i), i) / 33).astype(np.float32), ijk=(131, 20, 17))
+    acc = g.getConstAccessor()
+    assert (acc.getValueDepth((5, 5, 5)), acc.getValueDepth((130, 3, 3)), acc.getValueDepth((135, 25, 20))) == (1, 2, 3)
+    src, gvo, back = tmp_path / "tiles.vdb", tmp_path / "tiles.gvo", tmp_path / "back.vdb"
+    vdb.write(str(src), [g])
+    bake_vdb(src, gvo)
+    export_level(gvo, back)
+    out = vdb.read(str(back), "density")
+    shift = np.rint(np.asarray(out.transform.worldToIndex(g.transform.indexToWorld((0, 0, 0))))).astype(int)
+    lo, hi = g.evalActiveVoxelBoundingBox()
+    shape = tuple(int(x) for x in np.asarray(hi) - lo + 1)
+    a, b = dense(g, lo, shape), dense(out, np.asarray(lo) + shift, shape)
+    assert np.all(np.abs(a - b) <= F16_REL * np.abs(a) + 1e-7)
+    with GvoFile(gvo) as f:  # the big tile's inside is a few coarse constant nodes, not 16³ blocks
+        n = f.nodes
+        coarse = (n["kind"] == TERMINAL) & (n["level"] <= f.max_depth - 3) & (n["value"][:, 0] == 0.5)
+        assert coarse.any()
+
+
 def test_export_coarser_level_and_vdb_print(fog) -> None:
     out = fog["dir"] / "level1.vdb"
     res = gv_bake("export-vdb", str(fog["gvo"]), "--level", "1", "-o", str(out))
