@@ -94,7 +94,9 @@ def resolve_filter(ctx: GvContext, filter: str) -> str:
     return "hw" if ctx.info.kind == "gpu" and ctx.supports_images else "sw"
 
 
-_RECORDS_KEPT = 4  # node tables whose records are kept: a sweep or a scene opens one file many times
+# Records kept for node tables seen before (a sweep or a scene opens one file many times),
+# the least recently used dropped first: at 32 bytes a node, 64 MiB holds two million nodes.
+RECORDS_KEPT_BYTES = 64 << 20
 _records_by_table: OrderedDict[tuple, np.ndarray] = OrderedDict()
 
 
@@ -103,8 +105,9 @@ def node_records(gvo: GvoFile, runs: bool = True) -> np.ndarray:
     (runtime/empty_runs.py), or none when ``runs`` is off.
 
     The empty runs take most of a renderer's set-up (0.1 s for a depth-6 torus on two CPU
-    cores), so the records of the last few node tables are kept, keyed by a hash of the
-    table and the layout, and each caller gets its own copy (its slots change)."""
+    cores), so the records of recent node tables are kept (up to ``RECORDS_KEPT_BYTES``),
+    keyed by a hash of the table and the layout; each caller gets its own copy (its slots
+    change)."""
     nodes = np.ascontiguousarray(gvo.nodes)
     sl = gvo.layout.component_slices()
     key = (
@@ -113,13 +116,13 @@ def node_records(gvo: GvoFile, runs: bool = True) -> np.ndarray:
         tuple(sorted((name, s.start, s.stop) for name, s in sl.items())),
         runs,
     )
-    kept = _records_by_table.get(key)
+    kept = _records_by_table.pop(key, None)
     if kept is None:
         kept = _records_of(nodes, sl, runs)
-        _records_by_table[key] = kept
-        while len(_records_by_table) > _RECORDS_KEPT:
+    if kept.nbytes <= RECORDS_KEPT_BYTES:
+        _records_by_table[key] = kept  # the most recent last
+        while sum(r.nbytes for r in _records_by_table.values()) > RECORDS_KEPT_BYTES:
             _records_by_table.popitem(last=False)
-    _records_by_table.move_to_end(key)
     return kept.copy()
 
 

@@ -220,3 +220,21 @@ def test_node_records_are_kept_per_table_and_handed_out_as_copies(torus, tmp_pat
         assert len(cells) != len(second) or (cells != second).any()
         with GvoFile(other) as again:
             assert (node_records(again) == cells).all()
+
+
+def test_node_records_kept_stay_within_their_byte_budget(torus, tmp_path, monkeypatch) -> None:
+    """The least recently used tables are dropped to stay within the budget, and a table
+    larger than the whole budget is not kept; the records handed out are the same."""
+    import gv.runtime.cache as cache
+    from gv.format.reader import GvoFile
+
+    other = build_level3_cells(tmp_path / "cells.gvo", {(1, 2, 3)})
+    with GvoFile(torus) as f, GvoFile(other) as g:
+        big, small = cache.node_records(f), cache.node_records(g)
+        monkeypatch.setattr(cache, "_records_by_table", type(cache._records_by_table)())
+        monkeypatch.setattr(cache, "RECORDS_KEPT_BYTES", big.nbytes)
+        assert (cache.node_records(f) == big).all() and (cache.node_records(g) == small).all()
+        assert [r.nbytes for r in cache._records_by_table.values()] == [small.nbytes]  # the torus's dropped
+        monkeypatch.setattr(cache, "RECORDS_KEPT_BYTES", small.nbytes - 1)
+        cache._records_by_table.clear()
+        assert (cache.node_records(g) == small).all() and not cache._records_by_table
