@@ -77,12 +77,12 @@ class SparsePyramid:
         thousand leaves. Leaves can hold inactive voxels too; blocks made only of those
         come out constant when read, as an untouched block would."""
         acc, lo, hi = self._accessor, self.active_lo, self.active_hi
+        b, top = self.b, (self.b << self.depth) - 1
         spans = [1 << bits for bits in itertools.accumulate(reversed(self.src.grid.nodeLog2Dims()[1:]))]
         spans.reverse()  # cell span of each tree depth's values: 4096, 128, 8 for the usual 5-4-3 tree
         out: set[Key] = set()
 
         def cover(c_lo: np.ndarray, c_hi: np.ndarray) -> None:
-            b, top = self.b, (self.b << self.depth) - 1
             k_lo = (np.maximum(c_lo, lo) - self.index0).clip(0, top) // b
             k_hi = (np.minimum(c_hi, hi) - self.index0).clip(0, top) // b
             xs, ys, zs = (range(int(a), int(z) + 1) for a, z in zip(k_lo, k_hi, strict=True))
