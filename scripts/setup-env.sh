@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Idempotent set-up of everything gv needs on a fresh Debian/Ubuntu machine:
-# Debian packages (OpenVDB's Python binding, Mesa EGL), then a virtual environment made
+# Debian packages (PoCL, OpenVDB's Python binding, Mesa EGL), then a virtual environment made
 # from Debian's interpreter with system site packages (so `pyopenvdb` is visible), then
 # the pinned setuptools and gv itself in editable mode with pinned versions, built by that
 # setuptools (no build isolation). Re-running it does nothing new.
@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 VENV=${GV_VENV:-.venv}
-APT_PACKAGES=(python3-venv python3-openvdb libopenvdb-tools libegl1 libegl-mesa0 libgl1-mesa-dri)
+APT_PACKAGES=(python3-venv pocl-opencl-icd python3-openvdb libopenvdb-tools libegl1 libegl-mesa0 libgl1-mesa-dri)
 
 missing=()
 for pkg in "${APT_PACKAGES[@]}"; do

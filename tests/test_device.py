@@ -12,7 +12,8 @@ import pytest
 
 import gv
 from gv.cl import device as device_mod
-from gv.cl.device import POCL_PLATFORM, choose_device, get_context, list_devices
+from gv.cl.device import POCL_PLATFORM, _pocl_version, choose_device, get_context, list_devices
+from gv.cl.programs import build_source
 from gv.cl.structs import REGISTRY
 from gv.errors import GvDeviceError
 
@@ -22,6 +23,16 @@ def test_default_is_pocl_cpu(monkeypatch: pytest.MonkeyPatch) -> None:
     info, _ = choose_device()
     assert info.platform == POCL_PLATFORM
     assert info.kind == "cpu"
+
+
+def test_default_is_pocl_the_newest_one_and_it_compiles(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the wheel's PoCL and the system's both present, the newer one is chosen (the
+    wheel's LLVM 14 cannot compile for CPUs newer than it, e.g. AMD Zen 5)."""
+    monkeypatch.delenv("GV_DEVICE", raising=False)
+    info, device = choose_device()
+    pocls = [d for i, d in list_devices() if i.platform == POCL_PLATFORM and i.kind == "cpu"]
+    assert _pocl_version(device) == max(_pocl_version(d) for d in pocls) > (0, 0)
+    build_source(get_context(), "__kernel void probe(__global float *a) { a[0] = 1.0f; }", "probe")
 
 
 @pytest.mark.parametrize("spec", ["pocl", "cpu", "portable computing"])

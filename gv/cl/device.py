@@ -4,7 +4,9 @@ Rules, in order:
 1. an explicit spec (``--device`` on the command line, ``device=`` in the API);
 2. the ``GV_DEVICE`` environment variable;
 3. PoCL's CPU device ("Portable Computing Language"), the default everywhere, so results
-   do not depend on whichever GPU driver happens to be installed;
+   do not depend on whichever GPU driver happens to be installed; of several PoCLs (the
+   pyopencl wheel's and the system's), the newest: its LLVM knows more CPUs (the wheel's
+   PoCL 3.0 has LLVM 14, which cannot compile for AMD Zen 5);
 4. if PoCL is absent, the first device of the first platform.
 
 A spec is ``pocl``, ``cpu``, ``gpu``, ``nvidia`` (or any other case-insensitive substring of
@@ -14,6 +16,7 @@ A spec is ``pocl``, ``cpu``, ``gpu``, ``nvidia`` (or any other case-insensitive 
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from functools import cache
 
@@ -27,6 +30,11 @@ POCL_PLATFORM = "Portable Computing Language"
 INSTALL_HINT = (
     "install PoCL (`pip install pocl-binary-distribution`, which `make test` does) "
     "or a vendor OpenCL driver with its ICD file in /etc/OpenCL/vendors"
+)
+# what a PoCL whose LLVM does not know the host CPU says when it compiles
+UNKNOWN_CPU_HINT = (
+    "this PoCL's LLVM does not know this CPU: install a newer PoCL (Debian's pocl-opencl-icd, "
+    "which `make setup` installs) or pick another device"
 )
 
 
@@ -56,6 +64,12 @@ def _platforms() -> list[cl.Platform]:
         return list(cl.get_platforms())
     except cl.Error:  # ocl-icd raises PLATFORM_NOT_FOUND_KHR when no ICD is installed
         return []
+
+
+def _pocl_version(device: cl.Device) -> tuple[int, int]:
+    """(3, 1) for a platform version "OpenCL 3.0 PoCL 3.1+debian ..."; (0, 0) if none is named."""
+    found = re.search(r"PoCL (\d+)\.(\d+)", device.platform.version)
+    return (int(found[1]), int(found[2])) if found else (0, 0)
 
 
 def list_devices() -> list[tuple[DeviceInfo, cl.Device]]:
@@ -92,9 +106,9 @@ def choose_device(spec: str | None = None) -> tuple[DeviceInfo, cl.Device]:
     if spec is None or spec.strip() == "":
         spec = os.environ.get(ENV_VAR) or None
     if spec is None:
-        for info, device in devices:
-            if info.platform == POCL_PLATFORM and info.kind == "cpu":
-                return info, device
+        pocls = [(info, device) for info, device in devices if info.platform == POCL_PLATFORM and info.kind == "cpu"]
+        if pocls:
+            return max(pocls, key=lambda found: _pocl_version(found[1]))  # the first of the newest
         return devices[0]
     for info, device in devices:
         if _matches(spec, info):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pyopencl as cl
 
-from gv.cl.device import GvContext
+from gv.cl.device import UNKNOWN_CPU_HINT, GvContext
 from gv.errors import GvDeviceError
 
 CL_STD = "-cl-std=CL1.2"
@@ -64,6 +64,10 @@ def _options(defines: Mapping[str, object]) -> list[str]:
     return opts
 
 
+def _hint(exc: Exception) -> str:
+    return f" ({UNKNOWN_CPU_HINT})" if "unknown target CPU" in str(exc) else ""
+
+
 def build(ctx: GvContext, name: str, defines: Mapping[str, object] | None = None) -> cl.Program:
     """The built program for ``kernels/<name>`` with ``-D`` defines, cached per context."""
     defines = defines or {}
@@ -76,7 +80,7 @@ def build(ctx: GvContext, name: str, defines: Mapping[str, object] | None = None
             try:
                 program = cl.Program(ctx.context, source).build(options=_options(defines))
             except cl.RuntimeError as exc:  # build log is in the message
-                raise GvDeviceError(f"building {name} for {ctx.info.name} failed:\n{exc}") from exc
+                raise GvDeviceError(f"building {name} for {ctx.info.name} failed{_hint(exc)}:\n{exc}") from exc
             programs[key] = program
     return program
 
@@ -91,6 +95,6 @@ def build_source(ctx: GvContext, source: str, tag: str) -> cl.Program:
             try:
                 program = cl.Program(ctx.context, source).build(options=_options({}))
             except cl.RuntimeError as exc:
-                raise GvDeviceError(f"building {tag} for {ctx.info.name} failed:\n{exc}") from exc
+                raise GvDeviceError(f"building {tag} for {ctx.info.name} failed{_hint(exc)}:\n{exc}") from exc
             programs[key] = program
     return program
