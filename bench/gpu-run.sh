@@ -3,8 +3,9 @@
 # device with the tests that need no OpenVDB/Embree/OpenGL, then run the benchmark suite and
 # print its table last. Results go to $OUT (or ./gpu-results) as JSON.
 #   bash bench/gpu-run.sh [bench names...]     (default: the whole suite)
-# GV_BENCH_ARGS passes more options to bench/run_all.py, e.g. "--skip tradeoff --limit 150"
-# (the whole suite at its full sizes takes longer than one 10-minute device call).
+# GV_BENCH_ARGS passes more options to bench/run_all.py, shell-quoted, e.g.
+# '--limit 150 --extra "tradeoff=--quick"' (the whole suite at its full sizes takes longer
+# than one 10-minute device call).
 here=$(cd "$(dirname "$0")/.." && pwd)
 source "$here/bench/gpu-env.sh"
 out=${OUT:-$here/gpu-results}
@@ -16,5 +17,5 @@ GV_TEST_FILES=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/t
 timeout 300 python3 -m pytest -q -p no:cacheprovider -k "not gl_textures and not default_is_pocl and not cli_reports_missing" $GV_TEST_FILES 2>&1 | tail -25 | tee "$out/tests.txt"
 only=()
 [ $# -gt 0 ] && only=(--only "$@")
-# shellcheck disable=SC2086
-python3 "$here/bench/run_all.py" --device nvidia --json "$out/bench.json" ${GV_BENCH_ARGS:-} "${only[@]}" 2>&1 | tee "$out/bench.txt"
+eval "more=(${GV_BENCH_ARGS:-})"
+python3 "$here/bench/run_all.py" --device nvidia --json "$out/bench.json" "${more[@]}" "${only[@]}" 2>&1 | tee "$out/bench.txt"

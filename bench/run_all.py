@@ -1,13 +1,15 @@
 """Run every benchmark of the project on one device and print one table last.
 
     python bench/run_all.py [--device pocl|nvidia|P:D] [--quick] [--json OUT.json] [--only NAME ...]
-                            [--skip NAME ...] [--limit SECONDS]
+                            [--skip NAME ...] [--limit SECONDS] [--extra NAME=ARGS ...]
 
 Each benchmark is a script ``bench/bench_NAME.py`` taking ``--device`` and ``--json PATH``
 (and ``--quick`` for a reduced size); it prints its own detailed table and writes its rows
 as JSON. This runner collects them into one machine-readable file and a summary table:
 name, size, time, throughput, device. ``--limit`` stops a benchmark that runs longer (it is
-listed as failed) so that the table of the others is still printed.
+listed as failed) so that the table of the others is still printed. ``--extra`` passes more
+arguments to one benchmark, e.g. ``--extra "presets=--sizes 64x64,1920x1080" "tradeoff=--quick"``
+(a device call too short for the whole sweep).
 """
 
 from __future__ import annotations
@@ -64,8 +66,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", default=None, help="run only these benchmarks")
     ap.add_argument("--skip", nargs="*", default=[], help="leave these benchmarks out")
     ap.add_argument("--limit", type=float, default=None, help="seconds a benchmark may run (default: no limit)")
+    ap.add_argument("--extra", nargs="*", default=[], metavar="NAME=ARGS", help="more arguments for one benchmark")
     args = ap.parse_args(argv)
-    unknown = sorted(set(args.only or []).union(args.skip) - {name for name, _ in SUITE})
+    extra: dict[str, list[str]] = {}
+    for item in args.extra:
+        name, sep, more = item.partition("=")
+        if not sep:
+            ap.error(f"--extra {item!r}: expected NAME=ARGS")
+        extra.setdefault(name, []).extend(more.split())
+    unknown = sorted(set(args.only or []).union(args.skip, extra) - {name for name, _ in SUITE})
     if unknown:
         ap.error(f"no benchmark named {', '.join(unknown)} (the suite: {', '.join(name for name, _ in SUITE)})")
     results, table, failed = {}, [], []
@@ -85,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
                 cmd += ["--device", args.device]
             if args.quick:
                 cmd += quick_args
+            cmd += extra.get(name, [])
             print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
             t0 = time.perf_counter()
             try:
