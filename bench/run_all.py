@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default=None)
     ap.add_argument("--quick", action="store_true", help="reduced sizes (a smoke run)")
     ap.add_argument("--json", default=None, help="write every benchmark's rows here")
-    ap.add_argument("--only", nargs="*", default=None, help="run only these benchmarks")
+    ap.add_argument("--only", nargs="*", default=None, help="run only these benchmarks, in this order")
     ap.add_argument("--skip", nargs="*", default=[], help="leave these benchmarks out")
     ap.add_argument("--limit", type=float, default=None, help="seconds a benchmark may run (default: no limit)")
     ap.add_argument("--extra", nargs="*", default=[], metavar="NAME=ARGS", help="more arguments for one benchmark")
@@ -80,9 +80,12 @@ def main(argv: list[str] | None = None) -> int:
     results, table, failed = {}, [], []
     device_label = args.device or "default (PoCL)"
     with tempfile.TemporaryDirectory() as tmp:
-        for name, quick_args in SUITE:
+        # --only's order, most wanted first, for a device call that may end before the last
+        order = args.only if args.only is not None else [name for name, _ in SUITE]
+        for name in order:
+            quick_args = dict(SUITE)[name]
             script = HERE / f"bench_{name}.py"
-            if (args.only is not None and name not in args.only) or name in args.skip:
+            if name in args.skip:
                 continue
             if not script.exists():
                 print(f"== {name}: no bench/bench_{name}.py", file=sys.stderr)
