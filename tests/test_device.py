@@ -37,8 +37,10 @@ def test_default_is_pocl_the_newest_one_and_it_compiles(monkeypatch: pytest.Monk
 
 @pytest.mark.parametrize("spec", ["pocl", "cpu", "portable computing"])
 def test_explicit_specs_select_pocl(spec: str) -> None:
-    info, _ = choose_device(spec)
+    info, device = choose_device(spec)
     assert info.platform == POCL_PLATFORM
+    pocls = [d for i, d in list_devices() if i.platform == POCL_PLATFORM]
+    assert _pocl_version(device) == max(_pocl_version(d) for d in pocls)
 
 
 def test_index_spec_selects_that_platform_and_device() -> None:

@@ -10,7 +10,8 @@ Rules, in order:
 4. if PoCL is absent, the first device of the first platform.
 
 A spec is ``pocl``, ``cpu``, ``gpu``, ``nvidia`` (or any other case-insensitive substring of
-"platform name / device name"), or ``P:D`` with platform and device indices.
+"platform name / device name"), or ``P:D`` with platform and device indices. The first
+device it matches is chosen, except that of several PoCLs the newest is, as in rule 3.
 """
 
 from __future__ import annotations
@@ -107,14 +108,21 @@ def choose_device(spec: str | None = None) -> tuple[DeviceInfo, cl.Device]:
         spec = os.environ.get(ENV_VAR) or None
     if spec is None:
         pocls = [(info, device) for info, device in devices if info.platform == POCL_PLATFORM and info.kind == "cpu"]
-        if pocls:
-            return max(pocls, key=lambda found: _pocl_version(found[1]))  # the first of the newest
-        return devices[0]
-    for info, device in devices:
-        if _matches(spec, info):
-            return info, device
-    available = "; ".join(info.label for info, _ in devices)
-    raise GvDeviceError(f"no OpenCL device matches {spec!r}; available: {available}")
+        return _newest(pocls) if pocls else devices[0]
+    matching = [(info, device) for info, device in devices if _matches(spec, info)]
+    if not matching:
+        available = "; ".join(info.label for info, _ in devices)
+        raise GvDeviceError(f"no OpenCL device matches {spec!r}; available: {available}")
+    first = matching[0][0]
+    if first.platform != POCL_PLATFORM:
+        return matching[0]
+    # a spec that several PoCLs match ("pocl", "cpu") gets the newest, as the default does
+    return _newest([(i, d) for i, d in matching if i.platform == POCL_PLATFORM and i.kind == first.kind])
+
+
+def _newest(pocls: list[tuple[DeviceInfo, cl.Device]]) -> tuple[DeviceInfo, cl.Device]:
+    """The first device of the newest PoCL."""
+    return max(pocls, key=lambda found: _pocl_version(found[1]))
 
 
 @dataclass(frozen=True, eq=False)
