@@ -21,8 +21,12 @@ on 2026-12-17, and 9.18 ms after the listed rays were spread over the CPU's thre
 GV_SPREAD_LIST), against 63.82 ms for the accurate preset in that run: 6.95x (torus 6.21x,
 nebula 7.65x), with 10x fewer march steps. The same settings at cutoff 0.995 took 10.15 ms at
 31.11 dB; the smaller subsampling grid without cutoff 0.98 (bench/tradeoff_subsample.toml,
-168 points) had picked them. Nothing subsampled reaches 45 dB, nor is the balanced preset
-subsampled. Subsampling pays more with the image size (docs/GUIDE.md, bench/bench_subsample.py).
+168 points) had picked them. On a 2-core AMD Zen 5 with Debian's PoCL 3.1 (2026-12-20) the
+sweep picked (4, 0.6, 0.98, nearest) subsampled, 6.96 ms against these settings' 9.67 ms;
+timed against each other in five alternated rounds they took 8.88 and 8.00 ms (medians), within
+the spread, so the preset keeps its settings (bench/RESULTS.md). Nothing subsampled reaches
+45 dB, nor is the balanced preset subsampled. Subsampling pays more with the image size
+(docs/GUIDE.md, bench/bench_subsample.py).
 
 The brick filter of every preset is "auto": the software filter the sweep used on CPUs, 3D
 images on GPUs, where the same settings measured the same errors to 0.01 dB with NVIDIA's 8-bit
