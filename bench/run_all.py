@@ -81,9 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     device_label = args.device or "default (PoCL)"
     with tempfile.TemporaryDirectory() as tmp:
         # --only's order, most wanted first, for a device call that may end before the last
-        order = args.only if args.only is not None else [name for name, _ in SUITE]
-        for name in order:
-            quick_args = dict(SUITE)[name]
+        quick_args_of = dict(SUITE)
+        for name in args.only if args.only is not None else quick_args_of:
+            quick_args = quick_args_of[name]
             script = HERE / f"bench_{name}.py"
             if name in args.skip:
                 continue

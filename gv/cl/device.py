@@ -107,21 +107,17 @@ def choose_device(spec: str | None = None) -> tuple[DeviceInfo, cl.Device]:
     if spec is None or spec.strip() == "":
         spec = os.environ.get(ENV_VAR) or None
     if spec is None:
-        pocls = [(info, device) for info, device in devices if info.platform == POCL_PLATFORM and info.kind == "cpu"]
-        return _newest(pocls) if pocls else devices[0]
-    matching = [(info, device) for info, device in devices if _matches(spec, info)]
-    if not matching:
-        available = "; ".join(info.label for info, _ in devices)
-        raise GvDeviceError(f"no OpenCL device matches {spec!r}; available: {available}")
+        matching = [(i, d) for i, d in devices if i.platform == POCL_PLATFORM and i.kind == "cpu"] or devices[:1]
+    else:
+        matching = [(info, device) for info, device in devices if _matches(spec, info)]
+        if not matching:
+            available = "; ".join(info.label for info, _ in devices)
+            raise GvDeviceError(f"no OpenCL device matches {spec!r}; available: {available}")
     first = matching[0][0]
     if first.platform != POCL_PLATFORM:
         return matching[0]
-    # a spec that several PoCLs match ("pocl", "cpu") gets the newest, as the default does
-    return _newest([(i, d) for i, d in matching if i.platform == POCL_PLATFORM and i.kind == first.kind])
-
-
-def _newest(pocls: list[tuple[DeviceInfo, cl.Device]]) -> tuple[DeviceInfo, cl.Device]:
-    """The first device of the newest PoCL."""
+    # of several PoCLs that match (the default, "pocl", "cpu"), the first of the newest
+    pocls = [(i, d) for i, d in matching if i.platform == POCL_PLATFORM and i.kind == first.kind]
     return max(pocls, key=lambda found: _pocl_version(found[1]))
 
 
