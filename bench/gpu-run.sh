@@ -4,7 +4,7 @@
 # print its table last. Results go to $OUT (or ./gpu-results) as JSON.
 #   bash bench/gpu-run.sh [bench names...]     (default: the whole suite)
 # GV_BENCH_ARGS passes more options to bench/run_all.py, shell-quoted, e.g.
-# '--limit 150 --extra "tradeoff=--quick"' (the whole suite at its full sizes takes longer
+# '--budget 420 --limit 150 --extra "tradeoff=--quick"' (the whole suite at its full sizes takes longer
 # than one 10-minute device call).
 here=$(cd "$(dirname "$0")/.." && pwd)
 source "$here/bench/gpu-env.sh"

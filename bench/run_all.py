@@ -1,13 +1,16 @@
 """Run every benchmark of the project on one device and print one table last.
 
     python bench/run_all.py [--device pocl|nvidia|P:D] [--quick] [--json OUT.json] [--only NAME ...]
-                            [--skip NAME ...] [--limit SECONDS] [--extra NAME=ARGS ...]
+                            [--skip NAME ...] [--limit SECONDS] [--budget SECONDS] [--extra NAME=ARGS ...]
 
 Each benchmark is a script ``bench/bench_NAME.py`` taking ``--device`` and ``--json PATH``
 (and ``--quick`` for a reduced size); it prints its own detailed table and writes its rows
 as JSON. This runner collects them into one machine-readable file and a summary table:
 name, size, time, throughput, device. ``--limit`` stops a benchmark that runs longer (it is
-listed as failed) so that the table of the others is still printed. ``--extra`` passes more
+listed as failed) so that the table of the others is still printed; ``--budget`` bounds the
+whole run the same way (each benchmark gets what is left of it, and those left without a
+minute are skipped), and the JSON is rewritten after each benchmark, for a device call whose
+time ends before the suite's. ``--extra`` passes more
 arguments to one benchmark, e.g. ``--extra "presets=--sizes 64x64,1920x1080" "tradeoff=--quick"``
 (a device call too short for the whole sweep).
 """
@@ -23,6 +26,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+MIN_SHARE_S = 60.0  # under --budget, a benchmark left less than this is skipped, not started
 
 # (script, extra arguments for --quick); the order is the order of the table
 SUITE = [
@@ -66,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", default=None, help="run only these benchmarks, in this order")
     ap.add_argument("--skip", nargs="*", default=[], help="leave these benchmarks out")
     ap.add_argument("--limit", type=float, default=None, help="seconds a benchmark may run (default: no limit)")
+    ap.add_argument("--budget", type=float, default=None, help="seconds the whole run may take (default: no limit)")
     ap.add_argument("--extra", nargs="*", default=[], metavar="NAME=ARGS", help="more arguments for one benchmark")
     args = ap.parse_args(argv)
     extra: dict[str, list[str]] = {}
@@ -79,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"no benchmark named {', '.join(unknown)} (the suite: {', '.join(name for name, _ in SUITE)})")
     results, table, failed = {}, [], []
     device_label = args.device or "default (PoCL)"
+    start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         # --only's order, most wanted first, for a device call that may end before the last
         quick_args_of = dict(SUITE)
@@ -98,12 +104,20 @@ def main(argv: list[str] | None = None) -> int:
             if args.quick:
                 cmd += quick_args
             cmd += extra.get(name, [])
+            limit = args.limit
+            if args.budget is not None:
+                left = args.budget - (time.perf_counter() - start)
+                if left < MIN_SHARE_S:
+                    print(f"== {name}: skipped, {max(left, 0):.0f} s of the budget left", file=sys.stderr)
+                    failed.append(name)
+                    continue
+                limit = left if limit is None else min(limit, left)
             print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
             t0 = time.perf_counter()
             try:
-                returncode = subprocess.run(cmd, timeout=args.limit).returncode
+                returncode = subprocess.run(cmd, timeout=limit).returncode
             except subprocess.TimeoutExpired:
-                print(f"== {name}: stopped after {args.limit:g} s", file=sys.stderr)
+                print(f"== {name}: stopped after {limit:g} s", file=sys.stderr)
                 failed.append(name)
                 continue
             if returncode != 0 or not out.exists():
@@ -115,8 +129,8 @@ def main(argv: list[str] | None = None) -> int:
             device_label = doc.get("device", device_label)
             results[name] = doc
             table += summarize(name, doc)
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1, sort_keys=True))
+            if args.json:
+                Path(args.json).write_text(json.dumps(results, indent=1, sort_keys=True))
     print(f"\nbenchmarks on {device_label}")
     print(f"{'name':<52}{'size':>12}{'time':>14}{'throughput':>20}")
     for name, size, t, thr in table:
