@@ -200,24 +200,30 @@ inline float gv_zero_run(__global const gv_rnode *nodes, GV_POOL_PARAMS, gv_path
         return 0.0f;
     bool two = frac > 0.0f && path.nb != path.na;
     gv_rnode nb = two ? nodes[path.nb] : na;
-    if (two && (GV_NODE_KIND(nb) != GV_BRICK || nb.slot >= GV_SLOT_BAD))
+    /* a finer level that is an empty node reads zero all through it (leaves of a shallow
+     * bake by the surface: without this, its coarser level's zero blocks were stepped
+     * through one sample at a time) */
+    bool b_brick = two && GV_NODE_KIND(nb) == GV_BRICK;
+    if (two && (b_brick ? nb.slot >= GV_SLOT_BAD : GV_NODE_KIND(nb) != GV_EMPTY))
         return 0.0f;
     uint lva = GV_NODE_LEVEL(na), lvb = GV_NODE_LEVEL(nb);
+    /* blocks of the empty node's level + 2 bound each jump to what the coarser blocks allow */
+    uint lvj = b_brick || !two ? lvb + 2u : lva + 2u;
     int3 node_cell = gv_cell(ub + ud * (s + eps), lvb);
     float run = 0.0f;
     /* a ray crosses at most 10 of a node's 4 x 4 x 4 blocks */
     for (uint i = 0u; i < 12u && s + run < L; ++i) {
         float3 u = ub + ud * (s + run + eps);
         if (!gv_same_cell(gv_cell(u, lvb), node_cell) || !gv_in_zero_block(GV_POOL_ARGS, na.slot, u, lva) ||
-            (two && !gv_in_zero_block(GV_POOL_ARGS, nb.slot, u, lvb)))
+            (b_brick && !gv_in_zero_block(GV_POOL_ARGS, nb.slot, u, lvb)))
             break;
         /* the blocks of the finer level lie inside those of the coarser */
-        run += eps + gv_exit(u, inv_ud, lvb + 2u);
+        run += eps + gv_exit(u, inv_ud, lvj);
     }
     if (run > 0.0f) {
         slot_time[na.slot] = frame;
         ++*hits;
-        if (two) {
+        if (b_brick) {
             slot_time[nb.slot] = frame;
             ++*hits;
         }

@@ -11,8 +11,10 @@ from dataclasses import replace
 import numpy as np
 import pyopencl as cl
 import pytest
-from test_render_scenes import build_full_tree
+from test_render_scenes import DENSITY32, build_full_tree
 
+from gv.format.builder import OctreeBuilder
+from gv.format.channels import BrickLayout
 from gv.runtime.camera import Camera
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
@@ -164,3 +166,53 @@ def test_jumps_at_the_extremes_stay_finite_and_agree(ctx, tmp_path, eye, target,
     assert alpha.max() > 0.5 and alpha.min() == 0.0  # the ball is in view, and rays pass it by
     # only where steps start moves (PoCL: 8e-6 to 0.0067 over these cases)
     assert np.abs(images[0] - images[1]).max() < 0.01
+
+
+def two_balls(p: np.ndarray) -> np.ndarray:
+    """Soft balls of radius 0.12 by opposite corners: most level-2 nodes between them are empty."""
+    r = np.minimum(np.linalg.norm(p - 0.3, axis=-1), np.linalg.norm(p - 0.7, axis=-1))
+    return np.clip((0.12 - r) * 30, 0, 1)
+
+
+def build_sparse_balls(path, *, res: int = 8):
+    """Two balls to depth 2, the level-2 nodes empty where every voxel they store is <= 0."""
+    with OctreeBuilder(path, BrickLayout(res, 1, (DENSITY32,)), origin=(0.0, 0.0, 0.0), size=1.0) as b:
+        frontier = [b.root]
+        while frontier:
+            nxt = []
+            for node in frontier:
+                density = two_balls(b.voxel_centers(node)).astype(np.float32)
+                if b.level(node) == 2 and not (density > 0).any():
+                    b.set_empty(node)
+                    continue
+                b.set_brick(node, {"density": density})
+                if b.level(node) < 2:
+                    nxt.extend(b.subdivide(node))
+            frontier = nxt
+        return b.finish({"tool": "test"})
+
+
+def test_jumps_cross_a_coarser_brick_where_the_finer_level_is_empty(ctx, tmp_path) -> None:
+    """Blending a level-1 brick with a level-2 node that is empty reads zero from the finer
+    level: the coarser brick's zero blocks are jumped there as where both levels are bricks,
+    and the frame is the one without jumps up to where the steps start."""
+    path = build_sparse_balls(tmp_path / "balls.gvo")
+    centre = np.array([0.5, 0.5, 0.5])
+    eye = centre + 2.6 * np.array([1.1, 0.6, 1.4]) / np.linalg.norm([1.1, 0.6, 1.4])
+    cam = Camera(tuple(eye), tuple(centre), fov=40)  # far enough that levels 1 and 2 blend
+    s = RenderSettings(density_scale=25.0, step_factor=0.5)
+    w = h = 32
+    side = (9, 9)  # by the ball's side: through level-1 bricks over empty level-2 nodes
+    out = {}
+    for zero_blocks in (True, False):
+        with Renderer(ctx, path, filter="sw", zero_blocks=zero_blocks) as r:
+            res = r.render_until_converged(cam, w, h, s)
+            assert res.stats.converged
+            out[zero_blocks] = (res, r.render(cam, w, h, s, pixel=side).trace)
+    (jumped, trace), (stepped, trace_full) = out[True], out[False]
+    jumps = trace[trace["event"] == EV_ZERO]
+    assert len(jumps) > 0 and ((jumps["lod"] > 1.0) & (jumps["lod"] < 2.0)).all()  # two levels blended
+    assert (trace["event"] == EV_SAMPLE).sum() < 0.5 * (trace_full["event"] == EV_SAMPLE).sum()
+    assert jumped.stats.steps < stepped.stats.steps
+    assert jumped.rgba[..., 3].max() > 0.5 and np.isfinite(jumped.rgba).all()
+    assert np.abs(jumped.rgba - stepped.rgba).max() < 0.01
