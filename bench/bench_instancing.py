@@ -7,7 +7,7 @@
 
 One object is baked once (the sample sphere, or the torus hypertexture with ``--object
 torus``), by default at the depth whose finest voxel matches the one-instance view's pixels
-(``matched_depth``: 6 at 1080p), and drawn through ``Renderer.set_instances``, all instances
+(``matched_depth``: 7 at 1080p, 5 at 480x270), and drawn through ``Renderer.set_instances``, all instances
 sharing one cache:
 - 1 instance: the object alone, the camera framing its root cube;
 - 27 instances: the seed's Fig. 7b, a 3x3x3 grid (2012: 103 -> 74 fps, a 1.39x slowdown),
@@ -121,15 +121,19 @@ def scene(count: int, centre: np.ndarray, half: float, seed: int = 1) -> tuple[l
 
 
 def matched_depth(height: int, brick_res: int = 8) -> int:
-    """The depth whose finest voxel is nearest the pixel footprint of the single instance.
+    """The shallowest depth whose finest voxel is no larger than the single instance's pixels.
 
     The one-instance camera fits the root cube's bounding sphere (radius sqrt(3) half-edges)
     to the image height, so the cube's edge spans height / (sqrt(3) * 1.05) pixels. A bake
     shallower than that clamps every instance at its finest level however small it is on
     screen, and the cost then follows the pixels covered (1.8x more for the 3x3x3 grid) rather
-    than the level of detail each instance needs, which is what instancing is about."""
+    than the level of detail each instance needs, which is what instancing is about. One level
+    short is not enough: the large instance is then clamped where its cone asks for a little
+    finer, and reads one level where the small ones blend two (480x270, the torus on PoCL:
+    27 tori 1.46x one at depth 4, 0.94x at depth 5, 0.71x at depth 6; depths 5-7 make the
+    same image of one torus, to 116 dB, and depth 4 another, 60 dB from them)."""
     edge_px = height / (math.sqrt(3) * 1.05)
-    return max(1, round(math.log2(edge_px / brick_res)))
+    return max(1, math.ceil(math.log2(edge_px / brick_res)))
 
 
 def bake(ctx, kind: str, tmp: Path, depth: int) -> tuple[Path, str]:
