@@ -125,14 +125,16 @@ def test_missing_and_corrupt_files_exit_2(sphere, tmp_path) -> None:
     assert res.returncode == 2 and "header_crc" in res.stderr and res.stderr.count("\n") == 1
 
 
-def damage_root_brick(src, dst) -> None:
-    """A copy of src whose root brick (read by every view) fails its checksum."""
+def damage_root_brick(src, dst, *, every: bool = False) -> None:
+    """A copy of src whose root brick (or every brick) fails its checksum."""
     from gv.format.reader import GvoFile
 
     with GvoFile(src) as f:
-        offset = int(f.bricks["offset"][int(f.nodes["brick"][0])])
+        offsets = f.bricks["offset"] if every else [f.bricks["offset"][int(f.nodes["brick"][0])]]
+        offsets = [int(o) for o in offsets]
     data = bytearray(src.read_bytes())
-    data[offset] ^= 0xFF
+    for offset in offsets:
+        data[offset] ^= 0xFF
     dst.write_bytes(bytes(data))
 
 
