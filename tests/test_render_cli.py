@@ -125,8 +125,8 @@ def test_missing_and_corrupt_files_exit_2(sphere, tmp_path) -> None:
     assert res.returncode == 2 and "header_crc" in res.stderr and res.stderr.count("\n") == 1
 
 
-def damage_root_brick(src, dst, *, every: bool = False) -> None:
-    """A copy of src whose root brick (or every brick) fails its checksum."""
+def damage_bricks(src, dst, *, every: bool = False) -> None:
+    """A copy of src whose root brick (read by most views), or every brick, fails its checksum."""
     from gv.format.reader import GvoFile
 
     with GvoFile(src) as f:
@@ -142,7 +142,7 @@ def test_unreadable_brick_exits_2_and_writes_nothing(sphere, tmp_path) -> None:
     """A brick found damaged while streaming fails the job (the image would lack it) and
     leaves the output as it was; --allow-bad-bricks writes the image with it drawn as missing."""
     bad = tmp_path / "bad_brick.gvo"
-    damage_root_brick(sphere, bad)
+    damage_bricks(sphere, bad)
     out = tmp_path / "o.png"
     out.write_bytes(b"an earlier image")
     res = gv_render(str(bad), "-o", str(out), "--width", "16", "--height", "16", "-q")

@@ -99,13 +99,13 @@ def test_bad_scene_exit_2_with_file_and_line(scene_dir: Path) -> None:
 
 
 def test_unreadable_brick_fails_the_scene_unless_allowed(scene_dir: Path) -> None:
-    from test_render_cli import damage_root_brick
+    from test_render_cli import damage_bricks
 
     good = scene_dir / "good.gvo"
     (scene_dir / "v.gvo").rename(good)
     # every brick: a view need not read the root (rays that jump zero blocks can leave the
     # box before their level of detail comes down to it)
-    damage_root_brick(good, scene_dir / "v.gvo", every=True)
+    damage_bricks(good, scene_dir / "v.gvo", every=True)
     res = gv_render(str(scene_dir / "scene.toml"), "-q")
     assert res.returncode == 2, res.stderr
     assert "checksum mismatch" in res.stderr and "render.allow_bad_bricks" in res.stderr
