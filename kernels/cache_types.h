@@ -11,7 +11,7 @@
 typedef struct {
     float4 color;    /* terminal: the constant colour; brick: the brick's mean (last-resort fallback) */
     float density;   /* likewise for density */
-    uint child;      /* first of 8 children, or GV_NONE; empty nodes: their runs (GV_NODE_RUN) */
+    uint child;      /* first of 8 children, or GV_NONE; leaves: their runs (GV_NODE_RUN) */
     uint slot;       /* brick pool slot holding this node's brick, GV_NONE or GV_SLOT_BAD */
     uint kind_level; /* kind | level << 8 */
 } gv_rnode;

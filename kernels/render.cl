@@ -450,8 +450,9 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
             gv_rnode n = nodes[path.region];
             sigma_prev = GV_NODE_KIND(n) == GV_TERMINAL ? fmax(n.density, 0.0f) * ext : 0.0f;
             ds_prev = -1.0f;
-            /* an empty node crosses the empty cube ahead of it in one step */
-            uint run = GV_NODE_KIND(n) == GV_TERMINAL ? 0u : GV_NODE_RUN(n, octant);
+            /* an empty node crosses the empty cube ahead of it in one step, a terminal node the
+             * cube of its value ahead of it */
+            uint run = GV_NODE_RUN(n, octant);
             float ds = fmin(eps + (run > 0u ? gv_exit_run(u, ud, inv_ud, path.level_b, (float)run)
                                             : gv_exit(u, inv_ud, path.level_b)),
                             L - s);

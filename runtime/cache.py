@@ -142,8 +142,18 @@ def _records_of(nodes: np.ndarray, sl: dict[str, slice], runs: bool) -> np.ndarr
     empty = (kinds != BRICK) & (kinds != TERMINAL)
     out["density"][empty] = 0.0
     out["color"][empty] = 0.0
-    # an empty node's child field holds its runs (0: crossed one node at a time)
-    out["child"][empty] = pack_runs(octant_runs(kinds, nodes["child"])[empty]) if runs else 0
+    # the child field of an empty or terminal node holds its runs (0: crossed one node at a time)
+    leaf = empty | (kinds == TERMINAL)
+    if runs:
+        # terminal nodes of one value, bit for bit, share a class
+        terminal = kinds == TERMINAL
+        value = np.ascontiguousarray(np.concatenate([out["color"], out["density"][:, None]], axis=1)[terminal])
+        value_class = np.zeros(len(nodes), dtype=np.int64)
+        value_class[terminal] = np.unique(value.view(np.dtype((np.void, 20))), return_inverse=True)[1].reshape(-1)
+        runs_of = octant_runs(kinds, nodes["child"], value_class=value_class)
+        out["child"][leaf] = pack_runs(runs_of[leaf])
+    else:
+        out["child"][leaf] = 0
     return out
 
 

@@ -10,7 +10,7 @@ RNODE_DTYPE = np.dtype(
     [
         ("color", np.float32, (4,)),
         ("density", np.float32),
-        ("child", np.uint32),  # empty nodes: their runs (runtime/empty_runs.py)
+        ("child", np.uint32),  # empty and terminal nodes: their runs (runtime/empty_runs.py)
         ("slot", np.uint32),
         ("kind_level", np.uint32),
     ]

@@ -97,6 +97,53 @@ def test_runs_follow_their_definition(seed, shape) -> None:
     assert 0 in seen and len(seen) > (2 if shape == "field" else 1), seen  # runs of several lengths
 
 
+def class_at(kind, child, value_class, cell_xyz, level) -> int:
+    """The class of the level-`level` cell by descent: 0 empty, 1 + value class terminal, -1 brick."""
+    node = 0
+    for lv in range(level + 1):
+        if kind[node] != BRICK or child[node] == NONE:
+            return {BRICK: -1, TERMINAL: 1 + int(value_class[node])}.get(int(kind[node]), 0)
+        if lv == level:
+            return -1
+        shift = level - lv - 1
+        x, y, z = (c >> shift & 1 for c in cell_xyz)
+        node = int(child[node]) + (x | y << 1 | z << 2)
+    return -1
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_terminal_runs_stay_within_one_value(seed) -> None:
+    """With value classes, a terminal node's runs cover cells of its class only (and an empty
+    node's empty cells only); terminals of two values, one each side of x = 0.5, cut each other's
+    runs."""
+    rng = np.random.default_rng(seed)
+    kind, child, level, cell = random_tree(rng, 4, "sphere")
+    right = np.array([(c[0] + 0.5) / (1 << lv) > 0.5 for c, lv in zip(cell, level, strict=True)])
+    value_class = np.where(kind == TERMINAL, right, 7)
+    runs = octant_runs(kind, child, value_class=value_class)
+    assert runs[kind == BRICK].max() == 0
+    grids = {}
+    for lv in range(5):
+        n = 1 << lv
+        cells = itertools.product(range(n), repeat=3)
+        grids[lv] = np.array([class_at(kind, child, value_class, c, lv) for c in cells]).reshape(n, n, n)
+    seen = set()
+    for node in np.flatnonzero(kind != BRICK):
+        own = 0 if kind[node] == EMPTY else 1 + int(value_class[node])
+        grid = grids[level[node]] == own
+        for o, signs in enumerate(OCTANTS):
+            r = int(runs[node, o])
+            assert cube_empty(grid, cell[node], signs, r), (node, o, r)
+            assert r == MAX_RUN or not cube_empty(grid, cell[node], signs, r + 1), (node, o, r)
+            if kind[node] == TERMINAL:
+                seen.add(r)
+    assert 0 in seen and max(seen) >= 1, seen
+    # the runs of empty nodes are those without classes, where terminals get none
+    plain = octant_runs(kind, child)
+    assert plain[kind == TERMINAL].max() == 0
+    np.testing.assert_array_equal(runs[kind == EMPTY], plain[kind == EMPTY])
+
+
 def test_runs_are_capped_and_packed_four_bits_each() -> None:
     assert (forward_runs(np.ones((4, 4, 4), bool), (1, 1, 1), cap=3) == 3).all()
     grid = np.ones((9, 9, 9), bool)  # [z, y, x]

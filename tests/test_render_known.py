@@ -76,15 +76,18 @@ def test_terminal_nodes_are_integrated_in_closed_form(ctx, tmp_path) -> None:
     path = build_level2_blocks(tmp_path / "t.gvo", lambda ijk: 0.5)
     cam = Camera((1.7, 1.3, 2.1), (0.5, 0.5, 0.5))
     s = RenderSettings(density_scale=2.0, opacity_cutoff=1.0, lod_bias=0.1)  # level 2 everywhere
-    with Renderer(ctx, path) as r:
-        res = converged(r, cam, 24, 20, s)
-        trace = r.render(cam, 24, 20, s, pixel=(12, 10)).trace
     o, d = cam.rays(24, 20)
     t0, t1 = unit_cube_chords(o, d)
     expected = 1 - np.exp(-1.0 * np.maximum(t1 - t0, 0))
-    assert np.abs(res.rgba[..., 3] - expected).max() < 1e-4
-    # one event per level-2 node crossed, all terminal: no sampling at all
-    assert trace is not None and 3 <= len(trace) <= 10 and np.all(trace["event"] == 2)
+    for runs in (False, True):
+        with Renderer(ctx, path, empty_runs=runs) as r:
+            res = converged(r, cam, 24, 20, s)
+            trace = r.render(cam, 24, 20, s, pixel=(12, 10)).trace
+        assert np.abs(res.rgba[..., 3] - expected).max() < 1e-4
+        # all terminal, no sampling at all: one event per level-2 node crossed, or with runs
+        # one for the whole cube of one value
+        assert trace is not None and np.all(trace["event"] == 2)
+        assert len(trace) == 1 if runs else 3 <= len(trace) <= 10
 
 
 @pytest.mark.parametrize("filter", ["hw", "sw"])
