@@ -101,7 +101,7 @@ _records_by_table: OrderedDict[tuple, np.ndarray] = OrderedDict()
 
 
 def node_records(gvo: GvoFile, runs: bool = True) -> np.ndarray:
-    """The file's node table as gv_rnode records, every slot NONE; empty nodes with their runs
+    """The file's node table as gv_rnode records, every slot NONE; empty and terminal nodes with their runs
     (runtime/empty_runs.py), or none when ``runs`` is off.
 
     The empty runs take most of a renderer's set-up (0.1 s for a depth-6 torus on two CPU
@@ -174,8 +174,9 @@ class BrickCache:
         zero_blocks: bool | None = None,
         empty_runs: bool = True,
     ) -> None:
-        """``empty_runs``: rays cross the empty cube ahead of an empty node in one step
-        (runtime/empty_runs.py); off, one node at a time (the same image, more steps).
+        """``empty_runs``: rays cross the empty cube ahead of an empty node in one step, and the
+        cube of one value ahead of a terminal node (runtime/empty_runs.py); off, one node at a
+        time (the same image up to where steps start, more steps).
 
         ``zero_blocks``: rays jump across the zero blocks of bricks (runtime/zero_blocks.py);
         None: on CPUs only. On an H100 the test costs more than the samples it saves (the
