@@ -5,7 +5,7 @@
 here=$(cd "$(dirname "$0")/.." && pwd)
 out=${OUT:-$here/gpu-results}
 mkdir -p "$out"
-GV_TEST_FILES=${GV_TEST_FILES:-"tests/test_device.py tests/test_gpu_build.py tests/test_subsample.py tests/test_zero_blocks.py"} \
+GV_TEST_FILES=${GV_TEST_FILES:-"tests/test_device.py tests/test_gpu_build.py tests/test_render_known.py tests/test_empty_runs.py tests/test_zero_blocks.py tests/test_subsample.py"} \
 GV_BENCH_ARGS=${GV_BENCH_ARGS:-'--budget 330 --limit 100 --extra "presets=--sizes 64x64,512x512,1920x1080" "subsample=--sizes 64x64,512x512,1920x1080 --subsample 4 --tolerance 0.3 --depth-tolerance 0.1" "tradeoff=--quick"'} \
     bash "$here/bench/gpu-run.sh" presets instancing render subsample bake noise upload io_slots tradeoff
 source "$here/bench/gpu-env.sh"
