@@ -6,9 +6,9 @@
                                      [--preset fast|balanced|accurate]
 
 One object is baked once (the sample sphere, or the torus hypertexture with ``--object
-torus``), by default at the depth whose finest voxel matches the one-instance view's pixels
-(``matched_depth``: 7 at 1080p, 5 at 480x270), and drawn through ``Renderer.set_instances``, all instances
-sharing one cache:
+torus``), by default at the shallowest depth that clamps no instance at its finest level
+(``matched_depth``: 7 at 1080p, 5 at 480x270), and drawn through ``Renderer.set_instances``,
+all instances sharing one cache:
 - 1 instance: the object alone, the camera framing its root cube;
 - 27 instances: the seed's Fig. 7b, a 3x3x3 grid (2012: 103 -> 74 fps, a 1.39x slowdown),
   each instance rotated and coloured on its own, the camera framing the grid the same way

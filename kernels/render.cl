@@ -207,8 +207,9 @@ inline float gv_zero_run(__global const gv_rnode *nodes, GV_POOL_PARAMS, gv_path
     if (two && (b_brick ? nb.slot >= GV_SLOT_BAD : GV_NODE_KIND(nb) != GV_EMPTY))
         return 0.0f;
     uint lva = GV_NODE_LEVEL(na), lvb = GV_NODE_LEVEL(nb);
-    /* blocks of the empty node's level + 2 bound each jump to what the coarser blocks allow */
-    uint lvj = b_brick || !two ? lvb + 2u : lva + 2u;
+    /* each jump ends on the face of a block of the finest brick read (the coarser one's where
+     * the finer level is an empty node) */
+    uint lvj = (b_brick ? lvb : lva) + 2u;
     int3 node_cell = gv_cell(ub + ud * (s + eps), lvb);
     float run = 0.0f;
     /* a ray crosses at most 10 of a node's 4 x 4 x 4 blocks */

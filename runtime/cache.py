@@ -101,8 +101,8 @@ _records_by_table: OrderedDict[tuple, np.ndarray] = OrderedDict()
 
 
 def node_records(gvo: GvoFile, runs: bool = True) -> np.ndarray:
-    """The file's node table as gv_rnode records, every slot NONE; empty and terminal nodes with their runs
-    (runtime/empty_runs.py), or none when ``runs`` is off.
+    """The file's node table as gv_rnode records, every slot NONE; empty and terminal nodes with
+    their runs (runtime/empty_runs.py), or none when ``runs`` is off.
 
     The empty runs take most of a renderer's set-up (0.1 s for a depth-6 torus on two CPU
     cores), so the records of recent node tables are kept (up to ``RECORDS_KEPT_BYTES``),
@@ -143,10 +143,10 @@ def _records_of(nodes: np.ndarray, sl: dict[str, slice], runs: bool) -> np.ndarr
     out["density"][empty] = 0.0
     out["color"][empty] = 0.0
     # the child field of an empty or terminal node holds its runs (0: crossed one node at a time)
-    leaf = empty | (kinds == TERMINAL)
+    terminal = kinds == TERMINAL
+    leaf = empty | terminal
     if runs:
         # terminal nodes of one value, bit for bit, share a class
-        terminal = kinds == TERMINAL
         value = np.ascontiguousarray(np.concatenate([out["color"], out["density"][:, None]], axis=1)[terminal])
         value_class = np.zeros(len(nodes), dtype=np.int64)
         value_class[terminal] = np.unique(value.view(np.dtype((np.void, 20))), return_inverse=True)[1].reshape(-1)

@@ -101,16 +101,13 @@ def octant_runs(
             break
         nodes = ids[here]
         k = kind[nodes]
-        c = np.where(k == BRICK, -1, 0)
-        if terminal_class is not None:
-            c = np.where(k == TERMINAL, terminal_class[nodes], c)
-        else:
-            c = np.where(k == TERMINAL, -1, c)
-        cls[here] = c
+        terminal = -1 if terminal_class is None else terminal_class[nodes]
+        cls[here] = np.where(k == TERMINAL, terminal, np.where(k == BRICK, -1, 0))
         uniform = cls >= 0
         at_level = here & uniform
         if at_level.any():
-            grid_cls = cls if terminal_class is not None else None
+            # without terminal classes the uniform cells are all empty: no class to compare
+            grid_cls = None if terminal_class is None else cls
             for o, signs in enumerate(OCTANTS):
                 runs[ids[at_level], o] = forward_runs(uniform, signs, cls=grid_cls)[at_level]
         if level == max_level:
