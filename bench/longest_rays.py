@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import sys
 import tempfile
 from pathlib import Path
@@ -43,8 +44,7 @@ MAX_PROBE = 1 << 14  # steps of the longest ray sought at most
 
 def longest_ray(renderer: Renderer, cam, width: int, height: int, settings: RenderSettings) -> tuple[int, FrameResult]:
     """(the fewest ``max_steps`` that leave the converged frame unchanged, that frame)."""
-    renderer.render_until_converged(cam, width, height, settings, max_frames=64)
-    full = renderer.render(cam, width, height, settings)
+    full = renderer.render_until_converged(cam, width, height, settings, max_frames=64)
     lo, hi = 1, MAX_PROBE
     while lo < hi:
         mid = (lo + hi) // 2
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         for scene, params in default_scenes().items():
             path = Path(tmp) / f"{scene}.gvo"
             bake(ctx, dataclasses.replace(params, brick=FULL.brick[0], max_depth=FULL.max_depth[0]), path)
-            for (width, height), (name, knobs) in [(s, v) for s in sizes for v in variants.items()]:
+            for (width, height), (name, knobs) in itertools.product(sizes, variants.items()):
                 settings = RenderSettings(density_scale=FULL.density_scale, **knobs)  # type: ignore[arg-type]
                 longest, steps, rays = [], 0, 0
                 for cam in cams:
