@@ -65,8 +65,16 @@ def test_unknown_spec_lists_available_devices() -> None:
     assert labels and all(label in str(err.value) for label in labels)
 
 
+def _without_platforms() -> dict[str, str]:
+    """The environment with every OpenCL driver hidden from the ICD loader: OCL_ICD_FILENAMES
+    names drivers directly and bypasses the vendors folder, so it goes too."""
+    env = {k: v for k, v in os.environ.items() if k != "OCL_ICD_FILENAMES"}
+    env["OCL_ICD_VENDORS"] = "/nonexistent-icd-dir"
+    return env
+
+
 def test_no_platform_says_what_to_install() -> None:
-    env = dict(os.environ, OCL_ICD_VENDORS="/nonexistent-icd-dir")
+    env = _without_platforms()
     code = "from gv.cl.device import choose_device\nchoose_device()"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode != 0
@@ -75,7 +83,7 @@ def test_no_platform_says_what_to_install() -> None:
 
 
 def test_cli_reports_missing_platform_with_exit_1(tmp_path) -> None:
-    env = dict(os.environ, OCL_ICD_VENDORS="/nonexistent-icd-dir")
+    env = _without_platforms()
     out = subprocess.run([sys.executable, "-m", "gv.runtime.cli", "devices"], env=env, capture_output=True, text=True)
     assert out.returncode == 1
     assert out.stderr.count("\n") == 1 and "no OpenCL platform found" in out.stderr
