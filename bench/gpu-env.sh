@@ -6,6 +6,14 @@ set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 mkdir -p /etc/OpenCL/vendors
 [ -f /etc/OpenCL/vendors/nvidia.icd ] || echo /usr/local/nvidia/lib64/libnvidia-opencl.so.1 >/etc/OpenCL/vendors/nvidia.icd
+# EGL (moderngl's headless GL) needs the GL loaders, which the machine lacks; its NVIDIA
+# vendor file is there
+if [ -d "$here/.gl" ] && [ ! -f /tmp/gv-gl-unpacked ]; then
+    for f in "$here"/.gl/*.deb; do dpkg -x "$f" /; done
+    ldconfig && touch /tmp/gv-gl-unpacked
+fi
+nvidia_egl=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json
+[ -f "$nvidia_egl" ] && export __EGL_VENDOR_LIBRARY_FILENAMES=$nvidia_egl
 if [ ! -d /tmp/gvpy/pyopencl ]; then
     python3 -m pip install -q --no-index --no-deps --target /tmp/gvpy "$here"/.wheels/*.whl
 fi
