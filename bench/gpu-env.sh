@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Source this on the GPU machine (no network, Python 3.12, NumPy 2): it registers NVIDIA's
-# OpenCL driver, installs the carried wheels (.wheels/, from bench/fetch-gpu-wheels.sh) into
-# /tmp/gvpy and makes `import gv` work from this checkout without building anything.
+# OpenCL driver, unpacks the carried GL loaders (.gl/) for EGL, installs the carried wheels
+# (.wheels/; both from bench/fetch-gpu-wheels.sh) into /tmp/gvpy and makes `import gv` work
+# from this checkout without building anything.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 mkdir -p /etc/OpenCL/vendors
