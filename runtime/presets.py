@@ -39,8 +39,8 @@ set to its default cannot be told apart from an unset one, and takes the preset'
 The sweep ran on a CPU; the presets' times on GPUs are in bench/RESULTS.md. On an H100 the
 fast preset traced at every pixel is 2.5-2.7x quicker than the accurate one at 64x64 and
 1.5-1.8x at 1920x1080, where every preset samples the finest level and only the step and
-cutoff differ; subsampled, it is 0.8-0.9x at 64x64, 0.9-1.0x at 512x512 and 1.9-2.4x at
-1920x1080: there a frame lasts about as long as its longest ray plus a fixed cost per pass,
+cutoff differ; subsampled, its speed against accurate is 0.8-0.9x at 64x64 (slower), 0.9-1.0x
+at 512x512 and 1.9-2.4x at 1920x1080: there a frame lasts about as long as its longest ray plus a fixed cost per pass,
 and subsampling's extra passes outweigh the rays they save below 1080p.
 """
 
