@@ -10,7 +10,8 @@ of runtime/presets.py is timed as the sweep times it (render and fill passes, be
 (subsample, tolerance) asked for. A subsampled image is compared with the same preset's image
 traced at every pixel (worst PSNR over the views): what the interpolation alone costs, at any
 size, without a reference (the sweep measures the whole error against the reference at its
-size). ``rays`` is the share of the pixels traced. The last lines give each configuration's
+size). ``rays`` is the share of the pixels traced; a subsampled line also splits its time
+into the first pass, the listed pixels' passes and the fill passes. The last lines give each configuration's
 speed-up over the accurate preset traced at every pixel.
 """
 
@@ -36,7 +37,7 @@ from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.reference import image_errors  # noqa: E402
-from gv.runtime.renderer import Renderer  # noqa: E402
+from gv.runtime.renderer import RENDER_KERNELS, Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
 from gv.runtime.sweep_config import default_scenes  # noqa: E402
 
@@ -93,10 +94,14 @@ def main(argv: list[str] | None = None) -> int:
                         **knobs,  # type: ignore[arg-type]
                     )
                     total, rays, steps, worst = 0.0, 0, 0, float("inf")
+                    passes = dict.fromkeys(RENDER_KERNELS, 0.0)  # the best frames' time per kind of pass
                     for view, (r, cam) in enumerate(zip(by_name[name], cams, strict=True)):
                         r.render_until_converged(cam, width, height, s)
                         frames = [r.render(cam, width, height, s) for _ in range(args.frames)]
-                        total += min(f.stats.render_s for f in frames)
+                        best = min(frames, key=lambda f: f.stats.render_s)
+                        total += best.stats.render_s
+                        for kernel in RENDER_KERNELS:
+                            passes[kernel] += best.stats.kernels.get(kernel, (0, 0.0))[1]
                         rays += frames[-1].stats.rays
                         steps += frames[-1].stats.steps
                         if stride == 1:
@@ -109,10 +114,13 @@ def main(argv: list[str] | None = None) -> int:
                     row |= {"subsample": stride}
                     row |= {"tolerance": tol, "seconds": total, "rays": rays / (width * height * len(cams))}
                     row |= {"psnr_vs_full": worst if stride > 1 else None, "steps": steps}
+                    row |= {f"{kernel}_seconds": passes[kernel] for kernel in RENDER_KERNELS}
                     rows.append(row)
                     db = f"{worst:6.2f} dB" if stride > 1 else "    full"
+                    split = " / ".join(f"{1e3 * passes[k]:.3f}" for k in RENDER_KERNELS)
                     print(f"{scene:>7} {width}x{height} {name:>9} subsample {stride} tol {tol:4.2f}: "
-                          f"{total * 1e3:8.3f} ms  rays {100 * row['rays']:5.1f} %  {steps / 1e6:8.3f} M steps  {db}",
+                          f"{total * 1e3:8.3f} ms  rays {100 * row['rays']:5.1f} %  {steps / 1e6:8.3f} M steps  {db}"
+                          + (f"  (first pass / listed / fills {split} ms)" if stride > 1 else ""),
                           flush=True)  # fmt: skip
                 for _, rs in renderers:
                     for r in rs:

@@ -46,6 +46,9 @@ LOCAL = (8, 8)  # work-group shape of the render kernel: a warp is 8 x 4 pixels 
 
 # the render kernel's frame counters (uint32): brick hits, misses, march steps (low, high word)
 COUNTERS = 4
+# a frame's kernels that draw it: the rays of its first pass, those of the pixels a subsampled
+# frame listed, and the fill passes that listed them
+RENDER_KERNELS = ("render", "render_list", "render_fill")
 
 
 @dataclass
@@ -72,7 +75,7 @@ class FrameStats:
     @property
     def render_s(self) -> float:
         """Device seconds of the frame's rays and of its fill passes (subsampled frames)."""
-        return sum(self.kernels.get(name, (0, 0.0))[1] for name in ("render", "render_fill"))
+        return sum(self.kernels.get(name, (0, 0.0))[1] for name in RENDER_KERNELS)
 
     @property
     def converged(self) -> bool:
@@ -302,7 +305,7 @@ class Renderer:
 
         def launch_rays(gsize: tuple[int, int], listed: cl.Buffer | None, stride: int) -> None:
             self.timer.launch(
-                "render",
+                "render" if listed is None else "render_list",  # a frame's first pass / its listed pixels
                 self.kernel,
                 gsize,
                 self.local_size,
