@@ -1,0 +1,104 @@
+"""What a step of the render kernel costs on a device: its compiler report, and time against steps.
+
+    python bench/kernel_report.py [--device pocl|nvidia|P:D] [--out DIR] [--sizes 64x64,512x512]
+
+On the trade-off sweep's torus (depth 6, 8^3 bricks) and first two views, it prints the
+render kernel's private memory per work item and, on NVIDIA's driver, the register and stack
+report of its compiler (``-cl-nv-verbose``; the PTX goes to ``DIR/render.ptx``). Then it times
+the fast preset traced at every pixel and the accurate preset with ``max_steps`` capped at
+1, 2, 4, ... steps per ray (best of 10 warm frames): while the cap is below the longest ray,
+the slope of time against the cap is what one step of the longest ray costs, the latency
+that bounds a frame too small to fill the device.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import tempfile
+from pathlib import Path
+
+try:  # an installed gv (or bench/gpu-env.sh's mirror) first; else this checkout
+    import gv.runtime  # noqa: F401
+except ImportError:
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import pyopencl as cl  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/: the sweep's configuration
+from bench_tradeoff import FULL  # noqa: E402
+
+from gv.cl.device import get_context  # noqa: E402
+from gv.cl.programs import _options, kernel_source  # noqa: E402
+from gv.runtime.cache import resolve_filter  # noqa: E402
+from gv.runtime.camera import orbit  # noqa: E402
+from gv.runtime.presets import PRESETS  # noqa: E402
+from gv.runtime.renderer import Renderer  # noqa: E402
+from gv.runtime.settings import RenderSettings  # noqa: E402
+from gv.runtime.sweep_config import default_scenes  # noqa: E402
+
+CAPS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 1 << 16)
+
+
+def compiler_report(ctx, renderer: Renderer, out: Path | None) -> None:
+    kernel = renderer.kernel
+    info = cl.kernel_work_group_info
+    private = kernel.get_work_group_info(info.PRIVATE_MEM_SIZE, ctx.device)
+    most = kernel.get_work_group_info(info.WORK_GROUP_SIZE, ctx.device)
+    print(f"render kernel: {private} B private memory per work item, work groups up to {most}")
+    if "NVIDIA" not in ctx.device.platform.name:
+        return
+    options = [*_options(renderer.cache.defines()), "-cl-nv-verbose"]
+    program = cl.Program(ctx.context, kernel_source("render.cl")).build(options=options)
+    log = program.get_build_info(ctx.device, cl.program_build_info.LOG)
+    for line in log.splitlines():
+        if any(w in line for w in ("registers", "stack", "spill", "Function properties")):
+            print("  " + line.strip())
+    if out is not None:
+        (out / "render.ptx").write_bytes(program.get_info(cl.program_info.BINARIES)[0])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--out", default=None, help="write the PTX here (NVIDIA)")
+    ap.add_argument("--sizes", default="64x64,512x512")
+    ap.add_argument("--frames", type=int, default=10)
+    args = ap.parse_args(argv)
+    from gv.tools.hypertexture import bake
+
+    ctx = get_context(args.device)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    sizes = [tuple(int(v) for v in wh.lower().split("x")) for wh in args.sizes.split(",")]
+    print(f"device: {ctx.info.label}")
+    with tempfile.TemporaryDirectory(prefix="gv-kernel-report-") as tmp:
+        path = Path(tmp) / "torus.gvo"
+        params = default_scenes()["torus"]
+        bake(ctx, dataclasses.replace(params, brick=FULL.brick[0], max_depth=FULL.max_depth[0]), path)
+        f = resolve_filter(ctx, "auto")
+        with Renderer(ctx, path, cache_mb=FULL.cache_mb[0], filter=f) as r:
+            compiler_report(ctx, r, out)
+            plans = {"fast traced": dict(PRESETS["fast"], subsample=1), "accurate": dict(PRESETS["accurate"])}
+            for width, height in sizes:
+                for view in FULL.views[:2]:
+                    cam = orbit(*view)
+                    for name, preset in plans.items():
+                        knobs = {k: v for k, v in preset.items() if k != "filter"}
+                        base = RenderSettings(density_scale=FULL.density_scale, **knobs)  # type: ignore[arg-type]
+                        r.render_until_converged(cam, width, height, base)
+                        cells = []
+                        for cap in CAPS:
+                            s = dataclasses.replace(base, max_steps=cap)
+                            best = min(r.render(cam, width, height, s, download=False).stats.render_s
+                                       for _ in range(args.frames))  # fmt: skip
+                            cells.append(f"{1e6 * best:7.1f}")
+                        print(f"{width}x{height} view {view} {name:>11}: " + " ".join(cells) + " us")
+    print("columns: max_steps " + " ".join(str(c) for c in CAPS))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
