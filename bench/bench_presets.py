@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
                     knobs = {k: v for k, v in preset.items() if k != "filter"}
                     s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
                     filter = resolve_filter(ctx, str(preset["filter"] if chosen is None else chosen))
-                    total, total_steps = 0.0, 0
+                    total, total_steps, strides = 0.0, 0, set()
                     for cam in cams:
                         with Renderer(
                             ctx, path, cache_mb=cfg.cache_mb[0], filter=filter, empty_runs=empty_runs, zero_blocks=zero
@@ -98,13 +98,16 @@ def main(argv: list[str] | None = None) -> int:
                             best, _, last = warm_render_time(r, cam, width, height, s, args.frames)
                             total += best
                             total_steps += last.stats.steps
+                            strides.add(last.stats.subsample)
                     seconds[name], steps[name] = total, total_steps
                     case = f"{scene} {name}{tag}"
                     row = {"case": case, "size": size, "filter": filter, "empty_runs": empty_runs, "zero_blocks": zero}
                     row |= {"seconds": total, "fps": len(cams) / total, "steps": total_steps}
+                    row["subsample"] = sorted(strides)  # the strides drawn with (subsample_fit may lower it)
                     rows.append(row)
                     print(f"{scene:>7} {width}x{height} {name:>9}{tag} ({filter}): {total * 1e3:8.3f} ms, "
-                          f"{total_steps / 1e6:8.3f} M steps", flush=True)  # fmt: skip
+                          f"{total_steps / 1e6:8.3f} M steps, stride {'/'.join(map(str, sorted(strides)))}",
+                          flush=True)  # fmt: skip
                 key = f"{scene} {width}x{height}{tag}"
                 speedups[key] = seconds["accurate"] / seconds["fast"]
                 step_ratios[key] = steps["accurate"] / max(steps["fast"], 1)

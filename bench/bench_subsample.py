@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
                 full_images: dict[tuple[str, int], object] = {}
                 for name, stride, tol in plans:
                     # the preset's settings with the plan's subsampling (the preset may subsample)
-                    own = ("filter", "subsample", "subsample_tolerance", "subsample_depth_tolerance")
+                    own = ("filter", "subsample", "subsample_tolerance", "subsample_depth_tolerance", "subsample_fit")
                     knobs = {k: v for k, v in PRESETS[name].items() if k not in own}
                     s = RenderSettings(
                         density_scale=cfg.density_scale,

@@ -79,6 +79,7 @@ def settings_from(args: argparse.Namespace) -> RenderSettings:
         subsample=args.subsample,
         subsample_tolerance=args.subsample_tolerance,
         subsample_depth_tolerance=args.subsample_depth_tolerance,
+        subsample_fit=args.subsample_fit,
         max_level=args.max_level,
         max_uploads=args.max_uploads,
     )
@@ -223,6 +224,12 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
         type=float,
         default=d.subsample_depth_tolerance,
         help="largest difference of neighbours' depths, relative to the nearest, for a pixel to be filled",
+    )
+    p.add_argument(
+        "--subsample-fit",
+        action=argparse.BooleanOptionalAction,
+        default=d.subsample_fit,
+        help="on a GPU, a smaller stride (or none) where the first pass would not fill the device",
     )
     p.add_argument("--max-level", type=int, default=None, help="deepest level used")
     p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")

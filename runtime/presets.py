@@ -60,6 +60,7 @@ PRESETS: dict[str, dict[str, object]] = {
         "subsample": 4,
         "subsample_tolerance": 0.3,
         "subsample_depth_tolerance": 0.1,
+        "subsample_fit": True,  # on GPUs subsampling pays only where its first pass fills the device
         "filter": "auto",
     },
     # 42.5 ms, 38.20 dB (torus 38.20, nebula 41.22)

@@ -37,7 +37,7 @@ from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
-from gv.runtime.subsample import Subsampler, round_up
+from gv.runtime.subsample import Subsampler, fitted_stride, round_up
 
 MAX_SIDE = 16384  # pixels per image side
 MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
@@ -63,6 +63,7 @@ class FrameStats:
     bytes_read: int = 0  # stored bytes read from the file
     bytes_uploaded: int = 0  # raw brick bytes sent to the device
     rays: int = 0  # pixels traced (all of them, unless the frame was subsampled)
+    subsample: int = 1  # the stride the frame was drawn with (see RenderSettings.subsample_fit)
     steps: int = 0  # march iterations of all rays: their work, which timing noise does not blur
     wall_s: float = 0.0
     kernels: dict[str, tuple[int, float]] = field(default_factory=dict)  # name -> (launches, seconds)
@@ -175,6 +176,7 @@ class Renderer:
         self.instances = InstanceSet(self.ctx, self.gvo.origin, self.gvo.size, self.occupied[:2])
         self._none = cl.Buffer(c, mf.READ_ONLY, 16)  # stands for an absent depth limit or colour input
         self._fill: Subsampler | None = None
+        self._compute_units = int(self.ctx.device.max_compute_units)  # for subsample_fit
 
     def _subsampler(self) -> Subsampler:
         if self._fill is None:  # built on the first subsampled frame
@@ -316,7 +318,10 @@ class Renderer:
             )
 
         lw, lh = self.local_size
-        if settings.subsample == 1:
+        stride = settings.subsample
+        if settings.subsample_fit:
+            stride = fitted_stride(stride, width, height, self.ctx.info.kind, self._compute_units)
+        if stride == 1:
             launch_rays((round_up(width, lw), round_up(height, lh)), None, 1)
         else:
             inputs = (limit_buf, color_buf, depth_limit is not None, color_in is not None)
@@ -325,7 +330,7 @@ class Renderer:
                 self.local_size,
                 width,
                 height,
-                settings.subsample,
+                stride,
                 settings.subsample_tolerance,
                 settings.subsample_depth_tolerance,
                 (self._rgba, self._depth),
@@ -349,7 +354,7 @@ class Renderer:
             trace = raw[1 : 1 + n * TRACE_FIELDS].copy().view(TRACE_DTYPE)
         uploads, evictions, bytes_read, bad = cache.update(requested, self.frame, self.producer, settings.max_uploads)
         q.finish()
-        rays = width * height if settings.subsample == 1 else self._subsampler().rays()
+        rays = width * height if stride == 1 else self._subsampler().rays()
         stats = FrameStats(
             frame=self.frame,
             requests=len(requested),
@@ -362,6 +367,7 @@ class Renderer:
             bytes_read=bytes_read,
             bytes_uploaded=uploads * cache.raw_size,
             rays=rays,
+            subsample=stride,
             kernels={name: (n, sec) for name, n, sec in self.timer.report()},
         )
         stats.wall_s = time.perf_counter() - start

@@ -13,6 +13,7 @@
 | subsample | rays through one pixel in subsample² first, the rest filled where neighbours agree (1: all traced) |
 | subsample_tolerance | how far (each RGBA component) neighbours may differ for a pixel to be filled, not traced |
 | subsample_depth_tolerance | how far neighbours' depths may differ, relative to the nearest, for the same |
+| subsample_fit | on a GPU, a smaller stride (down to 1) where the first pass would not fill the device |
 | max_level | deepest level used (None: the file's deepest) |
 | max_steps | bound on the steps of one ray |
 | max_uploads | bricks uploaded per frame at most (None: as many as there are free slots) |
@@ -44,6 +45,7 @@ class RenderSettings:
     subsample: int = 1
     subsample_tolerance: float = 0.05
     subsample_depth_tolerance: float = 0.05
+    subsample_fit: bool = False
     max_level: int | None = None
     max_steps: int = 1 << 16
     max_uploads: int | None = None

@@ -9,6 +9,11 @@ silhouette, an occluder's edge or a depth jump is traced), and so do the inputs 
 (kernels/render_fill.cl). Smooth regions cost a ray in s^2; edges and detail cost what they
 cost without subsampling. The speed and the error this
 buys are measured by the trade-off sweep (runtime/tradeoff.py), like every other knob.
+
+On a GPU each pass lasts at least as long as its longest ray while it has too few rays to fill
+the device, so there a frame of few pixels costs about its passes, not its rays, and the extra
+passes can cost more than the rays they save. ``RenderSettings.subsample_fit`` then lowers the
+stride to the largest whose first pass still fills the device (``fitted_stride``).
 """
 
 from __future__ import annotations
@@ -24,6 +29,25 @@ from gv.cl.timing import KernelTimer
 from gv.runtime.settings import SUBSAMPLES
 
 SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the largest stride
+
+# The rays a GPU's first pass needs per compute unit for a stride to pay, from the fast preset
+# on an H100 (132 compute units; bench/bench_subsample.py, bench/RESULTS.md): traced at every
+# pixel was quickest at 64x64 and 512x512 (stride 2: 65,536 first rays, 496 a unit), stride 2
+# at 1024x1024 and 1920x1080 (stride 4 there: 65,536 and 129,600 first rays, up to 982 a
+# unit), stride 4 at 3840x2160 (518,400, 3,927 a unit).
+FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 1024
+
+
+def fitted_stride(stride: int, width: int, height: int, kind: str, compute_units: int) -> int:
+    """The stride ``subsample_fit`` draws a frame with: ``stride`` on CPUs, where a pass costs
+    its rays; on GPUs the largest stride up to it whose first pass fills the device, else 1."""
+    if kind != "gpu":
+        return stride
+    need = FIRST_PASS_RAYS_PER_COMPUTE_UNIT * max(compute_units, 1)
+    while stride > 1 and -(-width // stride) * -(-height // stride) < need:
+        stride //= 2
+    return stride
+
 
 # launch_rays(global size, pixel list (or None: a grid), grid stride)
 RayLauncher = Callable[[tuple[int, int], "cl.Buffer | None", int], None]

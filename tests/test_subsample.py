@@ -9,6 +9,8 @@ silhouette or by an occluder's edge are traced, so they equal the full frame's e
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pyopencl as cl
 import pytest
@@ -17,8 +19,10 @@ from test_render_scenes import build_full_tree
 from gv.cl.programs import build
 from gv.errors import GvInputError
 from gv.runtime.camera import Camera
+from gv.runtime.cli import build_parser
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
+from gv.runtime.subsample import fitted_stride
 
 
 def blob(p: np.ndarray) -> np.ndarray:
@@ -157,6 +161,38 @@ def test_the_traced_pixel_is_traced(ctx, blob_file) -> None:
 def test_bad_subsample_settings_are_refused(key, value, message) -> None:
     with pytest.raises(GvInputError, match=message.replace("[", r"\[").replace("]", r"\]")):
         RenderSettings(**{key: value})
+
+
+@pytest.mark.parametrize(
+    ("size", "stride"),
+    # the H100's 132 compute units, and the strides its fast preset was quickest with at each
+    # size (runtime/subsample.py): traced, traced, 2, 2, 4
+    [((64, 64), 1), ((512, 512), 1), ((1024, 1024), 2), ((1920, 1080), 2), ((3840, 2160), 4)],
+)
+def test_a_gpu_fits_the_stride_to_its_compute_units(size, stride) -> None:
+    assert fitted_stride(4, *size, "gpu", 132) == stride
+    assert fitted_stride(8, *size, "gpu", 132) == stride  # the first pass of 8 fills none of them
+    assert fitted_stride(1, *size, "gpu", 132) == 1
+    assert fitted_stride(4, *size, "cpu", 2) == 4  # a CPU's pass costs its rays: always the stride asked
+
+
+def test_fitting_leaves_a_cpu_frame_as_asked(ctx, blob_file) -> None:
+    if ctx.info.kind == "gpu":
+        pytest.skip("a GPU fits this small frame to no subsampling")
+    s = RenderSettings(**BASE, subsample=4, subsample_tolerance=0.2)
+    with Renderer(ctx, blob_file) as r:
+        plain = frame(r, CAM, 48, 40, s)
+        fitted = frame(r, CAM, 48, 40, dataclasses.replace(s, subsample_fit=True))
+    assert plain.stats.subsample == fitted.stats.subsample == 4
+    assert fitted.stats.rays == plain.stats.rays < 48 * 40
+    np.testing.assert_array_equal(fitted.rgba, plain.rgba)
+
+
+def test_the_fast_preset_fits_and_the_option_undoes_it() -> None:
+    parse = build_parser().parse_args
+    assert parse(["render", "f.gvo", "--preset", "fast"]).subsample_fit is True
+    assert parse(["render", "f.gvo", "--preset", "fast", "--no-subsample-fit"]).subsample_fit is False
+    assert parse(["render", "f.gvo"]).subsample_fit is False
 
 
 def run_fill(ctx, defines: dict, rgba: np.ndarray, depth: np.ndarray, h: int, tol: float) -> tuple:
