@@ -36,12 +36,16 @@ bench/bench_presets.py --filters auto,sw; bench/RESULTS.md).
 A preset sets the step factor, LOD bias, opacity cutoff, level filter, subsampling and filter; options
 given on the command line before or after ``--preset`` keep their value (an option explicitly
 set to its default cannot be told apart from an unset one, and takes the preset's value).
-The sweep ran on a CPU; the presets' times on GPUs are in bench/RESULTS.md. On an H100 the
-fast preset traced at every pixel is 2.5-2.7x quicker than the accurate one at 64x64 and
-1.5-1.8x at 1920x1080, where every preset samples the finest level and only the step and
-cutoff differ; subsampled, its speed against accurate is 0.8-0.9x at 64x64 (slower), 0.9-1.0x
-at 512x512 and 1.9-2.4x at 1920x1080: there a frame lasts about as long as its longest ray plus a fixed cost per pass,
-and subsampling's extra passes outweigh the rays they save below 1080p.
+The sweep ran on a CPU. On a GPU a pass that does not fill the device lasts about as long as
+its longest ray, so subsampling's extra passes can cost more than the rays they save: the fast
+preset sets ``subsample_fit``, which on GPUs lowers the stride to the largest whose first pass
+fills the device (runtime/subsample.py; traced at 64x64 and 512x512, stride 2 at 1024x1024 and
+1920x1080, 4 from 2560x1440 on an H100: the quickest stride, or within 0.4 %, at each size
+measured). There it is 2.5-2.7x quicker than the accurate preset at 64x64, 1.6-1.9x at
+512x512, 2.3-2.8x at 1920x1080 and 4.5-5.6x at 3840x2160 (bench/RESULTS.md). The same sweep
+on an H100 (bench/tradeoff_gpu.toml) picked (2, 0.7, 0.98, nearest) traced for fast, 2.9-3.1x
+the accurate preset's speed at 64x64; the presets keep the CPU sweep's settings, whose errors
+the H100 measured the same to 0.02 dB.
 """
 
 from __future__ import annotations
