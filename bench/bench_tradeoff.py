@@ -1,7 +1,7 @@
 """Speed/accuracy trade benchmark: `gv-render tradeoff` on the torus and nebula scenes.
 
     python bench/bench_tradeoff.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--out DIR]
-                                   [--grid-only] [--pixel-samples K]
+                                   [--grid-only] [--pixel-samples K] [--config SWEEP.toml]
 
 Runs the sweep of runtime/tradeoff.py (64x64 views, depth-6 bakes; --quick: 32x32, depth 4,
 a smaller grid), prints the presets it derives and whether the goals are met
@@ -9,7 +9,8 @@ a smaller grid), prints the presets it derives and whether the goals are met
 bench/run_all.py. ``--out`` keeps the CSV, JSON and PNG of the sweep. ``--pixel-samples K``
 also measures every row against each pixel's mean over K x K reference rays (K^2 times the
 reference's cost: 4 took about 19 minutes for the six 64x64 views on PoCL's 2-core machine,
-the centre-ray references included).
+the centre-ray references included). ``--config`` runs the sweep of a configuration file
+instead (``gv-render tradeoff``'s TOML, e.g. bench/tradeoff_gpu.toml, the GPU suite's).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ except ImportError:
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.cli_tradeoff import preset_table, write_outputs  # noqa: E402
-from gv.runtime.sweep_config import OTHER_KNOBS, SweepConfig, default_scenes  # noqa: E402
+from gv.runtime.sweep_config import OTHER_KNOBS, SweepConfig, default_scenes, load_config  # noqa: E402
 from gv.runtime.tradeoff import Sweep  # noqa: E402
 
 FULL = SweepConfig(
@@ -73,16 +74,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--pixel-samples", type=int, default=1, help="also judge against each pixel's mean over K x K rays (slow)"
     )
+    ap.add_argument("--config", default=None, help="the sweep of this TOML file (its scenes too)")
     args = ap.parse_args(argv)
     ctx = get_context(args.device)
-    cfg = QUICK if args.quick else FULL
+    cfg, scenes = (QUICK if args.quick else FULL), default_scenes()
+    if args.config:
+        cfg, scenes = load_config(args.config)
     if args.grid_only:
         cfg = dataclasses.replace(cfg, **{k: getattr(cfg, k)[:1] for k in OTHER_KNOBS})
     if args.pixel_samples != 1:
         cfg = dataclasses.replace(cfg, pixel_samples=args.pixel_samples)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="gv-bench-tradeoff-") as tmp:
-        sweep = Sweep(cfg, default_scenes(), Path(tmp), ctx=ctx, log=lambda t: print(t, flush=True))
+        sweep = Sweep(cfg, scenes, Path(tmp), ctx=ctx, log=lambda t: print(t, flush=True))
         result = sweep.run()
     device = f"{ctx.info.platform} / {ctx.info.name}"
     result["device"] = device
