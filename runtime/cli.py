@@ -107,7 +107,7 @@ def stats_table(history: list[FrameStats], view: dict | None = None) -> str:
         ("hit rate (last frame)", f"{100 * last.hit_rate:.2f}%"),
         *(view_rows(view) if view else [("bytes read", f"{total.bytes_read:,}")]),
         ("render (last frame)", f"{1e3 * last.render_s:.3f} ms"),
-        ("rays (last frame)", f"{last.rays:,}"),
+        ("rays (last frame)", f"{last.rays:,}" + (f" (subsampled {last.subsample})" if last.subsample > 1 else "")),
     ]
     lines = ["", "stat                     value"] + [f"{k:<24} {v}" for k, v in rows]
     lines += ["", "kernel / copy            launches   total ms"]

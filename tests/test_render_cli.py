@@ -50,7 +50,8 @@ def test_subsampled_render_traces_fewer_rays(sphere, tmp_path) -> None:
         res = gv_render(str(sphere), "-o", str(out), *args, "--subsample-tolerance", "0.05")
         assert res.returncode == 0, res.stderr
         rays = next(line for line in res.stdout.splitlines() if line.startswith("rays (last frame)"))
-        images[n] = (int(rays.split()[-1].replace(",", "")), read_image(out)[0])
+        assert rays.endswith(f"(subsampled {n})") == (n > 1), rays
+        images[n] = (int(rays.split()[3].replace(",", "")), read_image(out)[0])
     assert images[1][0] == 48 * 40 and 12 * 10 <= images[4][0] < 48 * 40 // 2
     full, sub = images[1][1], images[4][1]
     assert np.abs(sub[..., :4] - full[..., :4]).max() < 0.2
