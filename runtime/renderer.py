@@ -318,10 +318,10 @@ class Renderer:
             )
 
         lw, lh = self.local_size
-        stride = settings.subsample
+        frame_stride = settings.subsample
         if settings.subsample_fit:
-            stride = fitted_stride(stride, width, height, self.ctx.info.kind, self._compute_units)
-        if stride == 1:
+            frame_stride = fitted_stride(frame_stride, width, height, self.ctx.info.kind, self._compute_units)
+        if frame_stride == 1:
             launch_rays((round_up(width, lw), round_up(height, lh)), None, 1)
         else:
             inputs = (limit_buf, color_buf, depth_limit is not None, color_in is not None)
@@ -330,7 +330,7 @@ class Renderer:
                 self.local_size,
                 width,
                 height,
-                stride,
+                frame_stride,
                 settings.subsample_tolerance,
                 settings.subsample_depth_tolerance,
                 (self._rgba, self._depth),
@@ -354,7 +354,7 @@ class Renderer:
             trace = raw[1 : 1 + n * TRACE_FIELDS].copy().view(TRACE_DTYPE)
         uploads, evictions, bytes_read, bad = cache.update(requested, self.frame, self.producer, settings.max_uploads)
         q.finish()
-        rays = width * height if stride == 1 else self._subsampler().rays()
+        rays = width * height if frame_stride == 1 else self._subsampler().rays()
         stats = FrameStats(
             frame=self.frame,
             requests=len(requested),
@@ -367,7 +367,7 @@ class Renderer:
             bytes_read=bytes_read,
             bytes_uploaded=uploads * cache.raw_size,
             rays=rays,
-            subsample=stride,
+            subsample=frame_stride,
             kernels={name: (n, sec) for name, n, sec in self.timer.report()},
         )
         stats.wall_s = time.perf_counter() - start

@@ -176,6 +176,16 @@ def test_a_gpu_fits_the_stride_to_its_compute_units(size, stride) -> None:
     assert fitted_stride(4, *size, "cpu", 2) == 4  # a CPU's pass costs its rays: always the stride asked
 
 
+def test_a_subsampled_frame_times_each_kind_of_pass(ctx, blob_file) -> None:
+    with Renderer(ctx, blob_file) as r:
+        sub = frame(r, CAM, 48, 40, RenderSettings(**BASE, subsample=4, subsample_tolerance=0.2))
+        full = frame(r, CAM, 48, 40, RenderSettings(**BASE))
+    launches = {name: n for name, (n, _) in sub.stats.kernels.items()}
+    assert (launches["render"], launches["render_list"], launches["render_fill"]) == (1, 2, 2)  # stride 4: 2 levels
+    assert sub.stats.render_s == sum(sub.stats.kernels[k][1] for k in ("render", "render_list", "render_fill")) > 0
+    assert "render_list" not in full.stats.kernels and full.stats.render_s == full.stats.kernels["render"][1]
+
+
 def test_fitting_leaves_a_cpu_frame_as_asked(ctx, blob_file) -> None:
     if ctx.info.kind == "gpu":
         pytest.skip("a GPU fits this small frame to no subsampling")
