@@ -253,3 +253,14 @@ def test_every_device_constant_matches_its_host_twin(ctx) -> None:
     assert TRACE_DTYPE.itemsize == 4 * device_fields
     assert len(TRACE_DTYPE.names or ()) == device_fields
     assert all(TRACE_DTYPE.fields[name][0] == np.float32 for name in TRACE_DTYPE.names or ())
+
+
+def test_extra_build_options_reach_every_build(ctx, monkeypatch: pytest.MonkeyPatch) -> None:
+    source = "#ifndef GV_EXTRA_PROBE\n#error no extra options\n#endif\n__kernel void k(__global int *o) { o[0] = GV_EXTRA_PROBE; }"
+    with pytest.raises(GvDeviceError, match="building extra-options"):
+        build_source(ctx, source, "extra-options")
+    monkeypatch.setenv("GV_CL_OPTIONS", "-DGV_EXTRA_PROBE=3")
+    build_source(ctx, source, "extra-options")  # built anew: the options are part of the cache key
+    monkeypatch.setenv("GV_CL_OPTIONS", "-cl-no-such-option")
+    with pytest.raises(GvDeviceError, match="building extra-options .* failed"):
+        build_source(ctx, source, "extra-options")

@@ -3,12 +3,15 @@
 Kernel sources are package data (``kernels/*.cl`` and shared ``*.h`` headers) found with
 ``importlib.resources``; headers are combined by ``#include`` through ``-I``. Every build
 uses ``-cl-std=CL1.2``: both PoCL and NVIDIA's driver report OpenCL C 1.2, and building the
-same way on PoCL (CI) catches what the GPU compiler would refuse.
+same way on PoCL (CI) catches what the GPU compiler would refuse. ``GV_CL_OPTIONS`` adds
+options to every build (a driver's tuning flags); a build they break fails with its log.
 """
 
 from __future__ import annotations
 
 import importlib.resources
+import os
+import shlex
 import tempfile
 import threading
 import weakref
@@ -57,8 +60,14 @@ def kernel_source(name: str) -> str:
     return path.read_text(encoding="utf-8")
 
 
+def extra_options() -> list[str]:
+    """``GV_CL_OPTIONS``: more build options for every program, a tuning knob of one driver
+    (e.g. ``-cl-nv-maxrregcount=64``, which NVIDIA's alone accepts)."""
+    return shlex.split(os.environ.get("GV_CL_OPTIONS", ""))
+
+
 def _options(defines: Mapping[str, object]) -> list[str]:
-    opts = [CL_STD, "-I", str(kernel_dir())]
+    opts = [CL_STD, *extra_options(), "-I", str(kernel_dir())]
     for key, value in sorted(defines.items()):
         opts.append(f"-D{key}={value}")
     return opts
@@ -71,7 +80,7 @@ def _hint(exc: Exception) -> str:
 def build(ctx: GvContext, name: str, defines: Mapping[str, object] | None = None) -> cl.Program:
     """The built program for ``kernels/<name>`` with ``-D`` defines, cached per context."""
     defines = defines or {}
-    key = (name, tuple(sorted((k, str(v)) for k, v in defines.items())))
+    key = (name, tuple(sorted((k, str(v)) for k, v in defines.items())) + (("", " ".join(extra_options())),))
     with _lock:
         programs = _cache.setdefault(ctx.context, {})
         program = programs.get(key)
@@ -87,7 +96,7 @@ def build(ctx: GvContext, name: str, defines: Mapping[str, object] | None = None
 
 def build_source(ctx: GvContext, source: str, tag: str) -> cl.Program:
     """Build an inline source (struct layout probes, tests) with the same options."""
-    key = ("<inline>" + tag + str(hash(source)), ())
+    key = ("<inline>" + tag + str(hash(source)), (("", " ".join(extra_options())),))
     with _lock:
         programs = _cache.setdefault(ctx.context, {})
         program = programs.get(key)
