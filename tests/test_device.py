@@ -256,7 +256,8 @@ def test_every_device_constant_matches_its_host_twin(ctx) -> None:
 
 
 def test_extra_build_options_reach_every_build(ctx, monkeypatch: pytest.MonkeyPatch) -> None:
-    source = "#ifndef GV_EXTRA_PROBE\n#error no extra options\n#endif\n__kernel void k(__global int *o) { o[0] = GV_EXTRA_PROBE; }"
+    source = "#ifndef GV_EXTRA_PROBE\n#error no extra options\n#endif\n"
+    source += "__kernel void k(__global int *o) { o[0] = GV_EXTRA_PROBE; }"
     with pytest.raises(GvDeviceError, match="building extra-options"):
         build_source(ctx, source, "extra-options")
     monkeypatch.setenv("GV_CL_OPTIONS", "-DGV_EXTRA_PROBE=3")
