@@ -56,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tolerance", default="0.1,0.3", help="subsample tolerances")
     ap.add_argument("--depth-tolerance", type=float, default=0.05, help="subsample depth tolerance")
     ap.add_argument("--presets", default="fast", help="presets to subsample (accurate is always timed)")
+    ap.add_argument("--passes", default="auto", help="subsample_passes: auto, levels, single or a list")
     ap.add_argument("--quick", action="store_true", help="32x32, one stride and tolerance, 2 frames (a smoke run)")
     args = ap.parse_args(argv)
     if args.quick:
@@ -64,7 +65,10 @@ def main(argv: list[str] | None = None) -> int:
 
     cfg = FULL
     sizes = [tuple(int(v) for v in wh.lower().split("x")) for wh in args.sizes.split(",")]
-    variants = [(s, t) for s in _numbers(args.subsample, int) for t in _numbers(args.tolerance, float)]
+    passes = [p for p in args.passes.split(",") if p]
+    variants = [
+        (s, t, p) for s in _numbers(args.subsample, int) for t in _numbers(args.tolerance, float) for p in passes
+    ]
     names = [n for n in args.presets.split(",") if n]
     ctx = get_context(args.device)
     cams = [orbit(d, az, el) for d, az, el in cfg.views]
@@ -74,15 +78,15 @@ def main(argv: list[str] | None = None) -> int:
             path = Path(tmp) / f"{scene}.gvo"
             bake(ctx, dataclasses.replace(params, brick=cfg.brick[0], max_depth=cfg.max_depth[0]), path)
             for width, height in sizes:
-                plans = [("accurate", 1, 0.0)] + [(n, 1, 0.0) for n in names if n != "accurate"]
-                plans += [(n, s, t) for n in names for s, t in variants]
+                plans = [("accurate", 1, 0.0, "auto")] + [(n, 1, 0.0, "auto") for n in names if n != "accurate"]
+                plans += [(n, s, t, p) for n in names for s, t, p in variants]
                 renderers = []
-                for name in dict.fromkeys(n for n, _, _ in plans):
+                for name in dict.fromkeys(n for n, _, _, _ in plans):
                     f = resolve_filter(ctx, str(PRESETS[name]["filter"]))
                     renderers.append((name, [Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=f) for _ in cams]))
                 by_name = dict(renderers)
                 full_images: dict[tuple[str, int], object] = {}
-                for name, stride, tol in plans:
+                for name, stride, tol, pass_mode in plans:
                     # the preset's settings with the plan's subsampling (the preset may subsample)
                     own = ("filter", "subsample", "subsample_tolerance", "subsample_depth_tolerance", "subsample_fit")
                     knobs = {k: v for k, v in PRESETS[name].items() if k not in own}
@@ -91,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
                         subsample=stride,
                         subsample_tolerance=tol,
                         subsample_depth_tolerance=args.depth_tolerance,
+                        subsample_passes=pass_mode,
                         **knobs,  # type: ignore[arg-type]
                     )
                     total, rays, steps, worst = 0.0, 0, 0, float("inf")
@@ -109,16 +114,16 @@ def main(argv: list[str] | None = None) -> int:
                         else:
                             psnr = image_errors(frames[-1].rgba, full_images[(name, view)])["psnr"]
                             worst = min(worst, psnr)
-                    case = f"{scene} {name}" + (f" subsample {stride}/{tol:g}" if stride > 1 else "")
+                    case = f"{scene} {name}" + (f" subsample {stride}/{tol:g} {pass_mode}" if stride > 1 else "")
                     row = {"case": case, "scene": scene, "size": f"{width}x{height}", "preset": name}
-                    row |= {"subsample": stride}
+                    row |= {"subsample": stride, "passes": pass_mode}
                     row |= {"tolerance": tol, "seconds": total, "rays": rays / (width * height * len(cams))}
                     row |= {"psnr_vs_full": worst if stride > 1 else None, "steps": steps}
                     row |= {f"{kernel}_seconds": passes[kernel] for kernel in RENDER_KERNELS}
                     rows.append(row)
                     db = f"{worst:6.2f} dB" if stride > 1 else "    full"
                     split = " / ".join(f"{1e3 * passes[k]:.3f}" for k in RENDER_KERNELS)
-                    print(f"{scene:>7} {width}x{height} {name:>9} subsample {stride} tol {tol:4.2f}: "
+                    print(f"{scene:>7} {width}x{height} {name:>9} subsample {stride} tol {tol:4.2f} {pass_mode:>6}: "
                           f"{total * 1e3:8.3f} ms  rays {100 * row['rays']:5.1f} %  {steps / 1e6:8.3f} M steps  {db}"
                           + (f"  (first pass / listed / fills {split} ms)" if stride > 1 else ""),
                           flush=True)  # fmt: skip
@@ -132,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             x, w = base["seconds"] / row["seconds"], base["steps"] / max(row["steps"], 1)
             print(f"{row['scene']} {row['size']} {row['preset']} subsample {row['subsample']} "
-                  f"tol {row['tolerance']}: {x:.2f}x quicker than accurate, {w:.2f}x fewer march steps")  # fmt: skip
+                  f"tol {row['tolerance']} {row['passes']}: {x:.2f}x quicker than accurate, "
+                  f"{w:.2f}x fewer march steps")  # fmt: skip
     if args.json:
         doc = {"bench": "subsample", "device": ctx.info.label, "rows": rows}
         Path(args.json).write_text(json.dumps(doc, indent=1))

@@ -8,6 +8,11 @@
  * finite within `depth_tol` relative, and, with inputs, the inputs at the pixel and its
  * neighbours within the same bounds (a triangle's edge is traced, not blurred). Pixels at the
  * image border without a neighbour, and the --pixel ray, are always traced.
+ *
+ * A listed pixel's alpha is set to NaN until its ray writes it (no ray writes NaN): where
+ * the levels are all filled before one pass traces every listed pixel, a pixel next to one
+ * still to be traced is listed too, and every pixel filled then has the value it would have
+ * had with a pass after each level.
  */
 
 /* an occluder's distance as the render kernel reads it: NaN, +inf and <= 0 mean none */
@@ -54,6 +59,8 @@ inline bool gv_fill_pixel(__global float4 *rgba, __global float *depth, __global
     for (uint k = 0u; k < n; ++k) {
         uint q = (uint)((int)y + dy[k] * (int)h) * width + (uint)((int)x + dx[k] * (int)h);
         float4 c = rgba[q];
+        if (isnan(c.w))
+            return false; /* a neighbour still to be traced */
         float d = depth[q];
         lo = fmin(lo, c);
         hi = fmax(hi, c);
@@ -94,6 +101,8 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
     bool todo = x < width && y < height && (odd_x || odd_y);
     bool trace = todo && !gv_fill_pixel(rgba, depth, limit, color_in, has_limit, has_color_in, width, height, x, y,
                                         h, odd_x, odd_y, tol, depth_tol, debug_pixel);
+    if (trace)
+        rgba[y * width + x].w = NAN; /* to be traced: the finer levels' fills see it pending */
 #ifdef GV_LOCAL_COUNTERS
     /* GPUs: one global atomic per work group (a frame lists up to a million pixels); on CPUs
      * the barriers cost more than the atomics they save */

@@ -22,7 +22,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.cli_tradeoff import add_tradeoff_parser
 from gv.runtime.presets import PRESETS, PresetAction
 from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
-from gv.runtime.settings import FILTERS, LEVEL_FILTERS, SUBSAMPLES, RenderSettings
+from gv.runtime.settings import FILTERS, LEVEL_FILTERS, SUBSAMPLE_PASSES, SUBSAMPLES, RenderSettings
 from gv.runtime.view_report import view_report, view_rows
 
 COMMANDS = ("render", "devices", "tradeoff", "scene")
@@ -80,6 +80,7 @@ def settings_from(args: argparse.Namespace) -> RenderSettings:
         subsample_tolerance=args.subsample_tolerance,
         subsample_depth_tolerance=args.subsample_depth_tolerance,
         subsample_fit=args.subsample_fit,
+        subsample_passes=args.subsample_passes,
         max_level=args.max_level,
         max_uploads=args.max_uploads,
     )
@@ -230,6 +231,12 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
         action=argparse.BooleanOptionalAction,
         default=d.subsample_fit,
         help="on a GPU, a smaller stride (or none) where the first pass would not fill the device",
+    )
+    p.add_argument(
+        "--subsample-passes",
+        choices=SUBSAMPLE_PASSES,
+        default=d.subsample_passes,
+        help="trace each level's listed pixels before the next (levels), or all in one pass (single; auto: on GPUs)",
     )
     p.add_argument("--max-level", type=int, default=None, help="deepest level used")
     p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")

@@ -37,7 +37,7 @@ from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
-from gv.runtime.subsample import Subsampler, fitted_stride, round_up
+from gv.runtime.subsample import Subsampler, fitted_stride, round_up, single_listed_pass
 
 MAX_SIDE = 16384  # pixels per image side
 MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
@@ -336,6 +336,7 @@ class Renderer:
                 (self._rgba, self._depth),
                 inputs,
                 debug,
+                single_pass=single_listed_pass(settings.subsample_passes, self.ctx.info.kind),
             )
         requested = self.compactor.run(cache.requests)
         shape = (height, width) if download else (0, 0)

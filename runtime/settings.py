@@ -14,6 +14,7 @@
 | subsample_tolerance | how far (each RGBA component) neighbours may differ for a pixel to be filled, not traced |
 | subsample_depth_tolerance | how far neighbours' depths may differ, relative to the nearest, for the same |
 | subsample_fit | on a GPU, a smaller stride (down to 1) where the first pass would not fill the device |
+| subsample_passes | listed pixels traced level by level ("levels") or in one pass ("single"); "auto": single on GPUs |
 | max_level | deepest level used (None: the file's deepest) |
 | max_steps | bound on the steps of one ray |
 | max_uploads | bricks uploaded per frame at most (None: as many as there are free slots) |
@@ -28,6 +29,7 @@ from gv.errors import GvInputError
 
 SUBSAMPLES = (1, 2, 4, 8)  # pixels between a subsampled frame's first rays (runtime/subsample.py)
 
+SUBSAMPLE_PASSES = ("auto", "levels", "single")  # when a subsampled frame traces its listed pixels
 LEVEL_FILTERS = ("linear", "nearest")
 FILTERS = ("auto", "hw", "sw")  # brick filters: runtime/cache.py resolve_filter
 
@@ -46,6 +48,7 @@ class RenderSettings:
     subsample_tolerance: float = 0.05
     subsample_depth_tolerance: float = 0.05
     subsample_fit: bool = False
+    subsample_passes: str = "auto"
     max_level: int | None = None
     max_steps: int = 1 << 16
     max_uploads: int | None = None
@@ -66,6 +69,11 @@ class RenderSettings:
         check("subsample", self.subsample in SUBSAMPLES, f"must be one of {', '.join(map(str, SUBSAMPLES))}")
         check("subsample_tolerance", 0 <= self.subsample_tolerance <= 1, "must be in [0, 1]")
         check("subsample_depth_tolerance", 0 <= self.subsample_depth_tolerance <= 1, "must be in [0, 1]")
+        check(
+            "subsample_passes",
+            self.subsample_passes in SUBSAMPLE_PASSES,
+            f"must be one of {', '.join(SUBSAMPLE_PASSES)}",
+        )
         check("max_steps", 1 <= self.max_steps <= 1 << 24, "must be in 1..2^24")
         check("max_level", self.max_level is None or 0 <= self.max_level <= 16, "must be in 0..16")
         check("max_uploads", self.max_uploads is None or self.max_uploads >= 1, "must be >= 1")

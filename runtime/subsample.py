@@ -57,6 +57,11 @@ def round_up(n: int, m: int) -> int:
     return -(-n // m) * m
 
 
+def single_listed_pass(passes: str, kind: str) -> bool:
+    """Whether a frame traces all its listed pixels in one pass (``subsample_passes``)."""
+    return passes == "single" or (passes == "auto" and kind == "gpu")
+
+
 class Subsampler:
     """The fill kernel and the list of pixels to trace, for one renderer."""
 
@@ -73,6 +78,7 @@ class Subsampler:
         self._counts = np.zeros(len(SUBSAMPLE_LEVELS), dtype=np.uint32)
         self._first_pass = 0
         self._levels = 0
+        self._counted = 0  # counts in _counts the last frame left
 
     def _list_for(self, pixels: int) -> cl.Buffer:
         if self._list is None or self._pixels < pixels:
@@ -92,9 +98,12 @@ class Subsampler:
         images: tuple[cl.Buffer, cl.Buffer],
         inputs: tuple[cl.Buffer, cl.Buffer, bool, bool],
         debug_pixel: int,
+        single_pass: bool = False,
     ) -> None:
         """Enqueue the passes of one frame of ``stride`` (> 1) into ``images`` (RGBA, depth);
-        ``rays()``, once the queue is finished, tells how many pixels were traced."""
+        ``rays()``, once the queue is finished, tells how many pixels were traced.
+        ``single_pass``: every level filled first, then one pass traces all the pixels listed
+        (kernels/render_fill.cl); else a pass traces each level's before the next is filled."""
         lw, lh = local
         q = self.ctx.queue
         rgba, depth = images
@@ -106,7 +115,8 @@ class Subsampler:
         h, self._levels = stride // 2, 0
         while h >= 1:
             cols, rows = -(-width // h), -(-height // h)
-            self.timer.record("clear_list", cl.enqueue_fill_buffer(q, listed, np.zeros(1, np.uint32), 0, 4))
+            if self._levels == 0 or not single_pass:
+                self.timer.record("clear_list", cl.enqueue_fill_buffer(q, listed, np.zeros(1, np.uint32), 0, 4))
             self.timer.launch(
                 "render_fill",
                 self.kernel,
@@ -126,12 +136,15 @@ class Subsampler:
                 np.uint32(debug_pixel),
                 listed,
             )
-            # at most cols * rows pixels are listed: a launch that large, its surplus idle
-            launch_rays((round_up(cols, lw), round_up(-(-cols * rows // round_up(cols, lw)), lh)), listed, 1)
-            cl.enqueue_copy(q, self._listed, listed, byte_count=4, dst_offset=4 * self._levels)
             h, self._levels = h // 2, self._levels + 1
+            if h == 0 or not single_pass:
+                # at most cols * rows pixels are listed: a launch that large, its surplus idle
+                launch_rays((round_up(cols, lw), round_up(-(-cols * rows // round_up(cols, lw)), lh)), listed, 1)
+                count = 0 if single_pass else self._levels - 1  # where this pass's count goes
+                cl.enqueue_copy(q, self._listed, listed, byte_count=4, dst_offset=4 * count)
         cl.enqueue_copy(q, self._counts, self._listed, is_blocking=False)
+        self._counted = 1 if single_pass else self._levels
 
     def rays(self) -> int:
         """Pixels traced by the last frame (after the queue has finished it)."""
-        return self._first_pass + int(self._counts[: self._levels].sum())
+        return self._first_pass + int(self._counts[: self._counted].sum())

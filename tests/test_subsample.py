@@ -176,9 +176,57 @@ def test_a_gpu_fits_the_stride_to_its_compute_units(size, stride) -> None:
     assert fitted_stride(4, *size, "cpu", 2) == 4  # a CPU's pass costs its rays: always the stride asked
 
 
+@pytest.mark.parametrize("stride", [2, 4, 8])
+def test_one_listed_pass_fills_what_a_pass_per_level_fills(ctx, blob_file, stride) -> None:
+    """Filled first and traced once, a pixel next to one still to be traced is traced too:
+    every pixel is then the per-level frame's or the full frame's, and never NaN."""
+    w, h = 45, 38
+    s = RenderSettings(**BASE, subsample=stride, subsample_tolerance=0.15, subsample_depth_tolerance=0.2)
+    with Renderer(ctx, blob_file) as r:
+        full = frame(r, CAM, w, h, RenderSettings(**BASE))
+        levels = frame(r, CAM, w, h, dataclasses.replace(s, subsample_passes="levels"))
+        single = frame(r, CAM, w, h, dataclasses.replace(s, subsample_passes="single"))
+        auto = frame(r, CAM, w, h, s)
+    assert np.isfinite(single.rgba).all() and not np.isnan(single.depth).any()
+    same_as_levels = (single.rgba == levels.rgba).all(axis=-1) & (single.depth == levels.depth)
+    traced = (single.rgba == full.rgba).all(axis=-1) & (single.depth == full.depth)
+    assert (same_as_levels | traced).all()
+    assert levels.stats.rays <= single.stats.rays < w * h
+    assert (
+        single.stats.kernels["render_list"][0] == 1
+        and levels.stats.kernels["render_list"][0] == stride.bit_length() - 1
+    )
+    kind_single = ctx.info.kind == "gpu"
+    np.testing.assert_array_equal(auto.rgba, (single if kind_single else levels).rgba)
+
+
+def test_one_listed_pass_traces_an_occluders_edge_and_keeps_the_inputs(ctx, blob_file) -> None:
+    """With a depth limit and a colour behind the volume: the pixels just before an edge of
+    either (their neighbours on both sides of it) are traced, and every pixel is the
+    per-level frame's or the full frame's."""
+    w, h = 40, 32
+    limit = np.full((h, w), np.inf, np.float32)
+    limit[:, w // 2 :] = 2.2  # an occluder over the right half, inside the blob
+    color_in = np.zeros((h, w, 4), np.float32)
+    color_in[h // 2 :] = (0.2, 0.1, 0.0, 1.0)  # a backdrop over the bottom half
+    inputs = {"depth_limit": limit, "color_in": color_in}
+    s = RenderSettings(**BASE, subsample=4, subsample_tolerance=0.3, subsample_depth_tolerance=0.2)
+    with Renderer(ctx, blob_file) as r:
+        full = frame(r, CAM, w, h, RenderSettings(**BASE), **inputs)
+        levels = frame(r, CAM, w, h, dataclasses.replace(s, subsample_passes="levels"), **inputs)
+        single = frame(r, CAM, w, h, dataclasses.replace(s, subsample_passes="single"), **inputs)
+    assert np.isfinite(single.rgba).all()
+    np.testing.assert_array_equal(single.rgba[:, w // 2 - 1], full.rgba[:, w // 2 - 1])
+    np.testing.assert_array_equal(single.rgba[h // 2 - 1], full.rgba[h // 2 - 1])
+    same_as_levels = (single.rgba == levels.rgba).all(axis=-1)
+    assert (same_as_levels | (single.rgba == full.rgba).all(axis=-1)).all()
+
+
 def test_a_subsampled_frame_times_each_kind_of_pass(ctx, blob_file) -> None:
     with Renderer(ctx, blob_file) as r:
-        sub = frame(r, CAM, 48, 40, RenderSettings(**BASE, subsample=4, subsample_tolerance=0.2))
+        sub = frame(
+            r, CAM, 48, 40, RenderSettings(**BASE, subsample=4, subsample_tolerance=0.2, subsample_passes="levels")
+        )
         full = frame(r, CAM, 48, 40, RenderSettings(**BASE))
     launches = {name: n for name, (n, _) in sub.stats.kernels.items()}
     assert (launches["render"], launches["render_list"], launches["render_fill"]) == (1, 2, 2)  # stride 4: 2 levels
