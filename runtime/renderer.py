@@ -318,9 +318,11 @@ class Renderer:
             )
 
         lw, lh = self.local_size
+        kind = self.ctx.info.kind
+        single = single_listed_pass(settings.subsample_passes, kind)
         frame_stride = settings.subsample
         if settings.subsample_fit:
-            frame_stride = fitted_stride(frame_stride, width, height, self.ctx.info.kind, self._compute_units)
+            frame_stride = fitted_stride(frame_stride, width, height, kind, self._compute_units, single)
         if frame_stride == 1:
             launch_rays((round_up(width, lw), round_up(height, lh)), None, 1)
         else:
@@ -336,7 +338,7 @@ class Renderer:
                 (self._rgba, self._depth),
                 inputs,
                 debug,
-                single_pass=single_listed_pass(settings.subsample_passes, self.ctx.info.kind),
+                single_pass=single,
             )
         requested = self.compactor.run(cache.requests)
         shape = (height, width) if download else (0, 0)

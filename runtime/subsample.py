@@ -12,8 +12,9 @@ buys are measured by the trade-off sweep (runtime/tradeoff.py), like every other
 
 On a GPU each pass lasts at least as long as its longest ray while it has too few rays to fill
 the device, so there a frame of few pixels costs about its passes, not its rays, and the extra
-passes can cost more than the rays they save. ``RenderSettings.subsample_fit`` then lowers the
-stride to the largest whose first pass still fills the device (``fitted_stride``).
+passes can cost more than the rays they save. On GPUs a frame therefore traces all its listed
+pixels in one pass after every level is filled (``RenderSettings.subsample_passes``), and
+``RenderSettings.subsample_fit`` traces small frames at every pixel (``fitted_stride``).
 """
 
 from __future__ import annotations
@@ -30,21 +31,30 @@ from gv.runtime.settings import SUBSAMPLES
 
 SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the largest stride
 
-# The rays a GPU's first pass needs per compute unit for a stride to pay, from the fast preset
-# on an H100 (132 compute units; bench/bench_subsample.py, bench/RESULTS.md): traced at every
-# pixel was quickest at 64x64 and 512x512 (stride 2: 65,536 first rays, 496 a unit), stride 2
-# at 1024x1024 and 1920x1080 (stride 4 there: 65,536 and 129,600 first rays, up to 982 a
-# unit), stride 4 at 3840x2160 (518,400, 3,927 a unit).
+# Where subsampling pays on a GPU, from the fast preset on an H100 (132 compute units;
+# bench/bench_subsample.py, bench/RESULTS.md). With one listed pass (a frame then lasts about
+# its two passes' longest rays): traced at every pixel was quickest at 512x512 (1,986 pixels a
+# unit), stride 4 at 1024x1024 (7,944), 1920x1080 and 3840x2160; the threshold lies between
+# (4,096 a unit: no size between those two was timed with one listed pass).
+# With a pass per level, the first pass must fill the device: traced was quickest at 64x64
+# and 512x512 (stride 2: 65,536 first rays, 496 a unit), stride 2 at 768x768 to 1920x1080
+# (stride 4 there: up to 129,600 first rays, 982 a unit), stride 4 from 2560x1440 (230,400,
+# 1,745 a unit).
+PIXELS_PER_COMPUTE_UNIT = 4096
 FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 1024
 
 
-def fitted_stride(stride: int, width: int, height: int, kind: str, compute_units: int) -> int:
+def fitted_stride(stride: int, width: int, height: int, kind: str, compute_units: int, single_pass: bool) -> int:
     """The stride ``subsample_fit`` draws a frame with: ``stride`` on CPUs, where a pass costs
-    its rays; on GPUs the largest stride up to it whose first pass fills the device, else 1."""
+    its rays; on GPUs, with one listed pass, ``stride`` where the frame has enough pixels to
+    fill the device traced, else 1; with a pass per level, the largest stride up to
+    ``stride`` whose first pass fills the device, else 1."""
     if kind != "gpu":
         return stride
-    need = FIRST_PASS_RAYS_PER_COMPUTE_UNIT * max(compute_units, 1)
-    while stride > 1 and -(-width // stride) * -(-height // stride) < need:
+    units = max(compute_units, 1)
+    if single_pass:
+        return stride if width * height >= PIXELS_PER_COMPUTE_UNIT * units else 1
+    while stride > 1 and -(-width // stride) * -(-height // stride) < FIRST_PASS_RAYS_PER_COMPUTE_UNIT * units:
         stride //= 2
     return stride
 

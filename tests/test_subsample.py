@@ -164,16 +164,25 @@ def test_bad_subsample_settings_are_refused(key, value, message) -> None:
 
 
 @pytest.mark.parametrize(
-    ("size", "stride"),
+    ("size", "single", "levels"),
     # the H100's 132 compute units, and the strides its fast preset was quickest with at each
-    # size (runtime/subsample.py): traced, traced, 2, 2, 4
-    [((64, 64), 1), ((512, 512), 1), ((1024, 1024), 2), ((1920, 1080), 2), ((3840, 2160), 4)],
+    # size (runtime/subsample.py), with one listed pass and with a pass per level
+    [
+        ((64, 64), 1, 1),
+        ((512, 512), 1, 1),
+        ((768, 768), 4, 2),
+        ((1024, 1024), 4, 2),
+        ((1920, 1080), 4, 2),
+        ((2560, 1440), 4, 4),
+        ((3840, 2160), 4, 4),
+    ],
 )
-def test_a_gpu_fits_the_stride_to_its_compute_units(size, stride) -> None:
-    assert fitted_stride(4, *size, "gpu", 132) == stride
-    assert fitted_stride(8, *size, "gpu", 132) == stride  # the first pass of 8 fills none of them
-    assert fitted_stride(1, *size, "gpu", 132) == 1
-    assert fitted_stride(4, *size, "cpu", 2) == 4  # a CPU's pass costs its rays: always the stride asked
+def test_a_gpu_fits_the_stride_to_its_compute_units(size, single, levels) -> None:
+    assert fitted_stride(4, *size, "gpu", 132, True) == single
+    assert fitted_stride(4, *size, "gpu", 132, False) == levels
+    assert fitted_stride(1, *size, "gpu", 132, True) == fitted_stride(1, *size, "gpu", 132, False) == 1
+    for single_pass in (True, False):  # a CPU's pass costs its rays: always the stride asked
+        assert fitted_stride(4, *size, "cpu", 2, single_pass) == 4
 
 
 @pytest.mark.parametrize("stride", [2, 4, 8])
