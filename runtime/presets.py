@@ -37,15 +37,14 @@ A preset sets the step factor, LOD bias, opacity cutoff, level filter, subsampli
 given on the command line before or after ``--preset`` keep their value (an option explicitly
 set to its default cannot be told apart from an unset one, and takes the preset's value).
 The sweep ran on a CPU. On a GPU a pass that does not fill the device lasts about as long as
-its longest ray, so subsampling's extra passes can cost more than the rays they save: the fast
-preset sets ``subsample_fit``, which on GPUs lowers the stride to the largest whose first pass
-fills the device (runtime/subsample.py; traced at 64x64 and 512x512, stride 2 at 1024x1024 and
-1920x1080, 4 from 2560x1440 on an H100: the quickest stride, or within 0.4 %, at each size
-measured). There it is 2.5-2.7x quicker than the accurate preset at 64x64, 1.6-1.9x at
-512x512, 2.3-2.8x at 1920x1080 and 4.5-5.6x at 3840x2160 (bench/RESULTS.md). The same sweep
-on an H100 (bench/tradeoff_gpu.toml) picked (2, 0.7, 0.98, nearest) traced for fast, 2.9-3.1x
-the accurate preset's speed at 64x64; the presets keep the CPU sweep's settings, whose errors
-the H100 measured the same to 0.02 dB.
+its longest ray, so there a subsampled frame traces its listed pixels in one pass
+(``subsample_passes = "auto"``) and the fast preset sets ``subsample_fit``, which traces a
+frame too small to fill the device at every pixel (runtime/subsample.py): on an H100 traced at
+64x64 and 512x512, subsampled from 1024x1024 on. There it is 2.5-2.7x quicker than the
+accurate preset at 64x64, 1.6-1.9x at 512x512, 2.7-3.3x at 1920x1080 and 5.0-6.3x at
+3840x2160 (bench/RESULTS.md). The same sweep on an H100 (bench/tradeoff_gpu.toml) picked
+(2, 0.7, 0.98, nearest) traced for fast, 2.9-3.1x the accurate preset's speed at 64x64; the
+presets keep the CPU sweep's settings, whose errors the H100 measured the same to 0.02 dB.
 """
 
 from __future__ import annotations
@@ -64,7 +63,7 @@ PRESETS: dict[str, dict[str, object]] = {
         "subsample": 4,
         "subsample_tolerance": 0.3,
         "subsample_depth_tolerance": 0.1,
-        "subsample_fit": True,  # on GPUs subsampling pays only where its first pass fills the device
+        "subsample_fit": True,  # on GPUs subsampling pays only where the frame fills the device
         "filter": "auto",
     },
     # 42.5 ms, 38.20 dB (torus 38.20, nebula 41.22)
