@@ -156,6 +156,7 @@ def test_the_traced_pixel_is_traced(ctx, blob_file) -> None:
         ("subsample", 3, "subsample 3: must be one of 1, 2, 4, 8"),
         ("subsample_tolerance", -0.1, "must be in [0, 1]"),
         ("subsample_depth_tolerance", 2.0, "subsample-depth-tolerance 2.0: must be in [0, 1]"),
+        ("subsample_passes", "twice", "subsample-passes twice: must be one of auto, levels, single"),
     ],
 )
 def test_bad_subsample_settings_are_refused(key, value, message) -> None:
@@ -260,6 +261,10 @@ def test_the_fast_preset_fits_and_the_option_undoes_it() -> None:
     assert parse(["render", "f.gvo", "--preset", "fast"]).subsample_fit is True
     assert parse(["render", "f.gvo", "--preset", "fast", "--no-subsample-fit"]).subsample_fit is False
     assert parse(["render", "f.gvo"]).subsample_fit is False
+    assert parse(["render", "f.gvo"]).subsample_passes == "auto"
+    assert parse(["render", "f.gvo", "--subsample-passes", "single"]).subsample_passes == "single"
+    with pytest.raises(SystemExit):
+        parse(["render", "f.gvo", "--subsample-passes", "twice"])
 
 
 def run_fill(ctx, defines: dict, rgba: np.ndarray, depth: np.ndarray, h: int, tol: float) -> tuple:
