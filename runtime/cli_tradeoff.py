@@ -128,7 +128,8 @@ def _subsample(settings: dict) -> str:
     if n == 1:
         return "1"
     depth = settings.get("subsample_depth_tolerance", RenderSettings.subsample_depth_tolerance)  # older JSON
-    return f"{n}/{settings['subsample_tolerance']:g}/{depth:g}"
+    passes = settings.get("subsample_passes", RenderSettings.subsample_passes)
+    return f"{n}/{settings['subsample_tolerance']:g}/{depth:g}" + ("" if passes == "auto" else f"/{passes}")
 
 
 def preset_table(result: dict) -> str:

@@ -14,6 +14,7 @@ to the configuration; without scenes: the torus and nebula scenes of default_sce
     subsample = [1, 4]            # adaptive subsampling's strides (1: every pixel traced)
     subsample_tolerance = [0.1]
     subsample_depth_tolerance = [0.05]
+    subsample_passes = ["auto"]   # "levels", "single" (runtime/settings.py)
     filter = ["sw", "hw"]         # the first is the one the grid uses
     cache_mb = [256.0, 2.0]       # the first is the one the grid uses
     brick = [8, 16]               # bake knobs; the first value of each is the grid's bake
@@ -32,12 +33,13 @@ from pathlib import Path
 from typing import Any
 
 from gv.errors import GvInputError
-from gv.runtime.settings import LEVEL_FILTERS, SUBSAMPLES
+from gv.runtime.settings import LEVEL_FILTERS, SUBSAMPLE_PASSES, SUBSAMPLES
 
 RENDER_KNOBS = (
     *("step_factor", "lod_bias", "opacity_cutoff", "level_filter"),
-    *("subsample", "subsample_tolerance", "subsample_depth_tolerance"),
+    *("subsample", "subsample_tolerance", "subsample_depth_tolerance", "subsample_passes"),
 )
+SUBSAMPLE_ONLY = ("subsample_tolerance", "subsample_depth_tolerance", "subsample_passes")  # unused at stride 1
 OTHER_KNOBS = ("filter", "cache_mb", "brick", "max_depth", "early_termination")
 BAKE_KNOBS = ("brick", "max_depth", "early_termination")
 
@@ -55,6 +57,7 @@ class SweepConfig:
     subsample: tuple[int, ...] = (1,)  # strides of adaptive subsampling (runtime/subsample.py)
     subsample_tolerance: tuple[float, ...] = (0.05,)  # with a stride of 1, only the first is used
     subsample_depth_tolerance: tuple[float, ...] = (0.05,)  # likewise
+    subsample_passes: tuple[str, ...] = ("auto",)  # likewise
     filter: tuple[str, ...] = ("sw", "hw")
     cache_mb: tuple[float, ...] = (256.0, 2.0)
     brick: tuple[int, ...] = (8, 16)
@@ -85,6 +88,8 @@ class SweepConfig:
             raise GvInputError(
                 f"subsample_depth_tolerance: each must be in [0, 1], got {self.subsample_depth_tolerance}"
             )
+        if any(p not in SUBSAMPLE_PASSES for p in self.subsample_passes):
+            raise GvInputError(f"subsample_passes: each must be one of {SUBSAMPLE_PASSES}, got {self.subsample_passes}")
         if any(b not in (8, 16) for b in self.brick):
             raise GvInputError(f"brick: each must be 8 or 16, got {self.brick}")
         if self.frames < 1:
@@ -94,8 +99,8 @@ class SweepConfig:
 
     def grid(self) -> list[dict[str, Any]]:
         """Every combination of the render knobs; a stride of 1 (no subsampling) once, with the
-        first of each tolerance, which it does not use."""
-        unused = {k: getattr(self, k)[0] for k in ("subsample_tolerance", "subsample_depth_tolerance")}
+        first of each tolerance and of the passes, which it does not use."""
+        unused = {k: getattr(self, k)[0] for k in SUBSAMPLE_ONLY}
         combos = [dict(zip(RENDER_KNOBS, v, strict=True)) for v in product(*(getattr(self, k) for k in RENDER_KNOBS))]
         return [c for c in combos if c["subsample"] > 1 or all(c[k] == v for k, v in unused.items())]
 

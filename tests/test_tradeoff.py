@@ -94,7 +94,7 @@ def test_presets_are_the_fastest_reaching_each_target() -> None:
             rmse = 10 ** (-(psnr - view) / 20)
             rows.append({"group": "grid", "step_factor": float(i), "lod_bias": 1.0, "opacity_cutoff": 0.99}
                         | {"level_filter": "linear", "subsample": 1, "subsample_tolerance": 0.05}
-                        | {"subsample_depth_tolerance": 0.05}
+                        | {"subsample_depth_tolerance": 0.05, "subsample_passes": "auto"}
                         | {"seconds": sec / 2, "psnr": psnr - view, "rmse": rmse, "max_error": rmse}
                         | {"bytes_streamed": 0, "steps": 100})  # fmt: skip
     presets, configs = choose_presets(rows, cfg)
@@ -324,9 +324,13 @@ def test_the_grid_measures_a_stride_of_one_once() -> None:
         subsample=(1, 2),
         subsample_tolerance=(0.1, 0.3),
         subsample_depth_tolerance=(0.05, 0.1),
+        subsample_passes=("levels", "single"),
     )
     grid = cfg.grid()
-    assert len(grid) == 2 * (1 + 2 * 2)  # traced once a setting, subsampled with each tolerance pair
+    assert len(grid) == 2 * (1 + 2 * 2 * 2)  # traced once a setting, subsampled with each tolerance pair and passes
     traced = [c for c in grid if c["subsample"] == 1]
     assert all((c["subsample_tolerance"], c["subsample_depth_tolerance"]) == (0.1, 0.05) for c in traced)
+    assert all(c["subsample_passes"] == "levels" for c in traced)
     assert len({tuple(c.values()) for c in grid}) == len(grid)
+    with pytest.raises(GvInputError, match="subsample_passes: each must be one of"):
+        SweepConfig(subsample_passes=("twice",))
