@@ -99,14 +99,14 @@ def main(argv: list[str] | None = None) -> int:
                         **knobs,  # type: ignore[arg-type]
                     )
                     total, rays, steps, worst = 0.0, 0, 0, float("inf")
-                    passes = dict.fromkeys(RENDER_KERNELS, 0.0)  # the best frames' time per kind of pass
+                    by_pass = dict.fromkeys(RENDER_KERNELS, 0.0)  # the best frames' time per kind of pass
                     for view, (r, cam) in enumerate(zip(by_name[name], cams, strict=True)):
                         r.render_until_converged(cam, width, height, s)
                         frames = [r.render(cam, width, height, s) for _ in range(args.frames)]
                         best = min(frames, key=lambda f: f.stats.render_s)
                         total += best.stats.render_s
                         for kernel in RENDER_KERNELS:
-                            passes[kernel] += best.stats.kernels.get(kernel, (0, 0.0))[1]
+                            by_pass[kernel] += best.stats.kernels.get(kernel, (0, 0.0))[1]
                         rays += frames[-1].stats.rays
                         steps += frames[-1].stats.steps
                         if stride == 1:
@@ -119,10 +119,10 @@ def main(argv: list[str] | None = None) -> int:
                     row |= {"subsample": stride, "passes": pass_mode}
                     row |= {"tolerance": tol, "seconds": total, "rays": rays / (width * height * len(cams))}
                     row |= {"psnr_vs_full": worst if stride > 1 else None, "steps": steps}
-                    row |= {f"{kernel}_seconds": passes[kernel] for kernel in RENDER_KERNELS}
+                    row |= {f"{kernel}_seconds": by_pass[kernel] for kernel in RENDER_KERNELS}
                     rows.append(row)
                     db = f"{worst:6.2f} dB" if stride > 1 else "    full"
-                    split = " / ".join(f"{1e3 * passes[k]:.3f}" for k in RENDER_KERNELS)
+                    split = " / ".join(f"{1e3 * by_pass[k]:.3f}" for k in RENDER_KERNELS)
                     print(f"{scene:>7} {width}x{height} {name:>9} subsample {stride} tol {tol:4.2f} {pass_mode:>6}: "
                           f"{total * 1e3:8.3f} ms  rays {100 * row['rays']:5.1f} %  {steps / 1e6:8.3f} M steps  {db}"
                           + (f"  (first pass / listed / fills {split} ms)" if stride > 1 else ""),

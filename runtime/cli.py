@@ -230,7 +230,7 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
         "--subsample-fit",
         action=argparse.BooleanOptionalAction,
         default=d.subsample_fit,
-        help="on a GPU, a smaller stride (or none) where the first pass would not fill the device",
+        help="on a GPU, no subsampling for a frame too small to fill the device (runtime/subsample.py)",
     )
     p.add_argument(
         "--subsample-passes",

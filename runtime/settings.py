@@ -13,7 +13,7 @@
 | subsample | rays through one pixel in subsample² first, the rest filled where neighbours agree (1: all traced) |
 | subsample_tolerance | how far (each RGBA component) neighbours may differ for a pixel to be filled, not traced |
 | subsample_depth_tolerance | how far neighbours' depths may differ, relative to the nearest, for the same |
-| subsample_fit | on a GPU, a smaller stride (down to 1) where the first pass would not fill the device |
+| subsample_fit | on a GPU, no subsampling for a frame too small to fill the device (runtime/subsample.py) |
 | subsample_passes | listed pixels traced level by level ("levels") or in one pass ("single"); "auto": single on GPUs |
 | max_level | deepest level used (None: the file's deepest) |
 | max_steps | bound on the steps of one ray |
