@@ -2,7 +2,8 @@
 
     python bench/bench_presets.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--frames 5]
                                   [--sizes WxH,WxH...] [--filters auto,hw,sw] [--empty-runs on,off]
-                                  [--zero-blocks auto,on,off]
+                                  [--zero-blocks auto,on,off] [--reference-pixels N]
+                                  [--reference-dir DIR] [--jobs J] [--references-only]
 
 The sweep (bench/bench_tradeoff.py) measures time and error for every configuration and picks
 the presets; the error of a configuration does not depend on the device (the same kernels, the
@@ -18,14 +19,21 @@ images on GPUs, software on CPUs). ``--empty-runs on,off`` times each with and w
 empty runs (runtime/empty_runs.py: empty nodes crossed a cube at a time, or one by one).
 ``--zero-blocks on,off`` times each with rays jumping the zero blocks of bricks and without
 (runtime/zero_blocks.py; "auto", the default, is the renderer's choice: on CPUs only).
+``--reference-pixels N`` also measures each preset's last frame of each view against the
+analytic reference at N of its pixels (runtime/reference_sample.py: those outside the
+scene's cube exactly, a sample of the others with a 95 % interval), at the sweep's reference
+step; the samples are marched first, ``--jobs`` at a time, and kept in ``--reference-dir``
+(march them on one machine, carry the folder to another; ``--references-only`` stops there).
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import dataclasses
 import itertools
 import json
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -42,6 +50,7 @@ from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
+from gv.runtime.reference_sample import hypertexture_sample  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
 from gv.runtime.sweep_config import default_scenes  # noqa: E402
@@ -58,7 +67,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--filters", default=None, help="brick filters to time each preset with (default: its own)")
     ap.add_argument("--empty-runs", default="on", help="on, off or on,off: empty runs in the node table")
     ap.add_argument("--zero-blocks", default="auto", help="auto, on, off or a list: zero-block jumps")
+    ap.add_argument("--reference-pixels", type=int, default=0, help="judge each frame at N reference pixels a view")
+    ap.add_argument("--reference-dir", default=None, help="keep (and reuse) the reference samples here")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="reference samples marched at once")
+    ap.add_argument("--references-only", action="store_true", help="march and keep the reference samples, no frames")
     args = ap.parse_args(argv)
+    if args.references_only and not (args.reference_pixels > 0 and args.reference_dir):
+        ap.error("--references-only needs --reference-pixels and --reference-dir")
     from gv.tools.hypertexture import bake
 
     cfg = QUICK if args.quick else FULL
@@ -73,13 +88,18 @@ def main(argv: list[str] | None = None) -> int:
     if not set(args.zero_blocks.split(",")) <= set(zero_choices):
         ap.error(f"--zero-blocks {args.zero_blocks}: a list of auto, on and off")
     zeros = [zero_choices[v] for v in args.zero_blocks.split(",")]
-    ctx = get_context(args.device)
     cams = [orbit(d, az, el) for d, az, el in cfg.views]
+    bake_knobs = {"brick": cfg.brick[0], "max_depth": cfg.max_depth[0]}
+    scenes = {k: dataclasses.replace(p, **bake_knobs) for k, p in default_scenes().items()}
+    refs = sample_references(scenes, cams, sizes, cfg, args) if args.reference_pixels > 0 else {}
+    if args.references_only:
+        return 0
+    ctx = get_context(args.device)
     rows, speedups, step_ratios = [], {}, {}
     with tempfile.TemporaryDirectory(prefix="gv-bench-presets-") as tmp:
-        for scene, params in default_scenes().items():
+        for scene, params in scenes.items():
             path = Path(tmp) / f"{scene}.gvo"
-            bake(ctx, dataclasses.replace(params, brick=cfg.brick[0], max_depth=cfg.max_depth[0]), path)
+            bake(ctx, params, path)
             for (width, height), chosen, empty_runs, zero in itertools.product(sizes, filters, runs, zeros):
                 seconds: dict[str, float] = {}
                 steps: dict[str, int] = {}
@@ -90,8 +110,8 @@ def main(argv: list[str] | None = None) -> int:
                     knobs = {k: v for k, v in preset.items() if k != "filter"}
                     s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
                     filter = resolve_filter(ctx, str(preset["filter"] if chosen is None else chosen))
-                    total, total_steps, strides = 0.0, 0, set()
-                    for cam in cams:
+                    total, total_steps, strides, errors = 0.0, 0, set(), []
+                    for view, cam in enumerate(cams):
                         with Renderer(
                             ctx, path, cache_mb=cfg.cache_mb[0], filter=filter, empty_runs=empty_runs, zero_blocks=zero
                         ) as r:
@@ -99,15 +119,22 @@ def main(argv: list[str] | None = None) -> int:
                             total += best
                             total_steps += last.stats.steps
                             strides.add(last.stats.subsample)
+                            if refs:
+                                errors.append(refs[scene, view, width, height].errors(last.rgba))
                     seconds[name], steps[name] = total, total_steps
                     case = f"{scene} {name}{tag}"
                     row = {"case": case, "size": size, "filter": filter, "empty_runs": empty_runs, "zero_blocks": zero}
                     row |= {"seconds": total, "fps": len(cams) / total, "steps": total_steps}
                     row["subsample"] = sorted(strides)  # the strides drawn with (subsample_fit may lower it)
+                    accuracy = ""
+                    if errors:  # the worst view, as the sweep judges a configuration
+                        worst = min(errors, key=lambda e: e["psnr"])
+                        row |= {"views": errors} | {k: worst[k] for k in ("psnr", "psnr_low", "psnr_high")}
+                        accuracy = f", {worst['psnr']:.2f} dB ({worst['psnr_low']:.2f}-{worst['psnr_high']:.2f})"
                     rows.append(row)
                     print(f"{scene:>7} {width}x{height} {name:>9}{tag} ({filter}): {total * 1e3:8.3f} ms, "
-                          f"{total_steps / 1e6:8.3f} M steps, stride {'/'.join(map(str, sorted(strides)))}",
-                          flush=True)  # fmt: skip
+                          f"{total_steps / 1e6:8.3f} M steps, stride {'/'.join(map(str, sorted(strides)))}"
+                          f"{accuracy}", flush=True)  # fmt: skip
                 key = f"{scene} {width}x{height}{tag}"
                 speedups[key] = seconds["accurate"] / seconds["fast"]
                 step_ratios[key] = steps["accurate"] / max(steps["fast"], 1)
@@ -119,6 +146,20 @@ def main(argv: list[str] | None = None) -> int:
         doc["steps_fast_vs_accurate"] = step_ratios
         Path(args.json).write_text(json.dumps(doc, indent=1))
     return 0
+
+
+def sample_references(scenes: dict, cams: list, sizes: list, cfg, args) -> dict:
+    """{(scene, view, width, height): ReferenceSample}, marched ``args.jobs`` at a time."""
+    kw = {"pixels": args.reference_pixels, "density_scale": cfg.density_scale, "dt": cfg.reference_dt}
+    kw["cache_dir"] = args.reference_dir
+    keys = [(scene, view, w, h) for scene in scenes for view in range(len(cams)) for w, h in sizes]
+    with concurrent.futures.ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        futures = {k: pool.submit(hypertexture_sample, scenes[k[0]], cams[k[1]], k[2], k[3], **kw) for k in keys}
+        out = {k: f.result() for k, f in futures.items()}
+    for (scene, view, w, h), ref in out.items():
+        print(f"reference {scene} view {view} {w}x{h}: {len(ref.pixels)} of {len(ref.covered)} covered pixels, "
+              f"dt {ref.dt:g}, halving changes them by {ref.halving_psnr:.1f} dB", flush=True)  # fmt: skip
+    return out
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ BLOCK = 48  # steps per ray evaluated at once: amortises NumPy's per-call cost
 
 @dataclass
 class ReferenceImage:
-    rgba: np.ndarray  # (H, W, 4) float64, premultiplied
+    rgba: np.ndarray  # (H, W, 4) float64, premultiplied ((n, 4) for a sample of pixels)
     depth: np.ndarray  # (H, W) float64 ray distance, +inf where the threshold is never reached
     dt: float
     samples: int  # field evaluations that were not shortcut
@@ -65,10 +65,16 @@ def march(
     dt: float,
     depth_threshold: float = 0.5,
     t_min: float = 1e-9,
+    pixels: np.ndarray | None = None,
 ) -> ReferenceImage:
-    """Fine-step emission-absorption march of ``field`` inside the cube ``box`` = (lo, size)."""
+    """Fine-step emission-absorption march of ``field`` inside the cube ``box`` = (lo, size).
+
+    ``pixels``: flat indices (y * width + x) of the only pixels to march; the image is then
+    (n, 4) and the depth (n,), in that order (a sample of a frame too large to march whole)."""
     o, d = camera.rays(width, height)
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    if pixels is not None:
+        o, d = o[pixels], d[pixels]
     t0, t1 = box_chords(o, d, np.asarray(box[0], dtype=np.float64), float(box[1]))
     n = len(o)
     T = np.ones(n)
@@ -105,8 +111,10 @@ def march(
         k0[live] += BLOCK
         done = (t0[live] + k0[live] * dt >= t1[live]) | (T[live] < t_min)
         live = live[~done]
-    rgba = np.concatenate([C, (1.0 - T)[:, None]], axis=1).reshape(height, width, 4)
-    return ReferenceImage(rgba, depth.reshape(height, width), dt, samples)
+    rgba = np.concatenate([C, (1.0 - T)[:, None]], axis=1)
+    if pixels is not None:
+        return ReferenceImage(rgba, depth, dt, samples)
+    return ReferenceImage(rgba.reshape(height, width, 4), depth.reshape(height, width), dt, samples)
 
 
 # ---- the analytic hypertexture ---------------------------------------------------------------
@@ -114,7 +122,7 @@ def march(
 
 def hypertexture_field(params, shape=None) -> tuple[Field, tuple[np.ndarray, float]]:
     """The analytic field of ``params`` (HypertextureParams) and the bake's root cube."""
-    from gv.tools.hypertexture import colour, extent, transfer
+    from gv.tools.hypertexture import colour, transfer
     from gv.tools.noise import octave_values, pack, to_fixed
 
     shape = shape or params.base_shape()
@@ -136,8 +144,15 @@ def hypertexture_field(params, shape=None) -> tuple[Field, tuple[np.ndarray, flo
             rgb[shell] = colour(params, u)[:, :3]
         return dens, rgb
 
-    half = extent(params, shape)
-    return field, (np.full(3, -half), 2.0 * half)
+    return field, hypertexture_box(params, shape)
+
+
+def hypertexture_box(params, shape=None) -> tuple[np.ndarray, float]:
+    """(lo corner, edge) of the cube a hypertexture is baked in: nothing lies outside it."""
+    from gv.tools.hypertexture import extent
+
+    half = extent(params, shape or params.base_shape())
+    return np.full(3, -half), 2.0 * half
 
 
 def reference_hypertexture(
