@@ -133,18 +133,23 @@ def _subsample(settings: dict) -> str:
 
 
 def preset_table(result: dict) -> str:
-    """The presets (time, worst PSNR against the centre ray and, where measured, against the
-    pixels' means) and the goals per scene."""
-    pixel = all("worst_pixel_psnr" in p for p in result["presets"].values())
+    """The presets (time, worst PSNR against the centre ray, the lower end of its 95 % interval
+    with sampled references and, where measured, against the pixels' means) and the goals per
+    scene."""
+    presets = result["presets"].values()
+    pixel = all("worst_pixel_psnr" in p for p in presets)
+    sampled = all("worst_psnr_low" in p for p in presets)
     head = f"{'preset':<9} {'step':>6} {'lod':>6} {'cutoff':>7} {'levels':>7} {'sub':>13} {'filter':>6} {'ms':>9}"
-    head += f" {'worst dB':>9}"
+    head += f" {'worst dB':>9}" + (f" {'low dB':>7}" if sampled else "")
     lines = [head + (f" {'pixel-mean dB':>13}" if pixel else "")]
     for name, p in result["presets"].items():
         s = p["settings"]
         lines.append(
             f"{name:<9} {s['step_factor']:6.3g} {s['lod_bias']:6.3g} {s['opacity_cutoff']:7.4g} "
             f"{s['level_filter']:>7} {_subsample(s):>13} {s['filter']:>6} "
-            f"{1e3 * p['seconds']:9.2f} {p['worst_psnr']:9.2f}" + (f" {p['worst_pixel_psnr']:13.2f}" if pixel else "")
+            f"{1e3 * p['seconds']:9.2f} {p['worst_psnr']:9.2f}"
+            + (f" {p['worst_psnr_low']:7.2f}" if sampled else "")
+            + (f" {p['worst_pixel_psnr']:13.2f}" if pixel else "")
         )
     lines.append("")
     for scene, g in result["goals"].items():

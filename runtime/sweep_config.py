@@ -5,7 +5,7 @@ the schema of tools/hypertexture.py, or ``file = "asset.gvo"`` alone for a baked
 to the configuration; without scenes: the torus and nebula scenes of default_scenes):
 
     [sweep]
-    width = 64                    # image size of every view
+    width = 64                    # image size of every view (up to 1024; 4096 with reference_pixels)
     views = [[3.0, 30.0, 35.0]]   # orbit: distance (model units; a file: half-edges), azimuth, elevation
     step_factor = [0.25, 0.5, 1.0, 2.0]
     lod_bias = [0.25, 0.5, 1.0]
@@ -20,6 +20,8 @@ to the configuration; without scenes: the torus and nebula scenes of default_sce
     brick = [8, 16]               # bake knobs; the first value of each is the grid's bake
     max_depth = [5, 4]
     early_termination = [true, false]
+    reference_pixels = 0          # > 0: judge each view at this many sampled pixels (large frames)
+    reference_dir = "refs"        # keep the sampled references here (relative to this file)
 
 Every key of ``[sweep]`` is optional (SweepConfig); an unknown key or table is an error naming
 the file, the line and the key.
@@ -27,7 +29,7 @@ the file, the line and the key.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import product
 from pathlib import Path
 from typing import Any
@@ -66,13 +68,24 @@ class SweepConfig:
     frames: int = 3
     reference_dt: float | None = None
     pixel_samples: int = 1  # > 1: errors also against each pixel's mean over k x k rays (runtime/tradeoff.py)
+    reference_pixels: int = 0  # > 0: the reference at a sample of each view's pixels (runtime/reference_sample.py)
+    reference_dir: str = ""  # where sampled references are kept and reused ("": nowhere)
     accurate_db: float = 45.0
     balanced_db: float = 38.0
     fast_db: float = 31.0  # 1 dB above the 30 dB goal: a margin for views not in the sweep
 
     def __post_init__(self) -> None:
-        if not (8 <= self.width <= 1024 and 8 <= self.height <= 1024):
-            raise GvInputError(f"width {self.width}, height {self.height}: each side must be in 8..1024")
+        # a whole reference beyond 1024 x 1024 takes hours of CPU; a sample of one does not
+        most = 4096 if self.reference_pixels > 0 else 1024
+        if not (8 <= self.width <= most and 8 <= self.height <= most):
+            raise GvInputError(
+                f"width {self.width}, height {self.height}: each side must be in 8..{most}"
+                + ("" if self.reference_pixels > 0 else " (up to 4096 with reference_pixels)")
+            )
+        if self.reference_pixels < 0:
+            raise GvInputError(f"reference_pixels {self.reference_pixels}: must be >= 0 (0: every pixel)")
+        if self.reference_pixels > 0 and self.pixel_samples > 1:
+            raise GvInputError("pixel_samples > 1 needs the whole reference: set reference_pixels = 0")
         for name in (*RENDER_KNOBS, *OTHER_KNOBS, "views"):
             if not getattr(self, name):
                 raise GvInputError(f"{name} needs at least one value")
@@ -159,6 +172,8 @@ def load_config(path: str | Path) -> tuple[SweepConfig, dict]:
     if unknown:
         raise error_at(source, text, unknown[0], f"unknown table '{unknown[0]}' (known: scenes, sweep)")
     cfg = from_toml(SweepConfig, data.get("sweep", {}), text, source, prefix="sweep.")
+    if cfg.reference_dir:  # relative to the configuration, as file scenes are
+        cfg = replace(cfg, reference_dir=str(Path(path).resolve().parent / cfg.reference_dir))
     tables = data.get("scenes")
     if tables is None:
         return cfg, default_scenes()

@@ -14,6 +14,12 @@ time is the best device time of the render kernel. Error is against the analytic
 that is a baked file, FileScene, the dense march of the file's finest level), whose own
 step-halving change is reported next to it: a measured error below that would be noise.
 
+With ``reference_pixels`` = n > 0 the reference is marched at n pixels of each view only,
+drawn among those whose rays cross the scene's cube, and each frame's errors are estimated
+from them (runtime/reference_sample.py: the pixels outside the cube exactly, the rest with a
+95 % interval, ``psnr_low``/``psnr_high``): sweeps of frames too large to march whole. A
+preset's target and the goals are then judged by the interval's lower end.
+
 The reference, like the renderer, traces one ray through each pixel's centre. With
 ``pixel_samples`` = k > 1 the sweep also marches k x k rays a pixel and averages them (the
 pixel's mean over its area, runtime/reference.py pixel_average), reports how far the centre
@@ -42,11 +48,13 @@ import numpy as np
 from gv.runtime.camera import Camera, orbit
 from gv.runtime.reference import (
     ReferenceImage,
+    hypertexture_box,
     image_errors,
     pixel_average,
     reference_gvo,
     reference_hypertexture,
 )
+from gv.runtime.reference_sample import ReferenceSample, file_sample, hypertexture_sample
 from gv.runtime.settings import RenderSettings
 from gv.runtime.sweep_config import BAKE_KNOBS, OTHER_KNOBS, RENDER_KNOBS, FileScene, SweepConfig
 from gv.runtime.view_report import view_report
@@ -128,22 +136,40 @@ class Sweep:
             self._files[key] = path
         return self._files[key]
 
-    def reference(self, scene: str, view: int) -> ReferenceImage:
+    def reference(self, scene: str, view: int) -> ReferenceImage | ReferenceSample:
         key = (scene, view)
         if key not in self._refs:
             cfg = self.cfg
             cam = self.cameras(scene)[view]
             t = time.perf_counter()
-            ref = self._march_reference(scene, cam, cfg.width, cfg.height, cfg.reference_dt)
-            seconds = time.perf_counter() - t
-            half = self._march_reference(scene, cam, cfg.width, cfg.height, ref.dt / 2)
-            conv = image_errors(ref.rgba, half.rgba)
-            # the truth is the dt / 2 image; conv is how much it moved from the dt image
-            self.references.append({"scene": scene, "view": view, "dt": ref.dt, "dt_used": half.dt} | conv)
-            self.references[-1]["seconds"] = seconds
-            self._say(f"reference {scene} view {view}: dt {ref.dt:.3g}, halving changes it by {conv['psnr']:.1f} dB")
-            self._refs[key] = half  # the finer of the two is the truth
+            if cfg.reference_pixels > 0:
+                self._refs[key] = self._sample_reference(scene, cam)
+                h = self._refs[key].halving_psnr
+                conv = {"psnr": h, "rmse": 10.0 ** (-h / 20.0), "pixels": len(self._refs[key].pixels)}
+                dt = self._refs[key].dt
+            else:
+                ref = self._march_reference(scene, cam, cfg.width, cfg.height, cfg.reference_dt)
+                half = self._march_reference(scene, cam, cfg.width, cfg.height, ref.dt / 2)
+                # the truth is the dt / 2 image; conv is how much it moved from the dt image
+                conv, dt = image_errors(ref.rgba, half.rgba), ref.dt
+                self._refs[key] = half  # the finer of the two is the truth
+            self.references.append({"scene": scene, "view": view, "dt": dt, "dt_used": dt / 2} | conv)
+            self.references[-1]["seconds"] = time.perf_counter() - t
+            self._say(f"reference {scene} view {view}: dt {dt:.3g}, halving changes it by {conv['psnr']:.1f} dB")
         return self._refs[key]
+
+    def _sample_reference(self, scene: str, cam: Camera) -> ReferenceSample:
+        """The reference at ``reference_pixels`` pixels of the view (runtime/reference_sample.py),
+        at the sweep's step or, without one, a quarter of the finest voxel."""
+        cfg, p = self.cfg, self.scenes[scene]
+        kw = {"pixels": cfg.reference_pixels, "density_scale": cfg.density_scale}
+        kw["cache_dir"] = cfg.reference_dir or None
+        if isinstance(p, FileScene):
+            dt = cfg.reference_dt or 2.0 * p.half_edge / (p.brick << p.max_depth) / 4
+            return file_sample(p.file, cam, cfg.width, cfg.height, dt=dt, **kw)
+        deepest = dataclasses.replace(p, max_depth=max(cfg.max_depth), brick=cfg.brick[0])
+        dt = cfg.reference_dt or hypertexture_box(deepest)[1] / (deepest.brick << deepest.max_depth) / 4
+        return hypertexture_sample(deepest, cam, cfg.width, cfg.height, dt=dt, **kw)
 
     def _march_reference(self, scene: str, cam: Camera, width: int, height: int, dt: float | None) -> ReferenceImage:
         """The analytic field of a hypertexture, at the finest voxel of any of its bakes (a
@@ -160,6 +186,7 @@ class Sweep:
         if key not in self._pixel_refs:
             cfg, k = self.cfg, self.cfg.pixel_samples
             centre = self.reference(scene, view)
+            assert isinstance(centre, ReferenceImage)  # SweepConfig: pixel_samples needs the whole reference
             t = time.perf_counter()
             fine = self._march_reference(scene, self.cameras(scene)[view], cfg.width * k, cfg.height * k, centre.dt)
             mean = pixel_average(fine.rgba, k)
@@ -191,7 +218,7 @@ class Sweep:
                 | {"rays": last.stats.rays, "steps": last.stats.steps}
                 | {"bytes_streamed": v["bytes_read"], "file_bytes": v["file_bytes"]}
                 | {k: v[k] for k in ("bricks_resident", "bricks_in_file", "deepest_level_resident")}
-                | image_errors(last.rgba, ref.rgba)
+                | (ref.errors(last.rgba) if isinstance(ref, ReferenceSample) else image_errors(last.rgba, ref.rgba))
                 | self._pixel_errors(scene, view, last.rgba)
                 | {"nan_pixels": int(np.count_nonzero(~np.isfinite(last.rgba).all(axis=-1)))}
             )  # fmt: skip
@@ -273,13 +300,14 @@ def choose_presets(rows: list[dict], cfg: SweepConfig) -> tuple[dict, list[dict]
         | {"worst_psnr": min(r["psnr"] for r in g), "worst_rmse": max(r["rmse"] for r in g)}
         | {"max_error": max(r["max_error"] for r in g), "bytes_streamed": sum(r["bytes_streamed"] for r in g)}
         | ({"worst_pixel_psnr": min(r["pixel_psnr"] for r in g)} if "pixel_psnr" in g[0] else {})
+        | ({"worst_psnr_low": min(r["psnr_low"] for r in g)} if "psnr_low" in g[0] else {})
         for key, g in groups.items()
     ]  # fmt: skip
     for i in pareto_front([(c["seconds"], c["worst_rmse"]) for c in configs]):
         configs[i]["pareto"] = True
 
     def fastest_reaching(db: float) -> dict:
-        ok = [c for c in configs if c["worst_psnr"] >= db]
+        ok = [c for c in configs if _judged_psnr(c) >= db]
         if ok:
             return min(ok, key=lambda c: c["seconds"]) | {"target_db": db, "target_met": True}
         return max(configs, key=lambda c: c["worst_psnr"]) | {"target_db": db, "target_met": False}
@@ -296,6 +324,12 @@ def choose_presets(rows: list[dict], cfg: SweepConfig) -> tuple[dict, list[dict]
     return presets, configs
 
 
+def _judged_psnr(c: dict) -> float:
+    """The worst PSNR a target is judged by: with sampled references, the lower end of its
+    95 % interval (a configuration is said to reach a level only when the sample shows it)."""
+    return c.get("worst_psnr_low", c["worst_psnr"])
+
+
 def goals(rows: list[dict], presets: dict, scenes: list[str]) -> dict:
     """The goals per scene: accurate >= 45 dB, fast >= 30 dB and >= 5x quicker."""
     out = {}
@@ -308,13 +342,15 @@ def goals(rows: list[dict], presets: dict, scenes: list[str]) -> dict:
             per[name]["steps"] = sum(r["steps"] for r in g)
             if "pixel_psnr" in g[0]:
                 per[name]["worst_pixel_psnr"] = min(r["pixel_psnr"] for r in g)
+            if "psnr_low" in g[0]:
+                per[name]["worst_psnr_low"] = min(r["psnr_low"] for r in g)
         speedup = per["accurate"]["seconds"] / per["fast"]["seconds"]
         out[scene] = per | {
             "speedup_fast_vs_accurate": speedup,
             # the same in march steps: the work the presets do, free of timing noise
             "steps_fast_vs_accurate": per["accurate"]["steps"] / max(per["fast"]["steps"], 1),
-            "accurate_45db": per["accurate"]["worst_psnr"] >= 45.0,
-            "fast_30db": per["fast"]["worst_psnr"] > 30.0,
+            "accurate_45db": _judged_psnr(per["accurate"]) >= 45.0,
+            "fast_30db": _judged_psnr(per["fast"]) > 30.0,
             "fast_5x": speedup >= 5.0,
         }
     return out

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -334,3 +335,42 @@ def test_the_grid_measures_a_stride_of_one_once() -> None:
     assert len({tuple(c.values()) for c in grid}) == len(grid)
     with pytest.raises(GvInputError, match="subsample_passes: each must be one of"):
         SweepConfig(subsample_passes=("twice",))
+
+
+def _small_sweep(tmp_path: Path, name: str, extra: str) -> dict:
+    cfg = tmp_path / f"{name}.toml"
+    cfg.write_text(
+        "[sweep]\nwidth = 24\nheight = 16\nviews = [[3.0, 30.0, 35.0]]\nstep_factor = [2.0]\nlod_bias = [0.5]\n"
+        "opacity_cutoff = [0.99]\nlevel_filter = ['nearest']\nfilter = ['sw']\ncache_mb = [256.0]\nbrick = [8]\n"
+        f"max_depth = [3]\nearly_termination = [true]\nframes = 1\nreference_dt = 0.005\n{extra}"
+        "[scenes.torus]\nmax_depth = 3\n[scenes.torus.noise]\noctaves = 4\n"
+    )
+    assert main(["tradeoff", str(cfg), "--out", str(tmp_path / name), "-q"]) == 0
+    return json.loads((tmp_path / name / "tradeoff.json").read_text())
+
+
+def test_sweep_with_sampled_references(tmp_path) -> None:
+    """Sampling every covered pixel gives the whole reference's errors; a smaller sample gives
+    an interval, kept in reference_dir (beside the configuration) for the next sweep."""
+    whole = _small_sweep(tmp_path, "whole", "")
+    every = _small_sweep(tmp_path, "every", "reference_pixels = 384\n")
+    (w,), (e,) = whole["rows"], every["rows"]
+    assert e["psnr"] == pytest.approx(w["psnr"], abs=1e-9) and e["rmse"] == pytest.approx(w["rmse"], rel=1e-9)
+    assert e["psnr_low"] == e["psnr"] == e["psnr_high"] and e["sampled"] == e["covered"] < 384
+    part = _small_sweep(tmp_path, "part", "reference_pixels = 60\nreference_dir = 'refs'\n")
+    (p,) = part["rows"]
+    assert p["sampled"] == 60 and p["psnr_low"] < p["psnr"] < p["psnr_high"]
+    assert part["presets"]["fast"]["worst_psnr_low"] == p["psnr_low"]  # the target judged by the low end
+    assert part["references"][0]["pixels"] == 60 and part["references"][0]["psnr"] > 45.0
+    assert len(list((tmp_path / "refs").glob("reference-*.npz"))) == 1
+    assert "low dB" in preset_table(part) and "low dB" not in preset_table(whole)
+
+
+def test_large_sweeps_need_sampled_references() -> None:
+    with pytest.raises(GvInputError, match=r"8\.\.1024 \(up to 4096 with reference_pixels\)"):
+        SweepConfig(width=1920, height=1080)
+    assert SweepConfig(width=1920, height=1080, reference_pixels=1000).width == 1920
+    with pytest.raises(GvInputError, match="pixel_samples > 1 needs the whole reference"):
+        SweepConfig(reference_pixels=1000, pixel_samples=2)
+    with pytest.raises(GvInputError, match="reference_pixels -1"):
+        SweepConfig(reference_pixels=-1)
