@@ -31,16 +31,15 @@ from gv.runtime.settings import SUBSAMPLES
 
 SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the largest stride
 
-# Where subsampling pays on a GPU, from the fast preset on an H100 (132 compute units;
-# bench/bench_subsample.py, bench/RESULTS.md). With one listed pass (a frame then lasts about
-# its two passes' longest rays): traced at every pixel was quickest at 512x512 (1,986 pixels a
-# unit), stride 4 at 1024x1024 (7,944), 1920x1080 and 3840x2160; the threshold lies between
-# (4,096 a unit: no size between those two was timed with one listed pass).
+# Where subsampling pays on a GPU, from the fast preset on an H100 and an H200 (132 compute
+# units each; bench/bench_subsample.py, bench/RESULTS.md). With one listed pass (a frame then
+# lasts about its two passes' longest rays): traced at every pixel was quickest up to 640x640
+# (3,103 pixels a unit), stride 4 from 704x704 (3,755) to 3840x2160; the threshold lies between.
 # With a pass per level, the first pass must fill the device: traced was quickest at 64x64
 # and 512x512 (stride 2: 65,536 first rays, 496 a unit), stride 2 at 768x768 to 1920x1080
 # (stride 4 there: up to 129,600 first rays, 982 a unit), stride 4 from 2560x1440 (230,400,
 # 1,745 a unit).
-PIXELS_PER_COMPUTE_UNIT = 4096
+PIXELS_PER_COMPUTE_UNIT = 3400
 FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 1024
 
 
