@@ -45,6 +45,14 @@ accurate preset at 64x64, 1.6-1.9x at 512x512, 2.7-3.3x at 1920x1080 and 5.0-6.3
 3840x2160 (bench/RESULTS.md). The same sweep on an H100 (bench/tradeoff_gpu.toml) picked
 (2, 0.7, 0.98, nearest) traced for fast, 2.9-3.1x the accurate preset's speed at 64x64; the
 presets keep the CPU sweep's settings, whose errors the H100 measured the same to 0.02 dB.
+
+At large frames a pixel is finer than the bakes' finest voxel, and every preset errs far less
+than its target: against the analytic references at sampled pixels (runtime/reference_sample.py,
+H200) the fast preset measures 45.3-46.7 dB from 1920x1080 to 3840x2160 and the accurate one
+54.8-56.6 dB; on PoCL at 512x512, 41.6 / 43.8 dB and 52.5 / 54.0 dB, fast 11.8-12.5x quicker.
+Swept at 1920x1080 and 3840x2160 on the GPU (bench/tradeoff_gpu_1080.toml, _4k.toml), the
+fastest 45-dB configuration is subsampled too, and the fastest 31-dB one is only 1.3-1.7x
+quicker than it: the trade there is bound by each pass's longest ray, not by the settings.
 """
 
 from __future__ import annotations
