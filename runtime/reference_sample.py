@@ -61,9 +61,11 @@ class ReferenceSample:
         sq_out = flat[outside] ** 2
         diff = flat[self.pixels] - self.rgba
         per_pixel = np.mean(diff * diff, axis=1)
-        if not (np.all(np.isfinite(per_pixel)) and np.all(np.isfinite(sq_out))):
-            return {"rmse": math.inf, "psnr": -math.inf, "psnr_low": -math.inf, "psnr_high": -math.inf}
         n, m, total = len(self.covered), len(self.pixels), len(flat)
+        counts = {"outside_nonzero": int(np.count_nonzero(sq_out.sum(axis=1))), "sampled": m, "covered": n}
+        if not (np.all(np.isfinite(per_pixel)) and np.all(np.isfinite(sq_out))):
+            worst = {"rmse": math.inf, "psnr": -math.inf, "psnr_low": -math.inf, "psnr_high": -math.inf}
+            return worst | {"max_error": math.inf} | counts
         mse = (float(sq_out.sum()) / 4.0 + n * float(per_pixel.mean())) / total
         spread = float(per_pixel.std(ddof=1)) if m > 1 else 0.0
         half = Z95 * n / total * spread / math.sqrt(m) * math.sqrt(max(0.0, 1.0 - m / n))
@@ -74,10 +76,7 @@ class ReferenceSample:
             "psnr_low": _psnr(mse + half),
             "psnr_high": _psnr(max(mse - half, 0.0)),
             "max_error": max_error,  # over the sample and the pixels outside the cube
-            "outside_nonzero": int(np.count_nonzero(sq_out.sum(axis=1))),
-            "sampled": m,
-            "covered": n,
-        }
+        } | counts
 
 
 def _psnr(mse: float) -> float:

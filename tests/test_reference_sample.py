@@ -102,6 +102,10 @@ def test_pixels_outside_the_cube_count_exactly(torus, whole, tmp_path) -> None:
     assert est["max_error"] == pytest.approx(0.2)  # the largest channel error, as image_errors
     with pytest.raises(ValueError, match="frame of 100 pixels"):
         s.errors(np.zeros((10, 10, 4)))
+    frame[s.pixels[0], 1] = np.nan  # a NaN anywhere sampled: the worst error, every key still there
+    bad = s.errors(frame.reshape(H, W, 4))
+    assert bad["psnr"] == bad["psnr_low"] == -math.inf and bad["max_error"] == math.inf
+    assert bad.keys() == est.keys()
 
 
 def test_a_kept_sample_is_read_back_not_marched_again(torus, tmp_path) -> None:
