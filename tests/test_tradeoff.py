@@ -374,3 +374,23 @@ def test_large_sweeps_need_sampled_references() -> None:
         SweepConfig(reference_pixels=1000, pixel_samples=2)
     with pytest.raises(GvInputError, match="reference_pixels -1"):
         SweepConfig(reference_pixels=-1)
+
+
+def test_sampled_reference_of_a_baked_file(tmp_path) -> None:
+    """A file scene with reference_pixels: every covered pixel sampled gives the dense march's
+    errors, and the default step is a quarter of the file's finest voxel."""
+    build_full_tree(tmp_path / "blob.gvo", _blob, depth=2, res=4)
+    sweeps = {}
+    for name, extra in (("whole", ""), ("every", "reference_pixels = 256\n")):
+        cfg = tmp_path / f"{name}.toml"
+        cfg.write_text(
+            "[sweep]\nwidth = 16\nheight = 16\nviews = [[3.0, 30.0, 35.0]]\nstep_factor = [4.0]\nlod_bias = [0.001]\n"
+            "opacity_cutoff = [1.0]\nlevel_filter = ['nearest']\nfilter = ['sw']\ncache_mb = [256.0]\nbrick = [8]\n"
+            f"max_depth = [3]\nearly_termination = [true]\nframes = 1\ndensity_scale = 4.0\n{extra}"
+            "[scenes.blob]\nfile = 'blob.gvo'\n"
+        )
+        assert main(["tradeoff", str(cfg), "--out", str(tmp_path / name), "-q"]) == 0
+        sweeps[name] = json.loads((tmp_path / name / "tradeoff.json").read_text())
+    (w,), (e,) = sweeps["whole"]["rows"], sweeps["every"]["rows"]
+    assert e["sampled"] == e["covered"] and e["psnr"] == pytest.approx(w["psnr"], abs=1e-9)
+    assert sweeps["every"]["references"][0]["dt"] == pytest.approx(1 / 16 / 4)
