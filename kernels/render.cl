@@ -36,15 +36,6 @@ inline uint gv_child_index(float3 u, uint level)
     return (uint)((c.x & 1) | ((c.y & 1) << 1) | ((c.z & 1) << 2));
 }
 
-/* A node of the last descent to restart the next one from (levels above it are skipped):
- * the next lookup of a ray mostly falls in the same cell of that level. */
-typedef struct {
-    uint node;  /* GV_NONE: none yet */
-    uint best;  /* deepest resident brick node strictly above it, or GV_NONE */
-    uint level;
-    int3 cell;  /* its cell at that level */
-} gv_anchor;
-
 inline int3 gv_cell(float3 u, uint level)
 {
     int n = 1 << level;
@@ -57,28 +48,41 @@ inline bool gv_same_cell(int3 a, int3 b)
     return a.x == b.x && a.y == b.y && a.z == b.z;
 }
 
-/* The nodes sampled at u for levels la <= lb: from the anchor when u is in its cell and it is
- * no deeper than la (every node above it is then a brick node that is neither at la nor the
- * last one), else from the root. Leaves the anchor at level la - 1 when it passes there. */
+/* GV_PATH_LEVELS (from the host: the file's deepest level + 1) bounds the levels a path holds */
+/* The brick nodes of the last descent above the level it sampled, to restart the next one
+ * from the deepest of them whose cell still holds u: a ray leaving a node's cube mostly stays
+ * in its parent's or grandparent's, and a restart from the root read every level again. */
+typedef struct {
+    uint level;  /* node[0..level] hold the path (GV_NONE: no descent yet) */
+    int3 cell;   /* the cell of node[level] at that level */
+    uint node[GV_PATH_LEVELS];
+    uint best[GV_PATH_LEVELS]; /* deepest resident brick node strictly above node[l], or GV_NONE */
+} gv_anchor;
+
+/* The nodes sampled at u for levels la <= lb: from the deepest node of the last descent, at
+ * or above la, whose cell holds u (its cells at coarser levels are its cell's halvings, so the
+ * levels to climb are the bits where the two cells differ), else from the root. Records the
+ * brick nodes it passes above la. */
 inline gv_path gv_descend(__global const gv_rnode *nodes, float3 u, uint la, uint lb, gv_anchor *A)
 {
     gv_path p;
     p.region = p.na = p.nb = p.ba = p.bb = GV_NONE;
     uint node = 0u, best = GV_NONE, level = 0u;
-    if (A->node != GV_NONE && A->level <= la && gv_same_cell(gv_cell(u, A->level), A->cell)) {
-        node = A->node;
-        best = A->best;
-        level = A->level;
+    if (A->level != GV_NONE) {
+        uint top = min(A->level, la);
+        int3 c = gv_cell(u, top), was = A->cell >> (int3)(A->level - top);
+        uint diff = (uint)((c.x ^ was.x) | (c.y ^ was.y) | (c.z ^ was.z));
+        uint climb = diff ? 32u - clz(diff) : 0u;
+        /* the path recorded is u's down to the level restarted from, no further */
+        A->level = climb <= top ? top - climb : GV_NONE;
+        if (climb <= top) {
+            level = top - climb;
+            node = A->node[level];
+            best = A->best[level];
+        }
     }
-    uint keep = la > 0u ? la - 1u : 0u;
     for (;; ++level) {
         gv_rnode n = nodes[node];
-        if (level == keep) {
-            A->node = node;
-            A->best = best;
-            A->level = level;
-            A->cell = gv_cell(u, level);
-        }
         p.level_b = level;
         if (GV_NODE_KIND(n) != GV_BRICK) {
             if (level <= la) {
@@ -87,7 +91,12 @@ inline gv_path gv_descend(__global const gv_rnode *nodes, float3 u, uint la, uin
                 p.nb = node;
                 p.bb = best;
             }
-            return p;
+            break;
+        }
+        if (level < la) {
+            A->node[level] = node;
+            A->best[level] = best;
+            A->level = level;
         }
         if (n.slot < GV_SLOT_BAD)
             best = node;
@@ -102,10 +111,13 @@ inline gv_path gv_descend(__global const gv_rnode *nodes, float3 u, uint la, uin
             }
             p.nb = node;
             p.bb = best;
-            return p;
+            break;
         }
         node = n.child + gv_child_index(u, level);
     }
+    if (A->level != GV_NONE)
+        A->cell = gv_cell(u, A->level);
+    return p;
 }
 
 /* Position of u inside its level-`level` node's cube, in [0, 1]^3. */
@@ -641,7 +653,7 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     R.hits = 0u;
     R.misses = 0u;
     R.steps = 0u;
-    R.anchor.node = GV_NONE;
+    R.anchor.level = GV_NONE;
 
     if (active) {
         uint pixel = y * P->width + x;

@@ -324,6 +324,7 @@ class BrickCache:
             "GV_SIDE": self.side,
             "GV_DENSITY_TYPE": TYPE_CODES[self.density.type],
             "GV_COLOR_TYPE": TYPE_CODES[self.color.type] if self.color else 0,
+            "GV_PATH_LEVELS": self.gvo.max_depth + 1,  # a ray's node path, levels 0..deepest (render.cl)
         }
         if self.ctx.info.kind == "gpu":
             d["GV_LOCAL_COUNTERS"] = 1
