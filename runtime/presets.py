@@ -42,7 +42,9 @@ its longest ray, so there a subsampled frame traces its listed pixels in one pas
 frame too small to fill the device at every pixel (runtime/subsample.py): on an H100 traced at
 64x64 and 512x512, subsampled from 1024x1024 on. There it is 2.5-2.7x quicker than the
 accurate preset at 64x64, 1.6-1.9x at 512x512, 2.7-3.3x at 1920x1080 and 5.0-6.3x at
-3840x2160 (bench/RESULTS.md). The same sweep on an H100 (bench/tradeoff_gpu.toml) picked
+3840x2160 (bench/RESULTS.md); since descents restart from the ray's path (render.cl), which
+made the accurate preset 7-8 % quicker at those sizes, 2.6-3.2x and 4.9-6.1x. The same
+sweep on an H100 (bench/tradeoff_gpu.toml) picked
 (2, 0.7, 0.98, nearest) traced for fast, 2.9-3.1x the accurate preset's speed at 64x64; the
 presets keep the CPU sweep's settings, whose errors the H100 measured the same to 0.02 dB.
 
