@@ -39,13 +39,13 @@ set to its default cannot be told apart from an unset one, and takes the preset'
 The sweep ran on a CPU. On a GPU a pass that does not fill the device lasts about as long as
 its longest ray, so there a subsampled frame traces its listed pixels in one pass
 (``subsample_passes = "auto"``) and the fast preset sets ``subsample_fit``, which traces a
-frame too small to fill the device at every pixel (runtime/subsample.py): on an H100 traced at
-64x64 and 512x512, subsampled from 1024x1024 on. There it is 2.5-2.7x quicker than the
+frame too small to fill the device at every pixel (runtime/subsample.py): on an H100 or H200
+traced up to 640x640, subsampled from 704x704 on. There it is 2.5-2.7x quicker than the
 accurate preset at 64x64, 1.6-1.9x at 512x512, 2.7-3.3x at 1920x1080 and 5.0-6.3x at
 3840x2160 (bench/RESULTS.md); since descents restart from the ray's path (render.cl), which
-made the accurate preset 7-8 % quicker at those sizes, 2.6-3.2x and 4.9-6.1x. The same
-sweep on an H100 (bench/tradeoff_gpu.toml) picked
-(2, 0.7, 0.98, nearest) traced for fast, 2.9-3.1x the accurate preset's speed at 64x64; the
+made the accurate preset 7-8 % quicker at those sizes, 2.6-3.2x and 4.9-6.1x. The same sweep
+on an H100 (bench/tradeoff_gpu.toml) picked (2, 0.7, 0.98, nearest) traced for fast,
+2.9-3.1x the accurate preset's speed at 64x64; the
 presets keep the CPU sweep's settings, whose errors the H100 measured the same to 0.02 dB.
 
 At large frames a pixel is finer than the bakes' finest voxel, and every preset errs far less
