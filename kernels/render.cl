@@ -48,10 +48,10 @@ inline bool gv_same_cell(int3 a, int3 b)
     return a.x == b.x && a.y == b.y && a.z == b.z;
 }
 
-/* GV_PATH_LEVELS (from the host: the file's deepest level + 1) bounds the levels a path holds */
 /* The brick nodes of the last descent above the level it sampled, to restart the next one
  * from the deepest of them whose cell still holds u: a ray leaving a node's cube mostly stays
- * in its parent's or grandparent's, and a restart from the root read every level again. */
+ * in its parent's or grandparent's, and a restart from the root read every level again.
+ * GV_PATH_LEVELS, from the host, is the file's deepest level + 1. */
 typedef struct {
     uint level;  /* node[0..level] hold the path (GV_NONE: no descent yet) */
     int3 cell;   /* the cell of node[level] at that level */
