@@ -3,8 +3,8 @@
 # analytic reference at 16,384 sampled pixels a view (bench/bench_presets.py
 # --reference-pixels; samples marched beforehand and carried in .refs/ are reused, missing ones
 # are marched there on every core and come back under $OUT/refs), then the fast preset traced
-# against one listed pass at sizes about subsample_fit's threshold (4,096 pixels a compute
-# unit). Results under $OUT.
+# against one listed pass at sizes about subsample_fit's threshold (3,400 pixels a compute
+# unit, set from this call's first run). Results under $OUT.
 #   bash bench/gpu-large-frames.sh    (after bench/fetch-gpu-wheels.sh here; carry .wheels, .refs)
 here=$(cd "$(dirname "$0")/.." && pwd)
 source "$here/bench/gpu-env.sh"
