@@ -147,6 +147,11 @@ def hypertexture_field(params, shape=None) -> tuple[Field, tuple[np.ndarray, flo
     return field, hypertexture_box(params, shape)
 
 
+def quarter_voxel(edge: float, voxels: int) -> float:
+    """The references' default step: a quarter of the finest voxel of a cube of ``voxels`` a side."""
+    return edge / voxels / 4
+
+
 def hypertexture_box(params, shape=None) -> tuple[np.ndarray, float]:
     """(lo corner, edge) of the cube a hypertexture is baked in: nothing lies outside it."""
     from gv.tools.hypertexture import extent
@@ -161,7 +166,7 @@ def reference_hypertexture(
     """Analytic reference; ``dt`` defaults to a quarter of the finest baked voxel."""
     field, box = hypertexture_field(params)
     if dt is None:
-        dt = box[1] / (params.brick << params.max_depth) / 4
+        dt = quarter_voxel(box[1], params.brick << params.max_depth)
     return march(camera, width, height, field, box, density_scale=density_scale, dt=dt, **kw)
 
 
@@ -304,7 +309,7 @@ def reference_gvo(
         lo, size = np.asarray(gvo.origin, dtype=np.float64), float(gvo.size)
     field = trilinear_field(dens, rgb, lo, size)
     if dt is None:
-        dt = size / (dens.shape[0] - 2) / 4
+        dt = quarter_voxel(size, dens.shape[0] - 2)
     return march(camera, width, height, field, (lo, size), density_scale=density_scale, dt=dt, **kw)
 
 

@@ -23,6 +23,7 @@ import hashlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ from gv.runtime.reference import (
     box_chords,
     hypertexture_box,
     image_errors,
+    quarter_voxel,
     reference_gvo,
     reference_hypertexture,
 )
@@ -50,15 +52,20 @@ class ReferenceSample:
     dt: float
     halving_psnr: float  # the dt march's distance from the dt / 2 one over the sample
 
+    @cached_property
+    def _outside(self) -> np.ndarray:
+        """Whether each pixel's ray misses the cube: its reference is 0 (computed once)."""
+        outside = np.ones(self.width * self.height, dtype=bool)
+        outside[self.covered] = False
+        return outside
+
     def errors(self, frame: np.ndarray) -> dict[str, float]:
         """Estimated errors of a whole (H, W, 4) frame against the reference, as image_errors
         defines them (peak 1, the four premultiplied channels), with the PSNR's 95 % interval."""
         flat = np.asarray(frame, dtype=np.float64).reshape(-1, 4)
         if flat.shape[0] != self.width * self.height:
             raise ValueError(f"frame of {flat.shape[0]} pixels, the sample is of {self.width}x{self.height}")
-        outside = np.ones(len(flat), dtype=bool)
-        outside[self.covered] = False
-        sq_out = flat[outside] ** 2
+        sq_out = flat[self._outside] ** 2
         diff = flat[self.pixels] - self.rgba
         per_pixel = np.mean(diff * diff, axis=1)
         n, m, total = len(self.covered), len(self.pixels), len(flat)
@@ -128,9 +135,13 @@ def reference_sample(
 
 
 def hypertexture_sample(
-    params, camera: Camera, width: int, height: int, *, pixels: int, density_scale: float, dt: float, **kw
+    params, camera: Camera, width: int, height: int, *, pixels: int, density_scale: float, dt: float | None, **kw
 ) -> ReferenceSample:
-    """The analytic reference of a hypertexture (HypertextureParams) at a sample of pixels."""
+    """The analytic reference of a hypertexture (HypertextureParams) at a sample of pixels;
+    ``dt`` None: a quarter of the finest baked voxel, as reference_hypertexture."""
+    box = hypertexture_box(params)
+    if dt is None:
+        dt = quarter_voxel(box[1], params.brick << params.max_depth)
 
     def march_at(step: float, chosen: np.ndarray) -> ReferenceImage:
         return reference_hypertexture(
@@ -138,19 +149,28 @@ def hypertexture_sample(
         )
 
     key = ("hypertexture", params, density_scale)
-    return reference_sample(
-        march_at, hypertexture_box(params), camera, width, height, pixels=pixels, dt=dt, key=key, **kw
-    )
+    return reference_sample(march_at, box, camera, width, height, pixels=pixels, dt=dt, key=key, **kw)
 
 
 def file_sample(
-    path: str | Path, camera: Camera, width: int, height: int, *, pixels: int, density_scale: float, dt: float, **kw
+    path: str | Path,
+    camera: Camera,
+    width: int,
+    height: int,
+    *,
+    pixels: int,
+    density_scale: float,
+    dt: float | None,
+    **kw,
 ) -> ReferenceSample:
-    """The dense reference of a file's finest level (reference_gvo) at a sample of pixels."""
+    """The dense reference of a file's finest level (reference_gvo) at a sample of pixels;
+    ``dt`` None: a quarter of its finest voxel, as reference_gvo."""
     from gv.format.reader import GvoFile
 
     with GvoFile(path) as gvo:
         box = (np.asarray(gvo.origin, dtype=np.float64), float(gvo.size))
+        if dt is None:
+            dt = quarter_voxel(box[1], gvo.layout.brick_res << gvo.max_depth)
     stat = Path(path).stat()
 
     def march_at(step: float, chosen: np.ndarray) -> ReferenceImage:

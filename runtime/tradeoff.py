@@ -42,13 +42,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from gv.runtime.camera import Camera, orbit
 from gv.runtime.reference import (
     ReferenceImage,
-    hypertexture_box,
     image_errors,
     pixel_average,
     reference_gvo,
@@ -143,10 +143,10 @@ class Sweep:
             cam = self.cameras(scene)[view]
             t = time.perf_counter()
             if cfg.reference_pixels > 0:
-                self._refs[key] = self._sample_reference(scene, cam)
-                h = self._refs[key].halving_psnr
-                conv = {"psnr": h, "rmse": 10.0 ** (-h / 20.0), "pixels": len(self._refs[key].pixels)}
-                dt = self._refs[key].dt
+                sample = self._sample_reference(scene, cam)
+                h = sample.halving_psnr
+                conv, dt = {"psnr": h, "rmse": 10.0 ** (-h / 20.0), "pixels": len(sample.pixels)}, sample.dt
+                self._refs[key] = sample
             else:
                 ref = self._march_reference(scene, cam, cfg.width, cfg.height, cfg.reference_dt)
                 half = self._march_reference(scene, cam, cfg.width, cfg.height, ref.dt / 2)
@@ -160,25 +160,25 @@ class Sweep:
 
     def _sample_reference(self, scene: str, cam: Camera) -> ReferenceSample:
         """The reference at ``reference_pixels`` pixels of the view (runtime/reference_sample.py),
-        at the sweep's step or, without one, a quarter of the finest voxel."""
+        of the same field and at the same step as _march_reference's."""
         cfg, p = self.cfg, self.scenes[scene]
-        kw = {"pixels": cfg.reference_pixels, "density_scale": cfg.density_scale}
+        kw = {"pixels": cfg.reference_pixels, "density_scale": cfg.density_scale, "dt": cfg.reference_dt}
         kw["cache_dir"] = cfg.reference_dir or None
         if isinstance(p, FileScene):
-            dt = cfg.reference_dt or 2.0 * p.half_edge / (p.brick << p.max_depth) / 4
-            return file_sample(p.file, cam, cfg.width, cfg.height, dt=dt, **kw)
-        deepest = dataclasses.replace(p, max_depth=max(cfg.max_depth), brick=cfg.brick[0])
-        dt = cfg.reference_dt or hypertexture_box(deepest)[1] / (deepest.brick << deepest.max_depth) / 4
-        return hypertexture_sample(deepest, cam, cfg.width, cfg.height, dt=dt, **kw)
+            return file_sample(p.file, cam, cfg.width, cfg.height, **kw)
+        return hypertexture_sample(self._deepest(p), cam, cfg.width, cfg.height, **kw)
+
+    def _deepest(self, p: Any) -> Any:
+        """A hypertexture as its references see it: at the finest voxel of any of its bakes (a
+        brick-16 variant keeps the grid's finest voxel)."""
+        return dataclasses.replace(p, max_depth=max(self.cfg.max_depth), brick=self.cfg.brick[0])
 
     def _march_reference(self, scene: str, cam: Camera, width: int, height: int, dt: float | None) -> ReferenceImage:
-        """The analytic field of a hypertexture, at the finest voxel of any of its bakes (a
-        brick-16 variant keeps the grid's finest voxel), or the finest level of a file."""
+        """The analytic field of a hypertexture (_deepest), or the finest level of a file."""
         cfg, p = self.cfg, self.scenes[scene]
         if isinstance(p, FileScene):
             return reference_gvo(p.file, cam, width, height, density_scale=cfg.density_scale, dt=dt)
-        deepest = dataclasses.replace(p, max_depth=max(cfg.max_depth), brick=cfg.brick[0])
-        return reference_hypertexture(deepest, cam, width, height, density_scale=cfg.density_scale, dt=dt)
+        return reference_hypertexture(self._deepest(p), cam, width, height, density_scale=cfg.density_scale, dt=dt)
 
     def pixel_reference(self, scene: str, view: int) -> np.ndarray:
         """The pixels' means over k x k rays (k = pixel_samples), at the centre reference's step."""
