@@ -2,7 +2,8 @@
 
     python bench/bench_presets.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--frames 5]
                                   [--sizes WxH,WxH...] [--filters auto,hw,sw] [--empty-runs on,off]
-                                  [--zero-blocks auto,on,off] [--reference-pixels N]
+                                  [--zero-blocks auto,on,off] [--ray-segments 1,0,4]
+                                  [--reference-pixels N]
                                   [--reference-dir DIR] [--jobs J] [--references-only]
 
 The sweep (bench/bench_tradeoff.py) measures time and error for every configuration and picks
@@ -19,6 +20,8 @@ images on GPUs, software on CPUs). ``--empty-runs on,off`` times each with and w
 empty runs (runtime/empty_runs.py: empty nodes crossed a cube at a time, or one by one).
 ``--zero-blocks on,off`` times each with rays jumping the zero blocks of bricks and without
 (runtime/zero_blocks.py; "auto", the default, is the renderer's choice: on CPUs only).
+``--ray-segments 1,0`` times each with its passes' rays whole and split (runtime/segments.py;
+0 is "auto"; default: the preset's own).
 ``--reference-pixels N`` also measures each preset's last frame of each view against the
 analytic reference at N of its pixels (runtime/reference_sample.py: those outside the
 scene's cube exactly, a sample of the others with a 95 % interval), at the sweep's reference
@@ -67,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--filters", default=None, help="brick filters to time each preset with (default: its own)")
     ap.add_argument("--empty-runs", default="on", help="on, off or on,off: empty runs in the node table")
     ap.add_argument("--zero-blocks", default="auto", help="auto, on, off or a list: zero-block jumps")
+    ap.add_argument("--ray-segments", default=None, help="ray segments to time each preset with, e.g. 1,0")
     ap.add_argument("--reference-pixels", type=int, default=0, help="judge each frame at N reference pixels a view")
     ap.add_argument("--reference-dir", default=None, help="keep (and reuse) the reference samples here")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="reference samples marched at once")
@@ -88,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     if not set(args.zero_blocks.split(",")) <= set(zero_choices):
         ap.error(f"--zero-blocks {args.zero_blocks}: a list of auto, on and off")
     zeros = [zero_choices[v] for v in args.zero_blocks.split(",")]
+    splits = [int(v) for v in args.ray_segments.split(",")] if args.ray_segments else [None]
     cams = [orbit(d, az, el) for d, az, el in cfg.views]
     bake_knobs = {"brick": cfg.brick[0], "max_depth": cfg.max_depth[0]}
     scenes = {k: dataclasses.replace(p, **bake_knobs) for k, p in default_scenes().items()}
@@ -100,14 +105,19 @@ def main(argv: list[str] | None = None) -> int:
         for scene, params in scenes.items():
             path = Path(tmp) / f"{scene}.gvo"
             bake(ctx, params, path)
-            for (width, height), chosen, empty_runs, zero in itertools.product(sizes, filters, runs, zeros):
+            for (width, height), chosen, empty_runs, zero, split in itertools.product(
+                sizes, filters, runs, zeros, splits
+            ):
                 seconds: dict[str, float] = {}
                 steps: dict[str, int] = {}
                 size = f"{width}x{height}x{len(cams)} views"
                 tag = ("" if chosen is None else f" {chosen}") + ("" if empty_runs else " no-runs")
                 tag += {None: "", True: " zero-blocks", False: " no-zero-blocks"}[zero]
+                tag += "" if split is None else f" segments {split or 'auto'}"
                 for name, preset in PRESETS.items():
                     knobs = {k: v for k, v in preset.items() if k != "filter"}
+                    if split is not None:
+                        knobs["ray_segments"] = split
                     s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
                     filter = resolve_filter(ctx, str(preset["filter"] if chosen is None else chosen))
                     total, total_steps, strides, errors = 0.0, 0, set(), []

@@ -387,23 +387,26 @@ inline float2 gv_instance_ray(__constant gv_volume *V, __global const gv_instanc
     return (float2)(fmax(span.x, tc - h), fmin(span.y, tc + h));
 }
 
-/* World-space entry distance of the ray into instance I, +inf if it misses or starts beyond tlim. */
-inline float gv_instance_entry(__constant gv_volume *V, __global const gv_instance *I, float3 o, float3 d, float tlim)
+/* World-space entry distance of the ray into instance I, +inf if it misses, starts beyond tlim
+ * or leaves it by wa (the start of the ray's segment; -inf for a whole ray). */
+inline float gv_instance_entry(__constant gv_volume *V, __global const gv_instance *I, float3 o, float3 d, float tlim,
+                               float wa)
 {
     float3 uo, ud;
     float2 span = gv_instance_ray(V, I, o, d, &uo, &ud) * I->translate.w;
-    return (span.x < span.y && span.x < tlim) ? span.x : INFINITY;
+    return (span.x < span.y && span.x < tlim && span.y > wa) ? span.x : INFINITY;
 }
 
-/* March one instance front to back, compositing into R->acc, up to world distance tlim. */
+/* March one instance front to back, compositing into R->acc, from world distance wa (-inf:
+ * its entry) up to tlim. */
 inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
-                     GV_POOL_PARAMS, __global const gv_instance *I, float3 o, float3 d, float tlim,
+                     GV_POOL_PARAMS, __global const gv_instance *I, float3 o, float3 d, float wa, float tlim,
                      __global uint *slot_time, __global uchar *requests, __global float *trace, gv_ray_state *R)
 {
     float3 uo, ud;
     float2 span = gv_instance_ray(V, I, o, d, &uo, &ud);
     float sc = I->translate.w; /* world units per model unit */
-    float t0 = span.x, t1 = fmin(span.y, tlim / sc);
+    float t0 = fmax(span.x, wa / sc), t1 = fmin(span.y, tlim / sc);
     if (!(t0 < t1))
         return;
     float3 inv_ud = 1.0f / ud;
@@ -605,12 +608,298 @@ inline bool gv_box_useful(float2 span, float after, float before, float tlim)
 #define GV_BVH_STACK 64
 #define GV_BATCH 8 /* instances ordered per BVH pass */
 
+/* What every ray of a frame reads and writes, as parameters and as arguments. */
+#define GV_SCENE_PARAMS                                                                                        \
+    __constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes, GV_POOL_PARAMS,   \
+        __global const gv_instance *instances, __global const gv_bvh_node *bvh, __global uint *slot_time,     \
+        __global uchar *requests, __global float *trace
+#define GV_SCENE_ARGS P, V, nodes, GV_POOL_ARGS, instances, bvh, slot_time, requests, trace
+
+/* Trace the ray (o, d) through every instance it meets from world distance wa (-inf: its
+ * start) up to tlim, front to back, compositing into R->acc. */
+inline void gv_trace_ray(GV_SCENE_PARAMS, float3 o, float3 d, float wa, float tlim, gv_ray_state *R)
+{
+    bool done = false;
+    if (P->n_bvh == 0u) {
+        /* the seed's prototype: every instance for every ray (the reference), front to
+         * back by entry distance, ties in index order */
+        float last_t = -1.0f;
+        uint last_i = GV_NONE;
+        while (!done) {
+            float best_t = INFINITY;
+            uint best_i = GV_NONE;
+            for (uint i = 0u; i < P->n_instances; ++i) {
+                float t = gv_instance_entry(V, instances + i, o, d, tlim, wa);
+                bool after = t > last_t || (t == last_t && (last_i == GV_NONE || i > last_i));
+                if (after && (t < best_t || (t == best_t && i < best_i))) {
+                    best_t = t;
+                    best_i = i;
+                }
+            }
+            if (best_i == GV_NONE || isinf(best_t))
+                break;
+            gv_march(P, V, nodes, GV_POOL_ARGS, instances + best_i, o, d, wa, tlim, slot_time, requests, trace, R);
+            last_t = best_t;
+            last_i = best_i;
+            done = 1.0f - R->acc.T >= P->opacity_cutoff;
+        }
+        return;
+    }
+    /* BVH over the instance boxes. Sibling boxes may overlap, so the order of the
+     * traversal is not the order along the ray: each pass collects the GV_BATCH
+     * nearest instances entered after the last one marched (by entry distance, ties
+     * by index, as the loop above), pruning boxes that start beyond the batch's
+     * farthest, then marches them in order. Rays usually end within the first pass. */
+    float3 dd = select(d, copysign((float3)(1e-30f), d), fabs(d) < (float3)(1e-30f));
+    float3 inv_d = 1.0f / dd;
+    float last_t = -1.0f;
+    uint last_i = GV_NONE;
+    while (!done) {
+        float tl[GV_BATCH];
+        uint il[GV_BATCH];
+        uint m = 0u;
+        /* boxes left before the last instance marched entered, or before wa, hold nothing
+         * for this pass */
+        float after = fmax(last_t, wa);
+        /* nodes to visit and their entry distances, the nearest child on top */
+        uint stack[GV_BVH_STACK];
+        float stack_t[GV_BVH_STACK];
+        uint top = 0u;
+        float2 root = gv_box_span(bvh, o, inv_d);
+        if (gv_box_useful(root, after, INFINITY, tlim)) {
+            stack[0] = 0u;
+            stack_t[0] = root.x;
+            top = 1u;
+        }
+        while (top > 0u) {
+            --top;
+            float bound = m == GV_BATCH ? tl[GV_BATCH - 1u] : INFINITY;
+            if (stack_t[top] - 1e-5f * fabs(stack_t[top]) > bound)
+                continue; /* the batch filled with nearer instances since the push */
+            __global const gv_bvh_node *b = bvh + stack[top];
+            if (b->count == 0u) {
+                float2 s0 = gv_box_span(bvh + b->first, o, inv_d);
+                float2 s1 = gv_box_span(bvh + b->first + 1u, o, inv_d);
+                bool use0 = gv_box_useful(s0, after, bound, tlim);
+                bool use1 = gv_box_useful(s1, after, bound, tlim);
+                /* boxes already passed (exit before the last instance marched) are
+                 * skipped: later passes do not walk again what earlier ones did */
+                if (top + 2u > GV_BVH_STACK)
+                    continue;
+                uint near = s0.x <= s1.x ? 0u : 1u;
+                float2 sn = near == 0u ? s0 : s1, sf = near == 0u ? s1 : s0;
+                bool use_n = near == 0u ? use0 : use1, use_f = near == 0u ? use1 : use0;
+                if (use_f) {
+                    stack[top] = b->first + 1u - near;
+                    stack_t[top++] = sf.x;
+                }
+                if (use_n) {
+                    stack[top] = b->first + near;
+                    stack_t[top++] = sn.x;
+                }
+                continue;
+            }
+            for (uint k = 0u; k < b->count; ++k) {
+                uint i = b->first + k;
+                float t = gv_instance_entry(V, instances + i, o, d, tlim, wa);
+                bool later = t > last_t || (t == last_t && (last_i == GV_NONE || i > last_i));
+                if (isinf(t) || !later)
+                    continue;
+                if (m == GV_BATCH && !(t < tl[m - 1u] || (t == tl[m - 1u] && i < il[m - 1u])))
+                    continue;
+                uint j = m < GV_BATCH ? m++ : m - 1u; /* insertion: drop the farthest if full */
+                while (j > 0u && (tl[j - 1u] > t || (tl[j - 1u] == t && il[j - 1u] > i))) {
+                    tl[j] = tl[j - 1u];
+                    il[j] = il[j - 1u];
+                    --j;
+                }
+                tl[j] = t;
+                il[j] = i;
+            }
+        }
+        if (m == 0u)
+            break;
+        for (uint k = 0u; k < m && !done; ++k) {
+            gv_march(P, V, nodes, GV_POOL_ARGS, instances + il[k], o, d, wa, tlim, slot_time, requests, trace, R);
+            done = 1.0f - R->acc.T >= P->opacity_cutoff;
+        }
+        /* a batch left short holds every instance entered after the last one: no
+         * pass would find more */
+        if (m < GV_BATCH)
+            break;
+        last_t = tl[m - 1u];
+        last_i = il[m - 1u];
+    }
+}
+
+/* The ray through the centre of pixel (x, y), in world space relative to the camera (the eye,
+ * or the image plane's centre, is 0); d is a unit vector. */
+inline void gv_camera_ray(__constant gv_render_params *P, uint x, uint y, float3 *o, float3 *d)
+{
+    float px = ((float)x + 0.5f) / (float)P->width * 2.0f - 1.0f;
+    float py = 1.0f - ((float)y + 0.5f) / (float)P->height * 2.0f;
+    if (P->ortho) {
+        *o = P->cam_pos.xyz + px * P->cam_right.xyz + py * P->cam_up.xyz;
+        *d = P->cam_fwd.xyz;
+    } else {
+        *o = P->cam_pos.xyz;
+        *d = normalize(P->cam_fwd.xyz + px * P->cam_right.xyz + py * P->cam_up.xyz);
+    }
+}
+
+/* An occluder's distance along the pixel's ray (world units): NaN, +inf, <= 0 mean none. */
+inline float gv_ray_limit(__constant gv_render_params *P, __global const float *limit, uint pixel)
+{
+    if (!P->has_limit)
+        return INFINITY;
+    float l = limit[pixel];
+    return (isnan(l) || l <= 0.0f) ? INFINITY : l;
+}
+
+inline void gv_start(gv_accum *acc, float T)
+{
+    acc->T = T;
+    acc->C = (float3)(0.0f);
+    acc->depth = INFINITY;
+}
+
+/* The volume (premultiplied colour C, transmittance T) over what was behind it, if any. */
+inline void gv_write_pixel(__constant gv_render_params *P, __global const float4 *color_in, __global float4 *rgba,
+                           __global float *depth, uint pixel, float3 C, float T, float dep, float tlim)
+{
+    float4 behind = P->has_color_in ? color_in[pixel] : (float4)(0.0f);
+    rgba[pixel] = (float4)(C + T * behind.xyz, 1.0f - T * (1.0f - behind.w));
+    depth[pixel] = isinf(dep) ? tlim : dep;
+}
+
+/* Rays of a pass: its grid's (every pixel_stride-th pixel of every pixel_stride-th row) or
+ * the pixels a fill pass listed (the count first; runtime/subsample.py). */
+inline uint gv_pass_rays(__constant gv_render_params *P, __global const uint *pixel_list, uint stride, uint from_list)
+{
+    if (from_list)
+        return pixel_list[0];
+    return ((P->width + stride - 1u) / stride) * ((P->height + stride - 1u) / stride);
+}
+
+inline uint gv_ray_pixel(__constant gv_render_params *P, __global const uint *pixel_list, uint stride,
+                         uint from_list, uint r)
+{
+    if (from_list)
+        return pixel_list[1u + r];
+    uint cols = (P->width + stride - 1u) / stride;
+    return (r / cols) * stride * P->width + (r % cols) * stride;
+}
+
+/* World distances over which the ray can meet an instance before tlim: the hull of the
+ * instances' spans (the loop over them), or the BVH's root box. */
+inline float2 gv_ray_extent(GV_SCENE_PARAMS, float3 o, float3 d, float tlim)
+{
+    float2 e;
+    if (P->n_bvh == 0u) {
+        e = (float2)(INFINITY, -INFINITY);
+        for (uint i = 0u; i < P->n_instances; ++i) {
+            float3 uo, ud;
+            float2 span = gv_instance_ray(V, instances + i, o, d, &uo, &ud) * instances[i].translate.w;
+            if (span.x < span.y) {
+                e.x = fmin(e.x, span.x);
+                e.y = fmax(e.y, span.y);
+            }
+        }
+    } else {
+        float3 dd = select(d, copysign((float3)(1e-30f), d), fabs(d) < (float3)(1e-30f));
+        e = gv_box_span(bvh, o, 1.0f / dd);
+    }
+    return (float2)(e.x, fmin(e.y, tlim));
+}
+
+/* Segment k of `count` of a ray of extent e: [wa, wb) of an even split of the extent, the
+ * first from -inf and the last to +inf (together they cover the ray). (+inf, +inf), nothing,
+ * for all but the first where the extent is empty. */
+inline float2 gv_segment(float2 e, uint k, uint count)
+{
+    if (!(e.x < e.y))
+        return k == 0u ? (float2)(-INFINITY, INFINITY) : (float2)(INFINITY);
+    float len = e.y - e.x;
+    float wa = k == 0u ? -INFINITY : e.x + len * ((float)k / (float)count);
+    float wb = k + 1u == count ? INFINITY : e.x + len * ((float)(k + 1u) / (float)count);
+    return (float2)(wa, wb);
+}
+
+/* One pixel's whole ray, written to the frame. */
+inline void gv_pixel_ray(GV_SCENE_PARAMS, __global const float *limit, __global const float4 *color_in,
+                         __global float4 *rgba, __global float *depth, uint pixel, gv_ray_state *R)
+{
+    float3 o, d;
+    gv_camera_ray(P, pixel % P->width, pixel / P->width, &o, &d);
+    float tlim = gv_ray_limit(P, limit, pixel);
+    gv_start(&R->acc, 1.0f);
+    R->anchor.level = GV_NONE;
+    gv_trace_ray(GV_SCENE_ARGS, o, d, -INFINITY, tlim, R);
+    gv_write_pixel(P, color_in, rgba, depth, pixel, R->acc.C, R->acc.T, R->acc.depth, tlim);
+}
+
+/* Segment k of the pixel's ray split in `count`, composited from transmittance T: R->acc. */
+inline void gv_segment_ray(GV_SCENE_PARAMS, __global const float *limit, uint pixel, uint k, uint count, float T,
+                           gv_ray_state *R)
+{
+    float3 o, d;
+    gv_camera_ray(P, pixel % P->width, pixel / P->width, &o, &d);
+    float tlim = gv_ray_limit(P, limit, pixel);
+    float2 w = gv_segment(gv_ray_extent(GV_SCENE_ARGS, o, d, tlim), k, count);
+    gv_start(&R->acc, T);
+    R->anchor.level = GV_NONE;
+    if (w.x < w.y)
+        gv_trace_ray(GV_SCENE_ARGS, o, d, w.x, fmin(tlim, w.y), R);
+}
+
+/* A pixel's segments composited in order, up to the opacity cutoff. The depth is the crossing
+ * of the first segment that takes the opacity to the threshold: the segment's own where
+ * nothing lay in front of it, else found by marching that segment again from the
+ * transmittance in front of it (its own crossing assumed a clear path up to it). */
+inline void gv_resolve_ray(GV_SCENE_PARAMS, __global const float *limit, __global const float4 *color_in,
+                           __global float4 *rgba, __global float *depth, __global const float4 *seg_part,
+                           __global const float *seg_depth, uint pixel, uint first, uint count, gv_ray_state *R)
+{
+    float T = 1.0f, T_fix = 1.0f, dep = INFINITY;
+    float3 C = (float3)(0.0f);
+    uint k_fix = GV_NONE;
+    for (uint k = 0u; k < count; ++k) {
+        float4 part = seg_part[first + k];
+        if (isinf(dep) && k_fix == GV_NONE && 1.0f - T * part.w >= P->depth_threshold) {
+            float own = seg_depth[first + k];
+            if (T == 1.0f && !isinf(own)) {
+                dep = own;
+            } else {
+                k_fix = k;
+                T_fix = T;
+            }
+        }
+        C += T * part.xyz;
+        T *= part.w;
+        if (1.0f - T >= P->opacity_cutoff)
+            break;
+    }
+    if (k_fix != GV_NONE) {
+        gv_segment_ray(GV_SCENE_ARGS, limit, pixel, k_fix, count, T_fix, R);
+        /* where the march again misses it (its steps refine with the transmittance), the
+         * segment's own crossing, which lies behind it */
+        dep = isinf(R->acc.depth) ? seg_depth[first + k_fix] : R->acc.depth;
+    }
+    gv_write_pixel(P, color_in, rgba, depth, pixel, C, T, dep, gv_ray_limit(P, limit, pixel));
+}
+
+/* A pass traces one ray per work item (segments <= 1), or, where it has too few rays to fill
+ * the device, splits each along its length into up to `segments` pieces traced side by side:
+ * on GPUs a pass lasts at least as long as its longest ray. Split, the pass runs as two
+ * launches over the same work items (a 1D range): the segments into seg_part / seg_depth, then
+ * (resolve) one work item per ray composites them into the frame. */
 __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
                      GV_POOL_PARAMS, __global const gv_instance *instances, __global const gv_bvh_node *bvh,
                      __global const float *limit, __global const float4 *color_in, __global float4 *rgba,
                      __global float *depth, __global uint *slot_time, __global uchar *requests,
                      __global uint *counters, __global float *trace, __global const uint *pixel_list,
-                     uint pixel_stride, uint from_list)
+                     uint pixel_stride, uint from_list, uint segments, uint resolve, __global float4 *seg_part,
+                     __global float *seg_depth)
 {
     /* Hit/miss counters: GPUs sum them per work group first (one global atomic per group);
      * on CPUs (PoCL) a barrier costs more than the atomics it saves, twice the frame time. */
@@ -623,176 +912,67 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     }
     barrier(CLK_LOCAL_MEM_FENCE);
 #endif
-    /* which pixel: one of a grid (every pixel, or every pixel_stride-th of every
-     * pixel_stride-th row: a subsampled frame's first pass), or, with from_list, one of those
-     * a fill pass listed to be traced (the count first; runtime/subsample.py) */
-    uint x, y;
-    bool active;
-    if (from_list) {
-#ifdef GV_SPREAD_LIST
-        /* list entry j to lane j / G of work group j mod G: CPUs hand each thread a run of
-         * consecutive groups, so a list packed into the first groups would run on one thread
-         * (on PoCL, 2 cores, the fast preset's frames took 1.4x as long) */
-        uint groups = (uint)(get_num_groups(0) * get_num_groups(1));
-        uint group = (uint)(get_group_id(1) * get_num_groups(0) + get_group_id(0));
-        uint i = (uint)(get_local_id(1) * get_local_size(0) + get_local_id(0)) * groups + group;
-#else
-        /* GPUs: the list packed into the first groups, whose warps are then full */
-        uint i = (uint)(get_global_id(1) * get_global_size(0) + get_global_id(0));
-#endif
-        active = i < pixel_list[0];
-        uint listed = active ? pixel_list[1u + i] : 0u;
-        x = listed % P->width;
-        y = listed / P->width;
-    } else {
-        x = get_global_id(0) * pixel_stride;
-        y = get_global_id(1) * pixel_stride;
-        active = x < P->width && y < P->height;
-    }
     gv_ray_state R;
     R.hits = 0u;
     R.misses = 0u;
     R.steps = 0u;
-    R.anchor.level = GV_NONE;
-
-    if (active) {
-        uint pixel = y * P->width + x;
-        R.tracing = pixel == P->debug_pixel;
-        R.n_trace = 0u;
-        R.acc.T = 1.0f;
-        R.acc.C = (float3)(0.0f);
-        R.acc.depth = INFINITY;
-        float px = ((float)x + 0.5f) / (float)P->width * 2.0f - 1.0f;
-        float py = 1.0f - ((float)y + 0.5f) / (float)P->height * 2.0f;
-        /* world space relative to the camera: the eye (or the image plane's centre) is 0 */
-        float3 o, d;
-        if (P->ortho) {
-            o = P->cam_pos.xyz + px * P->cam_right.xyz + py * P->cam_up.xyz;
-            d = P->cam_fwd.xyz;
+    R.tracing = false;
+    R.n_trace = 0u;
+    if (segments <= 1u) {
+        /* which pixel: one of the grid, or one of the list */
+        uint x, y;
+        bool active;
+        if (from_list) {
+#ifdef GV_SPREAD_LIST
+            /* list entry j to lane j / G of work group j mod G: CPUs hand each thread a run of
+             * consecutive groups, so a list packed into the first groups would run on one thread
+             * (on PoCL, 2 cores, the fast preset's frames took 1.4x as long) */
+            uint groups = (uint)(get_num_groups(0) * get_num_groups(1));
+            uint group = (uint)(get_group_id(1) * get_num_groups(0) + get_group_id(0));
+            uint i = (uint)(get_local_id(1) * get_local_size(0) + get_local_id(0)) * groups + group;
+#else
+            /* GPUs: the list packed into the first groups, whose warps are then full */
+            uint i = (uint)(get_global_id(1) * get_global_size(0) + get_global_id(0));
+#endif
+            active = i < pixel_list[0];
+            uint listed = active ? pixel_list[1u + i] : 0u;
+            x = listed % P->width;
+            y = listed / P->width;
         } else {
-            o = P->cam_pos.xyz;
-            d = normalize(P->cam_fwd.xyz + px * P->cam_right.xyz + py * P->cam_up.xyz);
+            x = get_global_id(0) * pixel_stride;
+            y = get_global_id(1) * pixel_stride;
+            active = x < P->width && y < P->height;
         }
-        /* an occluder's distance along this ray (world units): NaN, +inf, <= 0 mean none */
-        float tlim = INFINITY;
-        if (P->has_limit) {
-            float l = limit[pixel];
-            tlim = (isnan(l) || l <= 0.0f) ? INFINITY : l;
+        if (active) {
+            uint pixel = y * P->width + x;
+            R.tracing = pixel == P->debug_pixel;
+            gv_pixel_ray(GV_SCENE_ARGS, limit, color_in, rgba, depth, pixel, &R);
+            if (R.tracing)
+                trace[0] = (float)R.n_trace;
         }
-        bool done = false;
-        if (P->n_bvh == 0u) {
-            /* the seed's prototype: every instance for every ray (the reference), front to
-             * back by entry distance, ties in index order */
-            float last_t = -1.0f;
-            uint last_i = GV_NONE;
-            while (!done) {
-                float best_t = INFINITY;
-                uint best_i = GV_NONE;
-                for (uint i = 0u; i < P->n_instances; ++i) {
-                    float t = gv_instance_entry(V, instances + i, o, d, tlim);
-                    bool after = t > last_t || (t == last_t && (last_i == GV_NONE || i > last_i));
-                    if (after && (t < best_t || (t == best_t && i < best_i))) {
-                        best_t = t;
-                        best_i = i;
-                    }
-                }
-                if (best_i == GV_NONE || isinf(best_t))
-                    break;
-                gv_march(P, V, nodes, GV_POOL_ARGS, instances + best_i, o, d, tlim, slot_time, requests, trace, &R);
-                last_t = best_t;
-                last_i = best_i;
-                done = 1.0f - R.acc.T >= P->opacity_cutoff;
+    } else {
+        /* the split is decided here, where the count of a listed pass is known: as many
+         * segments a ray as the work items allow, none where the rays alone outnumber them
+         * (then each work item traces whole rays, one after another) */
+        uint item = (uint)get_global_id(0), items = (uint)get_global_size(0);
+        uint rays = gv_pass_rays(P, pixel_list, pixel_stride, from_list);
+        uint split = clamp(items / max(rays, 1u), 1u, segments);
+        if (split == 1u) {
+            for (uint r = item; !resolve && r < rays; r += items)
+                gv_pixel_ray(GV_SCENE_ARGS, limit, color_in, rgba, depth,
+                             gv_ray_pixel(P, pixel_list, pixel_stride, from_list, r), &R);
+        } else if (!resolve) {
+            uint r = item / split, k = item % split;
+            if (r < rays) {
+                gv_segment_ray(GV_SCENE_ARGS, limit, gv_ray_pixel(P, pixel_list, pixel_stride, from_list, r), k,
+                               split, 1.0f, &R);
+                seg_part[item] = (float4)(R.acc.C, R.acc.T);
+                seg_depth[item] = R.acc.depth;
             }
-        } else {
-            /* BVH over the instance boxes. Sibling boxes may overlap, so the order of the
-             * traversal is not the order along the ray: each pass collects the GV_BATCH
-             * nearest instances entered after the last one marched (by entry distance, ties
-             * by index, as the loop above), pruning boxes that start beyond the batch's
-             * farthest, then marches them in order. Rays usually end within the first pass. */
-            float3 dd = select(d, copysign((float3)(1e-30f), d), fabs(d) < (float3)(1e-30f));
-            float3 inv_d = 1.0f / dd;
-            float last_t = -1.0f;
-            uint last_i = GV_NONE;
-            while (!done) {
-                float tl[GV_BATCH];
-                uint il[GV_BATCH];
-                uint m = 0u;
-                /* nodes to visit and their entry distances, the nearest child on top */
-                uint stack[GV_BVH_STACK];
-                float stack_t[GV_BVH_STACK];
-                uint top = 0u;
-                float2 root = gv_box_span(bvh, o, inv_d);
-                if (gv_box_useful(root, last_t, INFINITY, tlim)) {
-                    stack[0] = 0u;
-                    stack_t[0] = root.x;
-                    top = 1u;
-                }
-                while (top > 0u) {
-                    --top;
-                    float bound = m == GV_BATCH ? tl[GV_BATCH - 1u] : INFINITY;
-                    if (stack_t[top] - 1e-5f * fabs(stack_t[top]) > bound)
-                        continue; /* the batch filled with nearer instances since the push */
-                    __global const gv_bvh_node *b = bvh + stack[top];
-                    if (b->count == 0u) {
-                        float2 s0 = gv_box_span(bvh + b->first, o, inv_d);
-                        float2 s1 = gv_box_span(bvh + b->first + 1u, o, inv_d);
-                        bool use0 = gv_box_useful(s0, last_t, bound, tlim);
-                        bool use1 = gv_box_useful(s1, last_t, bound, tlim);
-                        /* boxes already passed (exit before the last instance marched) are
-                         * skipped: later passes do not walk again what earlier ones did */
-                        if (top + 2u > GV_BVH_STACK)
-                            continue;
-                        uint near = s0.x <= s1.x ? 0u : 1u;
-                        float2 sn = near == 0u ? s0 : s1, sf = near == 0u ? s1 : s0;
-                        bool use_n = near == 0u ? use0 : use1, use_f = near == 0u ? use1 : use0;
-                        if (use_f) {
-                            stack[top] = b->first + 1u - near;
-                            stack_t[top++] = sf.x;
-                        }
-                        if (use_n) {
-                            stack[top] = b->first + near;
-                            stack_t[top++] = sn.x;
-                        }
-                        continue;
-                    }
-                    for (uint k = 0u; k < b->count; ++k) {
-                        uint i = b->first + k;
-                        float t = gv_instance_entry(V, instances + i, o, d, tlim);
-                        bool after = t > last_t || (t == last_t && (last_i == GV_NONE || i > last_i));
-                        if (isinf(t) || !after)
-                            continue;
-                        if (m == GV_BATCH && !(t < tl[m - 1u] || (t == tl[m - 1u] && i < il[m - 1u])))
-                            continue;
-                        uint j = m < GV_BATCH ? m++ : m - 1u; /* insertion: drop the farthest if full */
-                        while (j > 0u && (tl[j - 1u] > t || (tl[j - 1u] == t && il[j - 1u] > i))) {
-                            tl[j] = tl[j - 1u];
-                            il[j] = il[j - 1u];
-                            --j;
-                        }
-                        tl[j] = t;
-                        il[j] = i;
-                    }
-                }
-                if (m == 0u)
-                    break;
-                for (uint k = 0u; k < m && !done; ++k) {
-                    gv_march(P, V, nodes, GV_POOL_ARGS, instances + il[k], o, d, tlim, slot_time, requests, trace, &R);
-                    done = 1.0f - R.acc.T >= P->opacity_cutoff;
-                }
-                /* a batch left short holds every instance entered after the last one: no
-                 * pass would find more */
-                if (m < GV_BATCH)
-                    break;
-                last_t = tl[m - 1u];
-                last_i = il[m - 1u];
-            }
+        } else if (item < rays) {
+            gv_resolve_ray(GV_SCENE_ARGS, limit, color_in, rgba, depth, seg_part, seg_depth,
+                           gv_ray_pixel(P, pixel_list, pixel_stride, from_list, item), item * split, split, &R);
         }
-        if (R.tracing)
-            trace[0] = (float)R.n_trace;
-        /* the volume over what was behind it (premultiplied colour in, if any) */
-        float4 behind = P->has_color_in ? color_in[pixel] : (float4)(0.0f);
-        rgba[pixel] = (float4)(R.acc.C + R.acc.T * behind.xyz, 1.0f - R.acc.T * (1.0f - behind.w));
-        depth[pixel] = isinf(R.acc.depth) ? tlim : R.acc.depth;
     }
     uint hits = R.hits, misses = R.misses, steps = R.steps;
 

@@ -81,6 +81,7 @@ def settings_from(args: argparse.Namespace) -> RenderSettings:
         subsample_depth_tolerance=args.subsample_depth_tolerance,
         subsample_fit=args.subsample_fit,
         subsample_passes=args.subsample_passes,
+        ray_segments=args.ray_segments,
         max_level=args.max_level,
         max_uploads=args.max_uploads,
     )
@@ -237,6 +238,13 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
         choices=SUBSAMPLE_PASSES,
         default=d.subsample_passes,
         help="trace each level's listed pixels before the next (levels), or all in one pass (single; auto: on GPUs)",
+    )
+    p.add_argument(
+        "--ray-segments",
+        type=int,
+        default=d.ray_segments,
+        help="trace each ray of a pass too small to fill a GPU as up to N segments side by side "
+        "(1: whole rays; 0: auto, 8 on GPUs; runtime/segments.py)",
     )
     p.add_argument("--max-level", type=int, default=None, help="deepest level used")
     p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")

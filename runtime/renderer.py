@@ -35,6 +35,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.compact import Compactor
 from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
+from gv.runtime.segments import RaySegments, ray_segments
 from gv.runtime.settings import RenderSettings
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
 from gv.runtime.subsample import Subsampler, fitted_stride, round_up, single_listed_pass
@@ -47,8 +48,8 @@ LOCAL = (8, 8)  # work-group shape of the render kernel: a warp is 8 x 4 pixels 
 # the render kernel's frame counters (uint32): brick hits, misses, march steps (low, high word)
 COUNTERS = 4
 # a frame's kernels that draw it: the rays of its first pass, those of the pixels a subsampled
-# frame listed, and the fill passes that listed them
-RENDER_KERNELS = ("render", "render_list", "render_fill")
+# frame listed, the fill passes that listed them, and the compositing of split rays
+RENDER_KERNELS = ("render", "render_list", "render_fill", "render_resolve")
 
 
 @dataclass
@@ -176,12 +177,18 @@ class Renderer:
         self.instances = InstanceSet(self.ctx, self.gvo.origin, self.gvo.size, self.occupied[:2])
         self._none = cl.Buffer(c, mf.READ_ONLY, 16)  # stands for an absent depth limit or colour input
         self._fill: Subsampler | None = None
+        self._segments: RaySegments | None = None
         self._compute_units = int(self.ctx.device.max_compute_units)  # for subsample_fit
 
     def _subsampler(self) -> Subsampler:
         if self._fill is None:  # built on the first subsampled frame
             self._fill = Subsampler(self.ctx, self.timer)
         return self._fill
+
+    def _split(self) -> RaySegments:
+        if self._segments is None:  # built on the first frame that splits its rays
+            self._segments = RaySegments(self.ctx, self._compute_units, self.local_size)
+        return self._segments
 
     def _within_device_limit(self, w: int, h: int) -> tuple[int, int]:
         """The work-group shape of the render kernel (pixels x, y): a tuning knob of the device
@@ -305,16 +312,32 @@ class Renderer:
             self._trace,
         )
 
+        # a ray traced for --pixel is traced whole: its trace is one ray's
+        segments = 1 if pixel is not None else ray_segments(settings.ray_segments, self.ctx.info.kind)
+        split = self._split() if segments > 1 else None
+
         def launch_rays(gsize: tuple[int, int], listed: cl.Buffer | None, stride: int) -> None:
-            self.timer.launch(
-                "render" if listed is None else "render_list",  # a frame's first pass / its listed pixels
-                self.kernel,
-                gsize,
-                self.local_size,
+            name = "render" if listed is None else "render_list"  # a frame's first pass / its listed pixels
+            pass_args = (
                 *args,
                 self._none if listed is None else listed,
                 np.uint32(stride),
                 np.uint32(listed is not None),
+            )
+            rays = None if listed is not None else -(-width // stride) * -(-height // stride)
+            if split is not None and split.pays(rays):
+                split.launch(self.timer, name, self.kernel, pass_args, segments)
+                return
+            self.timer.launch(
+                name,
+                self.kernel,
+                gsize,
+                self.local_size,
+                *pass_args,
+                np.uint32(1),
+                np.uint32(0),
+                self._none,
+                self._none,
             )
 
         lw, lh = self.local_size

@@ -15,6 +15,7 @@
 | subsample_depth_tolerance | how far neighbours' depths may differ, relative to the nearest, for the same |
 | subsample_fit | on a GPU, no subsampling for a frame too small to fill the device (runtime/subsample.py) |
 | subsample_passes | listed pixels traced level by level ("levels") or in one pass ("single"); "auto": single on GPUs |
+| ray_segments | rays of a pass too small for a GPU traced as up to this many segments (1: whole; 0: auto) |
 | max_level | deepest level used (None: the file's deepest) |
 | max_steps | bound on the steps of one ray |
 | max_uploads | bricks uploaded per frame at most (None: as many as there are free slots) |
@@ -31,6 +32,7 @@ SUBSAMPLES = (1, 2, 4, 8)  # pixels between a subsampled frame's first rays (run
 
 SUBSAMPLE_PASSES = ("auto", "levels", "single")  # when a subsampled frame traces its listed pixels
 LEVEL_FILTERS = ("linear", "nearest")
+MAX_RAY_SEGMENTS = 16
 FILTERS = ("auto", "hw", "sw")  # brick filters: runtime/cache.py resolve_filter
 
 
@@ -49,6 +51,7 @@ class RenderSettings:
     subsample_depth_tolerance: float = 0.05
     subsample_fit: bool = False
     subsample_passes: str = "auto"
+    ray_segments: int = 1
     max_level: int | None = None
     max_steps: int = 1 << 16
     max_uploads: int | None = None
@@ -74,6 +77,7 @@ class RenderSettings:
             self.subsample_passes in SUBSAMPLE_PASSES,
             f"must be one of {', '.join(SUBSAMPLE_PASSES)}",
         )
+        check("ray_segments", 0 <= self.ray_segments <= MAX_RAY_SEGMENTS, f"must be in 0..{MAX_RAY_SEGMENTS}")
         check("max_steps", 1 <= self.max_steps <= 1 << 24, "must be in 1..2^24")
         check("max_level", self.max_level is None or 0 <= self.max_level <= 16, "must be in 0..16")
         check("max_uploads", self.max_uploads is None or self.max_uploads >= 1, "must be >= 1")

@@ -1,0 +1,69 @@
+"""Rays split along their length: a pass of too few rays to fill a GPU, traced as segments.
+
+On a GPU a pass that does not fill the device lasts about as long as its longest ray (a step
+costs its dependent memory reads, whatever the rays beside it do: bench/RESULTS.md). Such a
+pass (a small frame, or the few pixels a subsampled frame lists) can instead trace each ray as
+``RenderSettings.ray_segments`` pieces of an even split of its extent, side by side, and
+composite them in order (kernels/render.cl): front-to-back compositing is associative, so the
+colour and transmittance are those of the whole ray, up to where each segment's steps fall. A
+segment cannot stop at the opacity cutoff reached in front of it, so a split pass does more
+work in all; it pays only where the device has room for it, and the kernel splits a pass only
+so far as its work items allow (``SEGMENT_ITEMS_PER_COMPUTE_UNIT``). The depth is exact as for
+a whole ray: where a segment that reaches the depth threshold had something in front of it,
+the compositing pass marches it again from the transmittance in front.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyopencl as cl
+
+from gv.cl.device import GvContext
+from gv.cl.timing import KernelTimer
+from gv.runtime.subsample import round_up
+
+# ray_segments = 0 ("auto"): segments a ray at most on GPUs; CPUs trace whole rays (a pass
+# there costs its rays, and a split adds to them)
+AUTO_RAY_SEGMENTS = 8
+# work items of a split pass per compute unit: the rays' segments share them (a pass of more
+# rays than that is not split)
+SEGMENT_ITEMS_PER_COMPUTE_UNIT = 4096
+
+
+def ray_segments(setting: int, kind: str) -> int:
+    """The segments a ray may be split into (1: whole rays) for ``RenderSettings.ray_segments``."""
+    if setting == 0:
+        return AUTO_RAY_SEGMENTS if kind == "gpu" else 1
+    return setting
+
+
+class RaySegments:
+    """The work items of a split pass and the buffers of their segments, for one renderer."""
+
+    def __init__(self, ctx: GvContext, compute_units: int, local_size: tuple[int, int]) -> None:
+        self.ctx = ctx
+        self.local = (local_size[0] * local_size[1], 1)
+        self.items = round_up(max(compute_units, 1) * SEGMENT_ITEMS_PER_COMPUTE_UNIT, self.local[0])
+        c, mf = ctx.context, cl.mem_flags
+        self.part = cl.Buffer(c, mf.READ_WRITE, 16 * self.items)  # premultiplied colour, transmittance
+        self.depth = cl.Buffer(c, mf.READ_WRITE, 4 * self.items)  # each segment's own depth crossing
+
+    def pays(self, rays: int | None) -> bool:
+        """Whether a pass of ``rays`` (None: a listed pass, counted on the device) is launched
+        split; the kernel splits it only so far as the work items allow."""
+        return rays is None or 2 * rays <= self.items
+
+    def launch(self, timer: KernelTimer, name: str, kernel: cl.Kernel, pass_args: tuple, segments: int) -> None:
+        """The two launches of a split pass: the segments, then their compositing per ray."""
+        for resolve in (0, 1):
+            timer.launch(
+                "render_resolve" if resolve else name,
+                kernel,
+                (self.items, 1),
+                self.local,
+                *pass_args,
+                np.uint32(segments),
+                np.uint32(resolve),
+                self.part,
+                self.depth,
+            )

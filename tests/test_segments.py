@@ -1,0 +1,209 @@
+"""Rays split into segments (runtime/segments.py): the whole ray's picture, the exact depth.
+
+Bounds stated here: through a uniform slab (terminal nodes, composited in closed form) a split
+ray's colour, transmittance e^(-sigma d) and depth equal the whole ray's to float32 rounding,
+also where the depth lies in a segment behind another (marched again from the transmittance
+in front); through a varying field each segment's steps fall elsewhere, and a split frame
+stays within 0.01 of the whole frame's RGBA (step 0.5 voxel) and within 1 % of its depths, and
+with steps of 8 voxels errs no more than it against a fine march;
+a pass with more rays than work items traces whole rays, bit for bit the unsplit frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from test_instances import grid, matrix
+from test_render_scenes import build_full_tree
+
+import gv.runtime.segments as segments_module
+from gv.errors import GvInputError
+from gv.runtime.camera import Camera
+from gv.runtime.cli import build_parser
+from gv.runtime.instances import Instance
+from gv.runtime.renderer import Renderer
+from gv.runtime.segments import ray_segments
+from gv.runtime.settings import RenderSettings
+from gv.tools.sample import bake_sphere
+
+
+def blob(p: np.ndarray) -> np.ndarray:
+    r2 = np.sum((p - np.array([0.45, 0.55, 0.5])) ** 2, axis=-1)
+    return np.where(r2 < 0.12, np.exp(-r2 / 0.06) * (0.8 + 0.2 * np.sin(9.0 * p[..., 0])), 0.0)
+
+
+@pytest.fixture(scope="module")
+def blob_file(tmp_path_factory):
+    return build_full_tree(tmp_path_factory.mktemp("seg") / "blob.gvo", blob, depth=2, res=4)
+
+
+@pytest.fixture(scope="module")
+def slab_file(tmp_path_factory):
+    return build_full_tree(tmp_path_factory.mktemp("slab") / "slab.gvo", lambda p: np.full(p.shape[:-1], 0.5), depth=1)
+
+
+CAM = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=45)
+BASE = RenderSettings(density_scale=6.0, step_factor=0.5)
+
+
+def frame(r: Renderer, cam: Camera, w: int, h: int, s: RenderSettings, **kw):
+    r.render_until_converged(cam, w, h, s, **kw)
+    return r.render(cam, w, h, s, **kw)
+
+
+def assert_close_to(split, whole, rgba_tol: float = 0.01, depth_rel: float = 0.01) -> None:
+    assert np.isfinite(split.rgba).all()
+    assert np.abs(split.rgba - whole.rgba).max() <= rgba_tol
+    hit = np.isfinite(whole.depth)
+    assert np.array_equal(np.isfinite(split.depth), hit)
+    assert (np.abs(split.depth[hit] - whole.depth[hit]) <= depth_rel * whole.depth[hit]).all()
+
+
+@pytest.mark.parametrize("segments", [2, 3, 8])
+def test_a_slab_split_is_the_whole_ray_and_its_exact_depth(ctx, slab_file, segments: int) -> None:
+    # rays along z through the unit cube of density 0.5: a chord of 1, transmittance e^-1.5;
+    # the depth threshold 0.5 is reached at ln 2 / 1.5 = 0.462 into it, in a segment behind the
+    # first for every split here (the first ends at 1/2, 1/3, 1/8 of the chord)
+    cam = Camera((0.5, 0.5, 4.0), (0.5, 0.5, 0.0), ortho_height=0.8)
+    s = RenderSettings(density_scale=3.0, opacity_cutoff=1.0, depth_threshold=0.5)
+    with Renderer(ctx, slab_file, filter="sw") as r:
+        whole = frame(r, cam, 16, 16, s)
+        split = frame(r, cam, 16, 16, dataclasses.replace(s, ray_segments=segments))
+    assert "render_resolve" in split.stats.kernels and "render_resolve" not in whole.stats.kernels
+    np.testing.assert_allclose(split.rgba[..., 3], 1.0 - math.exp(-1.5), atol=2e-6)
+    np.testing.assert_allclose(split.rgba, whole.rgba, atol=2e-6)
+    np.testing.assert_allclose(split.depth, 3.0 + math.log(2.0) / 1.5, rtol=1e-5)
+    np.testing.assert_allclose(split.depth, whole.depth, rtol=1e-6)
+
+
+@pytest.mark.parametrize("segments", [2, 4, 8, 16])
+def test_a_varying_field_split_stays_close_to_the_whole_frame(ctx, blob_file, segments: int) -> None:
+    with Renderer(ctx, blob_file) as r:
+        whole = frame(r, CAM, 40, 32, BASE)
+        split = frame(r, CAM, 40, 32, dataclasses.replace(BASE, ray_segments=segments))
+    assert_close_to(split, whole)
+    assert split.stats.rays == whole.stats.rays
+    # a segment starts afresh: it marches at least the steps of its piece of the whole ray
+    assert split.stats.steps >= whole.stats.steps
+    assert (whole.rgba[..., 3] > 0.5).any() and (whole.rgba[..., 3] == 0).any()
+
+
+def test_long_steps_and_the_cutoff_split(ctx, blob_file) -> None:
+    """The fast preset's kind of settings: steps of 8 voxels refined by halving, opacity cutoff
+    0.98. A segment cannot know the opacity in front of it (it stops at its own cutoff, and
+    refines its steps as if nothing lay in front), and starts with a short step: against a
+    fine march, the split frame errs no more than the whole one."""
+    s = RenderSettings(density_scale=12.0, step_factor=8.0, lod_bias=0.5, opacity_cutoff=0.98, level_filter="nearest")
+    with Renderer(ctx, blob_file) as r:
+        fine = frame(r, CAM, 40, 32, dataclasses.replace(s, step_factor=0.1, opacity_cutoff=1.0))
+        whole = frame(r, CAM, 40, 32, s)
+        split = frame(r, CAM, 40, 32, dataclasses.replace(s, ray_segments=8))
+
+    def rmse(a) -> float:
+        return float(np.sqrt(np.mean((a.rgba - fine.rgba) ** 2)))
+
+    assert np.isfinite(split.rgba).all()
+    assert rmse(split) <= 1.05 * rmse(whole)
+    assert rmse(whole) > 0.01  # the steps are long enough to err
+
+
+def test_subsampled_frames_split_their_passes(ctx, blob_file) -> None:
+    s = dataclasses.replace(BASE, subsample=4, subsample_tolerance=0.1, subsample_passes="single")
+    with Renderer(ctx, blob_file) as r:
+        whole = frame(r, CAM, 48, 40, s)
+        split = frame(r, CAM, 48, 40, dataclasses.replace(s, ray_segments=4))
+    assert split.stats.kernels["render_resolve"][0] == 2  # the first pass and the listed one
+    assert_close_to(split, whole, rgba_tol=0.02)
+
+
+def test_more_rays_than_work_items_are_traced_whole(ctx, blob_file, monkeypatch) -> None:
+    """With one work item per compute unit, rounded to a work group (64 on this device), a
+    listed pass of more rays than that traces them whole, several to a work item: the frame
+    is the unsplit frame bit for bit; the first pass (more rays still) is not split at all."""
+    monkeypatch.setattr(segments_module, "SEGMENT_ITEMS_PER_COMPUTE_UNIT", 1)
+    s = dataclasses.replace(BASE, subsample=2, subsample_tolerance=0.0, subsample_passes="single")
+    with Renderer(ctx, blob_file) as r:
+        whole = frame(r, CAM, 48, 40, s)
+        split = frame(r, CAM, 48, 40, dataclasses.replace(s, ray_segments=8))
+        assert r._split().items < split.stats.rays - 24 * 20  # the listed pass outnumbers the items
+    assert "render_list" in split.stats.kernels
+    np.testing.assert_array_equal(split.rgba, whole.rgba)
+    np.testing.assert_array_equal(split.depth, whole.depth)
+    assert split.stats.steps == whole.stats.steps
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory):
+    return bake_sphere(tmp_path_factory.mktemp("inst") / "s.gvo", depth=3, radius=0.7, shell=0.3)
+
+
+@pytest.mark.parametrize("bvh", [False, True])
+def test_instances_split_along_the_ray(ctx, sphere, bvh: bool) -> None:
+    """27 overlapping rotated instances: each segment marches the instances it overlaps, in
+    the order of their entries, through the loop or the BVH."""
+    cam = Camera((3.5, 2.6, 4.4), (0.0, 0.0, 0.0), fov=40.0)
+    s = RenderSettings(density_scale=6.0, step_factor=0.25, opacity_cutoff=1.0)
+    frames = []
+    for segments in (1, 4):
+        with Renderer(ctx, sphere, cache_mb=64) as r:
+            r.set_instances(grid(3, 1.0), bvh=bvh)
+            frames.append(r.render_until_converged(cam, 40, 40, dataclasses.replace(s, ray_segments=segments)))
+    whole, split = frames
+    assert_close_to(split, whole, rgba_tol=0.02)
+    assert (whole.rgba[..., 3] > 0.5).any()
+
+
+def test_front_to_back_order_survives_the_split(ctx, sphere) -> None:
+    cam = Camera((0.0, 0.0, 6.0), (0.0, 0.0, 0.0), fov=20.0)
+    red = Instance(matrix((0.0, 0.0, 1.0), 0.5), color=(1.0, 0.0, 0.0))
+    blue = Instance(matrix((0.0, 0.0, -1.0), 0.5), color=(0.0, 0.0, 1.0))
+    s = RenderSettings(density_scale=6.0, step_factor=0.25, ray_segments=8)
+    for bvh in (False, True):
+        with Renderer(ctx, sphere, cache_mb=64) as r:
+            r.set_instances([blue, red], bvh=bvh)
+            centre = r.render_until_converged(cam, 16, 16, s).rgba[8, 8]
+        assert centre[0] > 2 * centre[2], bvh
+
+
+def test_depth_limits_and_colour_behind_split(ctx, blob_file) -> None:
+    """An occluder halfway into the volume on the left half, a colour behind: the split frame
+    stops its rays there and composites over the colour as the whole frame does."""
+    w, h = 40, 32
+    with Renderer(ctx, blob_file) as r:
+        plain = frame(r, CAM, w, h, BASE)
+        near = np.nanmin(np.where(np.isfinite(plain.depth), plain.depth, np.nan))
+        limit = np.full((h, w), np.inf, np.float32)
+        limit[:, : w // 2] = near + 0.15
+        behind = np.zeros((h, w, 4), np.float32)
+        behind[..., 1], behind[..., 3] = 0.5, 0.5
+        kw = {"depth_limit": limit, "color_in": behind}
+        whole = frame(r, CAM, w, h, BASE, **kw)
+        split = frame(r, CAM, w, h, dataclasses.replace(BASE, ray_segments=4), **kw)
+    assert_close_to(split, whole)
+    assert (split.depth[:, : w // 2] <= near + 0.15 + 1e-6).all()
+    assert np.isfinite(split.depth[:, : w // 2]).all()  # the limit where the opacity never got there
+    assert (split.rgba[..., 3] >= 0.5 - 1e-6).all()
+
+
+def test_a_traced_pixel_is_traced_whole(ctx, blob_file) -> None:
+    with Renderer(ctx, blob_file) as r:
+        r.render_until_converged(CAM, 40, 32, BASE)
+        whole = r.render(CAM, 40, 32, BASE, pixel=(20, 16))
+        split = r.render(CAM, 40, 32, dataclasses.replace(BASE, ray_segments=8), pixel=(20, 16))
+    assert "render_resolve" not in split.stats.kernels
+    assert split.trace is not None and whole.trace is not None and len(split.trace) > 0
+    np.testing.assert_array_equal(split.trace, whole.trace)
+
+
+def test_the_setting_and_its_auto() -> None:
+    assert ray_segments(0, "cpu") == 1 and ray_segments(0, "gpu") == segments_module.AUTO_RAY_SEGMENTS
+    assert ray_segments(5, "cpu") == 5
+    for bad in (-1, 17):
+        with pytest.raises(GvInputError, match=f"ray-segments {bad}: must be in 0..16"):
+            RenderSettings(ray_segments=bad)
+    parse = build_parser().parse_args
+    assert parse(["render", "f.gvo"]).ray_segments == 1
+    assert parse(["render", "f.gvo", "--ray-segments", "0"]).ray_segments == 0
