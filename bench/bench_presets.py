@@ -21,7 +21,8 @@ empty runs (runtime/empty_runs.py: empty nodes crossed a cube at a time, or one 
 ``--zero-blocks on,off`` times each with rays jumping the zero blocks of bricks and without
 (runtime/zero_blocks.py; "auto", the default, is the renderer's choice: on CPUs only).
 ``--ray-segments 1,0`` times each with its passes' rays whole and split (runtime/segments.py;
-0 is "auto"; default: the preset's own).
+0 is "auto"; default: the preset's own), ``--segment-items N`` with N work items a compute unit
+for a split pass instead of runtime/segments.py's.
 ``--reference-pixels N`` also measures each preset's last frame of each view against the
 analytic reference at N of its pixels (runtime/reference_sample.py: those outside the
 scene's cube exactly, a sample of the others with a 95 % interval), at the sweep's reference
@@ -54,6 +55,7 @@ from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.reference_sample import hypertexture_sample  # noqa: E402
+from gv.runtime import segments  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
 from gv.runtime.sweep_config import default_scenes  # noqa: E402
@@ -71,11 +73,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--empty-runs", default="on", help="on, off or on,off: empty runs in the node table")
     ap.add_argument("--zero-blocks", default="auto", help="auto, on, off or a list: zero-block jumps")
     ap.add_argument("--ray-segments", default=None, help="ray segments to time each preset with, e.g. 1,0")
+    ap.add_argument("--segment-items", type=int, default=None, help="work items a compute unit for split rays")
     ap.add_argument("--reference-pixels", type=int, default=0, help="judge each frame at N reference pixels a view")
     ap.add_argument("--reference-dir", default=None, help="keep (and reuse) the reference samples here")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="reference samples marched at once")
     ap.add_argument("--references-only", action="store_true", help="march and keep the reference samples, no frames")
     args = ap.parse_args(argv)
+    if args.segment_items:
+        segments.SEGMENT_ITEMS_PER_COMPUTE_UNIT = args.segment_items
     if args.references_only and not (args.reference_pixels > 0 and args.reference_dir):
         ap.error("--references-only needs --reference-pixels and --reference-dir")
     from gv.tools.hypertexture import bake

@@ -1,25 +1,31 @@
 #!/usr/bin/env bash
 # One device call for split rays (runtime/segments.py): the tests that draw with them on the
-# GPU, then the presets with whole rays and with ray_segments "auto" (0) at the sweep's size
-# and at large frames, judged against the analytic references at 16,384 sampled pixels a view
-# (carried in .refs/; missing ones are marched there and come back under $OUT/refs), then other
-# segment counts at 1920x1080. Results under $OUT.
+# GPU; with GV_BASE=DIR (an export of another commit, carried too), that commit's presets first,
+# the baseline of the whole rays' speed; the presets with whole rays and with ray_segments
+# "auto" (0) at the sweep's size and at large frames, judged against the analytic references at
+# 16,384 sampled pixels a view (carried in .refs/; missing ones are marched there and come back
+# under $OUT/refs); then "auto" with other work items a compute unit (GV_ITEMS). Results under
+# $OUT.
 #   bash bench/gpu-segments.sh    (after bench/fetch-gpu-wheels.sh here; carry .wheels, .refs)
 here=$(cd "$(dirname "$0")/.." && pwd)
-source "$here/bench/gpu-env.sh"
 out=${OUT:-$here/gpu-results}
 refs=${GV_REFS:-$here/.refs}
 mkdir -p "$out" "$refs"
+sizes=${GV_SIZES:-64x64,512x512,1920x1080,3840x2160}
+if [ -n "${GV_BASE:-}" ]; then
+    (source "$GV_BASE/bench/gpu-env.sh" && timeout "${GV_BASE_S:-150}" python3 "$GV_BASE/bench/bench_presets.py" \
+        --device nvidia --sizes "${GV_BASE_SIZES:-$sizes}" --frames 5 --json "$out/base.json" 2>&1 |
+        tee "$out/base.txt")
+fi
+source "$here/bench/gpu-env.sh"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
 timeout "${GV_TESTS_S:-120}" python3 -m pytest -q -p no:cacheprovider "$here/tests/test_segments.py" \
-    "$here/tests/test_subsample.py" "$here/tests/test_render_known.py" 2>&1 | tail -15 | tee "$out/tests.txt"
-timeout "${GV_PRESETS_S:-330}" python3 "$here/bench/bench_presets.py" --device nvidia \
-    --sizes "${GV_SIZES:-64x64,512x512,1920x1080,3840x2160}" --ray-segments "${GV_SEGMENTS:-1,0}" --frames 5 \
-    --reference-pixels 16384 --reference-dir "$refs" --jobs "$(nproc)" --json "$out/presets.json" 2>&1 |
-    tee "$out/presets.txt"
-cp -r "$refs" "$out/refs"
-if [ -n "${GV_MORE_SEGMENTS:-4,16}" ]; then
+    "$here/tests/test_subsample.py" "$here/tests/test_render_known.py" 2>&1 | tail -4 | tee "$out/tests.txt"
+timeout "${GV_PRESETS_S:-330}" python3 "$here/bench/bench_presets.py" --device nvidia --sizes "$sizes" \
+    --ray-segments "${GV_SEGMENTS:-1,0}" --frames 5 --reference-pixels 16384 --reference-dir "$refs" \
+    --jobs "$(nproc)" --json "$out/presets.json" 2>&1 | grep -v "^reference" | tee "$out/presets.txt"
+for items in ${GV_ITEMS:-}; do
     timeout "${GV_MORE_S:-120}" python3 "$here/bench/bench_presets.py" --device nvidia \
-        --sizes "${GV_MORE_SIZES:-1920x1080}" --ray-segments "${GV_MORE_SEGMENTS:-4,16}" --frames 5 \
-        --json "$out/presets-more.json" 2>&1 | tee "$out/presets-more.txt"
-fi
+        --sizes "${GV_MORE_SIZES:-64x64,1920x1080}" --ray-segments 0 --segment-items "$items" --frames 5 \
+        --json "$out/presets-items-$items.json" 2>&1 | tail -4 | tee "$out/presets-items-$items.txt"
+done

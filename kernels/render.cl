@@ -888,18 +888,24 @@ inline void gv_resolve_ray(GV_SCENE_PARAMS, __global const float *limit, __globa
     gv_write_pixel(P, color_in, rgba, depth, pixel, C, T, dep, gv_ray_limit(P, limit, pixel));
 }
 
-/* A pass traces one ray per work item (segments <= 1), or, where it has too few rays to fill
- * the device, splits each along its length into up to `segments` pieces traced side by side:
- * on GPUs a pass lasts at least as long as its longest ray. Split, the pass runs as two
- * launches over the same work items (a 1D range): the segments into seg_part / seg_depth, then
- * (resolve) one work item per ray composites them into the frame. */
+/* A pass traces one ray per work item, or, built with GV_SPLIT_RAYS (runtime/segments.py),
+ * where it has too few rays to fill the device, splits each along its length into up to
+ * `segments` pieces traced side by side: on GPUs a pass lasts at least as long as its longest
+ * ray. Split, the pass runs as two launches over the same work items (a 1D range): the
+ * segments into seg_part / seg_depth, then (resolve) one work item per ray composites them
+ * into the frame. The split is a build of its own: in the whole rays' kernel its code would
+ * cost registers, and large frames rays in flight. */
+#ifdef GV_SPLIT_RAYS
+#define GV_SPLIT_PARAMS , uint segments, uint resolve, __global float4 *seg_part, __global float *seg_depth
+#else
+#define GV_SPLIT_PARAMS
+#endif
 __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
                      GV_POOL_PARAMS, __global const gv_instance *instances, __global const gv_bvh_node *bvh,
                      __global const float *limit, __global const float4 *color_in, __global float4 *rgba,
                      __global float *depth, __global uint *slot_time, __global uchar *requests,
                      __global uint *counters, __global float *trace, __global const uint *pixel_list,
-                     uint pixel_stride, uint from_list, uint segments, uint resolve, __global float4 *seg_part,
-                     __global float *seg_depth)
+                     uint pixel_stride, uint from_list GV_SPLIT_PARAMS)
 {
     /* Hit/miss counters: GPUs sum them per work group first (one global atomic per group);
      * on CPUs (PoCL) a barrier costs more than the atomics it saves, twice the frame time. */
@@ -918,7 +924,8 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     R.steps = 0u;
     R.tracing = false;
     R.n_trace = 0u;
-    if (segments <= 1u) {
+#ifndef GV_SPLIT_RAYS
+    {
         /* which pixel: one of the grid, or one of the list */
         uint x, y;
         bool active;
@@ -950,7 +957,9 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
             if (R.tracing)
                 trace[0] = (float)R.n_trace;
         }
-    } else {
+    }
+#else
+    {
         /* the split is decided here, where the count of a listed pass is known: as many
          * segments a ray as the work items allow, none where the rays alone outnumber them
          * (then each work item traces whole rays, one after another) */
@@ -974,6 +983,7 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
                            gv_ray_pixel(P, pixel_list, pixel_stride, from_list, item), item * split, split, &R);
         }
     }
+#endif
     uint hits = R.hits, misses = R.misses, steps = R.steps;
 
 #ifdef GV_LOCAL_COUNTERS

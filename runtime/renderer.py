@@ -187,7 +187,7 @@ class Renderer:
 
     def _split(self) -> RaySegments:
         if self._segments is None:  # built on the first frame that splits its rays
-            self._segments = RaySegments(self.ctx, self._compute_units, self.local_size)
+            self._segments = RaySegments(self.ctx, self.cache.defines(), self._compute_units, self.local_size)
         return self._segments
 
     def _within_device_limit(self, w: int, h: int) -> tuple[int, int]:
@@ -326,19 +326,9 @@ class Renderer:
             )
             rays = None if listed is not None else -(-width // stride) * -(-height // stride)
             if split is not None and split.pays(rays):
-                split.launch(self.timer, name, self.kernel, pass_args, segments)
-                return
-            self.timer.launch(
-                name,
-                self.kernel,
-                gsize,
-                self.local_size,
-                *pass_args,
-                np.uint32(1),
-                np.uint32(0),
-                self._none,
-                self._none,
-            )
+                split.launch(self.timer, name, pass_args, segments)
+            else:
+                self.timer.launch(name, self.kernel, gsize, self.local_size, *pass_args)
 
         lw, lh = self.local_size
         kind = self.ctx.info.kind

@@ -19,6 +19,7 @@ import numpy as np
 import pyopencl as cl
 
 from gv.cl.device import GvContext
+from gv.cl.programs import build
 from gv.cl.timing import KernelTimer
 from gv.runtime.subsample import round_up
 
@@ -27,7 +28,7 @@ from gv.runtime.subsample import round_up
 AUTO_RAY_SEGMENTS = 8
 # work items of a split pass per compute unit: the rays' segments share them (a pass of more
 # rays than that is not split)
-SEGMENT_ITEMS_PER_COMPUTE_UNIT = 4096
+SEGMENT_ITEMS_PER_COMPUTE_UNIT = 512
 
 
 def ray_segments(setting: int, kind: str) -> int:
@@ -40,8 +41,12 @@ def ray_segments(setting: int, kind: str) -> int:
 class RaySegments:
     """The work items of a split pass and the buffers of their segments, for one renderer."""
 
-    def __init__(self, ctx: GvContext, compute_units: int, local_size: tuple[int, int]) -> None:
+    def __init__(
+        self, ctx: GvContext, defines: dict[str, object], compute_units: int, local_size: tuple[int, int]
+    ) -> None:
+        """``defines``: the render kernel's build (runtime/cache.py BrickCache.defines)."""
         self.ctx = ctx
+        self.kernel = cl.Kernel(build(ctx, "render.cl", defines | {"GV_SPLIT_RAYS": 1}), "render")
         self.local = (local_size[0] * local_size[1], 1)
         self.items = round_up(max(compute_units, 1) * SEGMENT_ITEMS_PER_COMPUTE_UNIT, self.local[0])
         c, mf = ctx.context, cl.mem_flags
@@ -53,12 +58,12 @@ class RaySegments:
         split; the kernel splits it only so far as the work items allow."""
         return rays is None or 2 * rays <= self.items
 
-    def launch(self, timer: KernelTimer, name: str, kernel: cl.Kernel, pass_args: tuple, segments: int) -> None:
+    def launch(self, timer: KernelTimer, name: str, pass_args: tuple, segments: int) -> None:
         """The two launches of a split pass: the segments, then their compositing per ray."""
         for resolve in (0, 1):
             timer.launch(
                 "render_resolve" if resolve else name,
-                kernel,
+                self.kernel,
                 (self.items, 1),
                 self.local,
                 *pass_args,

@@ -45,6 +45,13 @@ def slab_file(tmp_path_factory):
     return build_full_tree(tmp_path_factory.mktemp("slab") / "slab.gvo", lambda p: np.full(p.shape[:-1], 0.5), depth=1)
 
 
+@pytest.fixture(autouse=True)
+def room_to_split(monkeypatch):
+    """Work items enough to split every frame here on any device (a split pass has as many
+    as the device's compute units times this)."""
+    monkeypatch.setattr(segments_module, "SEGMENT_ITEMS_PER_COMPUTE_UNIT", 1 << 14)
+
+
 CAM = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=45)
 BASE = RenderSettings(density_scale=6.0, step_factor=0.5)
 
@@ -55,6 +62,7 @@ def frame(r: Renderer, cam: Camera, w: int, h: int, s: RenderSettings, **kw):
 
 
 def assert_close_to(split, whole, rgba_tol: float = 0.01, depth_rel: float = 0.01) -> None:
+    assert "render_resolve" in split.stats.kernels and "render_resolve" not in whole.stats.kernels
     assert np.isfinite(split.rgba).all()
     assert np.abs(split.rgba - whole.rgba).max() <= rgba_tol
     hit = np.isfinite(whole.depth)
@@ -105,6 +113,7 @@ def test_long_steps_and_the_cutoff_split(ctx, blob_file) -> None:
     def rmse(a) -> float:
         return float(np.sqrt(np.mean((a.rgba - fine.rgba) ** 2)))
 
+    assert "render_resolve" in split.stats.kernels
     assert np.isfinite(split.rgba).all()
     assert rmse(split) <= 1.05 * rmse(whole)
     assert rmse(whole) > 0.01  # the steps are long enough to err
@@ -129,7 +138,7 @@ def test_more_rays_than_work_items_are_traced_whole(ctx, blob_file, monkeypatch)
         whole = frame(r, CAM, 48, 40, s)
         split = frame(r, CAM, 48, 40, dataclasses.replace(s, ray_segments=8))
         assert r._split().items < split.stats.rays - 24 * 20  # the listed pass outnumbers the items
-    assert "render_list" in split.stats.kernels
+    assert split.stats.kernels["render_resolve"][0] == 1  # the listed pass's; the first is whole
     np.testing.assert_array_equal(split.rgba, whole.rgba)
     np.testing.assert_array_equal(split.depth, whole.depth)
     assert split.stats.steps == whole.stats.steps
@@ -164,8 +173,9 @@ def test_front_to_back_order_survives_the_split(ctx, sphere) -> None:
     for bvh in (False, True):
         with Renderer(ctx, sphere, cache_mb=64) as r:
             r.set_instances([blue, red], bvh=bvh)
-            centre = r.render_until_converged(cam, 16, 16, s).rgba[8, 8]
-        assert centre[0] > 2 * centre[2], bvh
+            res = r.render_until_converged(cam, 16, 16, s)
+        assert "render_resolve" in res.stats.kernels
+        assert res.rgba[8, 8, 0] > 2 * res.rgba[8, 8, 2], bvh
 
 
 def test_depth_limits_and_colour_behind_split(ctx, blob_file) -> None:
