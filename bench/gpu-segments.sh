@@ -12,12 +12,13 @@ out=${OUT:-$here/gpu-results}
 refs=${GV_REFS:-$here/.refs}
 mkdir -p "$out" "$refs"
 sizes=${GV_SIZES:-64x64,512x512,1920x1080,3840x2160}
+source "$here/bench/gpu-env.sh"  # installs the carried wheels, which the baseline's set-up then finds
 if [ -n "${GV_BASE:-}" ]; then
     (source "$GV_BASE/bench/gpu-env.sh" && timeout "${GV_BASE_S:-150}" python3 "$GV_BASE/bench/bench_presets.py" \
         --device nvidia --sizes "${GV_BASE_SIZES:-$sizes}" --frames 5 --json "$out/base.json" 2>&1 |
-        tee "$out/base.txt")
+        tail -9 | tee "$out/base.txt")
+    source "$here/bench/gpu-env.sh"  # this checkout's gv again
 fi
-source "$here/bench/gpu-env.sh"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
 timeout "${GV_TESTS_S:-120}" python3 -m pytest -q -p no:cacheprovider "$here/tests/test_segments.py" \
     "$here/tests/test_subsample.py" "$here/tests/test_render_known.py" 2>&1 | tail -4 | tee "$out/tests.txt"
