@@ -16,7 +16,7 @@ source "$here/bench/gpu-env.sh"  # installs the carried wheels, which the baseli
 if [ -n "${GV_BASE:-}" ]; then
     (source "$GV_BASE/bench/gpu-env.sh" && timeout "${GV_BASE_S:-150}" python3 "$GV_BASE/bench/bench_presets.py" \
         --device nvidia --sizes "${GV_BASE_SIZES:-$sizes}" --frames 5 --json "$out/base.json" 2>&1 |
-        tail -9 | tee "$out/base.txt")
+        tee "$out/base.txt")
     source "$here/bench/gpu-env.sh"  # this checkout's gv again
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
