@@ -84,7 +84,7 @@ def plot(result: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter
 
-    from gv.runtime.sweep_config import RENDER_KNOBS
+    from gv.runtime.sweep_config import knob_values
     from gv.runtime.tradeoff import pareto_front
 
     scenes = list(dict.fromkeys(r["scene"] for r in result["rows"]))
@@ -93,7 +93,7 @@ def plot(result: dict, path: Path) -> None:
         groups: dict[tuple, list[dict]] = {}
         for r in result["rows"]:
             if r["group"] == "grid" and r["scene"] == scene:
-                groups.setdefault(tuple(r[k] for k in RENDER_KNOBS), []).append(r)
+                groups.setdefault(knob_values(r), []).append(r)
         pts = [(1e3 * sum(r["seconds"] for r in g), max(r["rmse"] for r in g)) for g in groups.values()]
         ax.scatter(*zip(*pts, strict=True), s=14, c="0.6", label="grid (worst view)")
         if all("pixel_rmse" in r for g in groups.values() for r in g):
@@ -102,8 +102,7 @@ def plot(result: dict, path: Path) -> None:
         front = sorted(pareto_front(pts), key=lambda i: pts[i][0])
         ax.plot([pts[i][0] for i in front], [pts[i][1] for i in front], "r.-", label="Pareto front")
         for name, p in result["presets"].items():
-            key = tuple(p["settings"][k] for k in RENDER_KNOBS)
-            g = groups.get(key)
+            g = groups.get(knob_values(p["settings"]))
             if g:
                 x, y = 1e3 * sum(r["seconds"] for r in g), max(r["rmse"] for r in g)
                 ax.scatter([x], [y], s=60, marker="*", zorder=3)
@@ -139,14 +138,15 @@ def preset_table(result: dict) -> str:
     presets = result["presets"].values()
     pixel = all("worst_pixel_psnr" in p for p in presets)
     sampled = all("worst_psnr_low" in p for p in presets)
-    head = f"{'preset':<9} {'step':>6} {'lod':>6} {'cutoff':>7} {'levels':>7} {'sub':>13} {'filter':>6} {'ms':>9}"
+    head = f"{'preset':<9} {'step':>6} {'lod':>6} {'cutoff':>7} {'levels':>7} {'sub':>13} {'split':>5} {'filter':>6}"
+    head += f" {'ms':>9}"
     head += f" {'worst dB':>9}" + (f" {'low dB':>7}" if sampled else "")
     lines = [head + (f" {'pixel-mean dB':>13}" if pixel else "")]
     for name, p in result["presets"].items():
         s = p["settings"]
         lines.append(
             f"{name:<9} {s['step_factor']:6.3g} {s['lod_bias']:6.3g} {s['opacity_cutoff']:7.4g} "
-            f"{s['level_filter']:>7} {_subsample(s):>13} {s['filter']:>6} "
+            f"{s['level_filter']:>7} {_subsample(s):>13} {s.get('ray_segments', 1) or 'auto':>5} {s['filter']:>6} "
             f"{1e3 * p['seconds']:9.2f} {p['worst_psnr']:9.2f}"
             + (f" {p['worst_psnr_low']:7.2f}" if sampled else "")
             + (f" {p['worst_pixel_psnr']:13.2f}" if pixel else "")

@@ -15,6 +15,7 @@ to the configuration; without scenes: the torus and nebula scenes of default_sce
     subsample_tolerance = [0.1]
     subsample_depth_tolerance = [0.05]
     subsample_passes = ["auto"]   # "levels", "single" (runtime/settings.py)
+    ray_segments = [1, 0]         # rays split where a pass cannot fill a GPU (0: auto; runtime/segments.py)
     filter = ["sw", "hw"]         # the first is the one the grid uses
     cache_mb = [256.0, 2.0]       # the first is the one the grid uses
     brick = [8, 16]               # bake knobs; the first value of each is the grid's bake
@@ -35,12 +36,21 @@ from pathlib import Path
 from typing import Any
 
 from gv.errors import GvInputError
-from gv.runtime.settings import LEVEL_FILTERS, SUBSAMPLE_PASSES, SUBSAMPLES
+from gv.runtime.settings import LEVEL_FILTERS, MAX_RAY_SEGMENTS, SUBSAMPLE_PASSES, SUBSAMPLES, RenderSettings
 
 RENDER_KNOBS = (
     *("step_factor", "lod_bias", "opacity_cutoff", "level_filter"),
     *("subsample", "subsample_tolerance", "subsample_depth_tolerance", "subsample_passes"),
+    "ray_segments",
 )
+
+
+def knob_values(settings: dict) -> tuple:
+    """A configuration's render knobs in RENDER_KNOBS order; a knob newer than the results
+    read (a sweep's JSON) takes its default."""
+    return tuple(settings.get(k, getattr(RenderSettings, k)) for k in RENDER_KNOBS)
+
+
 SUBSAMPLE_ONLY = ("subsample_tolerance", "subsample_depth_tolerance", "subsample_passes")  # unused at stride 1
 OTHER_KNOBS = ("filter", "cache_mb", "brick", "max_depth", "early_termination")
 BAKE_KNOBS = ("brick", "max_depth", "early_termination")
@@ -60,6 +70,7 @@ class SweepConfig:
     subsample_tolerance: tuple[float, ...] = (0.05,)  # with a stride of 1, only the first is used
     subsample_depth_tolerance: tuple[float, ...] = (0.05,)  # likewise
     subsample_passes: tuple[str, ...] = ("auto",)  # likewise
+    ray_segments: tuple[int, ...] = (1,)  # 1: whole rays (runtime/segments.py)
     filter: tuple[str, ...] = ("sw", "hw")
     cache_mb: tuple[float, ...] = (256.0, 2.0)
     brick: tuple[int, ...] = (8, 16)
@@ -103,6 +114,8 @@ class SweepConfig:
             )
         if any(p not in SUBSAMPLE_PASSES for p in self.subsample_passes):
             raise GvInputError(f"subsample_passes: each must be one of {SUBSAMPLE_PASSES}, got {self.subsample_passes}")
+        if any(not 0 <= n <= MAX_RAY_SEGMENTS for n in self.ray_segments):
+            raise GvInputError(f"ray_segments: each must be in 0..{MAX_RAY_SEGMENTS}, got {self.ray_segments}")
         if any(b not in (8, 16) for b in self.brick):
             raise GvInputError(f"brick: each must be 8 or 16, got {self.brick}")
         if self.frames < 1:

@@ -56,7 +56,7 @@ from gv.runtime.reference import (
 )
 from gv.runtime.reference_sample import ReferenceSample, file_sample, hypertexture_sample
 from gv.runtime.settings import RenderSettings
-from gv.runtime.sweep_config import BAKE_KNOBS, OTHER_KNOBS, RENDER_KNOBS, FileScene, SweepConfig
+from gv.runtime.sweep_config import BAKE_KNOBS, OTHER_KNOBS, RENDER_KNOBS, FileScene, SweepConfig, knob_values
 from gv.runtime.view_report import view_report
 
 
@@ -284,16 +284,12 @@ def _summary(rows: list[dict]) -> str:
     return f"{1e3 * sum(r['seconds'] for r in rows):.3f} ms, worst {min(r['psnr'] for r in rows):.2f} dB"
 
 
-def _settings_key(row: dict) -> tuple:
-    return tuple(row[k] for k in RENDER_KNOBS)
-
-
 def choose_presets(rows: list[dict], cfg: SweepConfig) -> tuple[dict, list[dict]]:
     """The grid's configurations (worst PSNR, total time, Pareto flag) and the three presets."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         if r["group"] == "grid":
-            groups.setdefault(_settings_key(r), []).append(r)
+            groups.setdefault(knob_values(r), []).append(r)
     configs = [
         {"settings": dict(zip(RENDER_KNOBS, key, strict=True)), "seconds": sum(r["seconds"] for r in g)}
         | {"steps": sum(r["steps"] for r in g)}
@@ -336,8 +332,8 @@ def goals(rows: list[dict], presets: dict, scenes: list[str]) -> dict:
     for scene in scenes:
         per = {}
         for name, p in presets.items():
-            key = tuple(p["settings"][k] for k in RENDER_KNOBS)
-            g = [r for r in rows if r["group"] == "grid" and r["scene"] == scene and _settings_key(r) == key]
+            key = knob_values(p["settings"])
+            g = [r for r in rows if r["group"] == "grid" and r["scene"] == scene and knob_values(r) == key]
             per[name] = {"seconds": sum(r["seconds"] for r in g), "worst_psnr": min(r["psnr"] for r in g)}
             per[name]["steps"] = sum(r["steps"] for r in g)
             if "pixel_psnr" in g[0]:

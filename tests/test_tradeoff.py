@@ -26,7 +26,7 @@ from gv.runtime.presets import PRESETS
 from gv.runtime.reference import image_errors, march, pixel_average, reference_gvo, reference_hypertexture
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
-from gv.runtime.sweep_config import FileScene, SweepConfig, default_scenes, load_config
+from gv.runtime.sweep_config import FileScene, SweepConfig, default_scenes, knob_values, load_config
 from gv.runtime.tradeoff import RENDER_KNOBS, Sweep, choose_presets, pareto_front
 
 RMSE_45DB = 10 ** (-45 / 20)
@@ -95,7 +95,7 @@ def test_presets_are_the_fastest_reaching_each_target() -> None:
             rmse = 10 ** (-(psnr - view) / 20)
             rows.append({"group": "grid", "step_factor": float(i), "lod_bias": 1.0, "opacity_cutoff": 0.99}
                         | {"level_filter": "linear", "subsample": 1, "subsample_tolerance": 0.05}
-                        | {"subsample_depth_tolerance": 0.05, "subsample_passes": "auto"}
+                        | {"subsample_depth_tolerance": 0.05, "subsample_passes": "auto", "ray_segments": 1}
                         | {"seconds": sec / 2, "psnr": psnr - view, "rmse": rmse, "max_error": rmse}
                         | {"bytes_streamed": 0, "steps": 100})  # fmt: skip
     presets, configs = choose_presets(rows, cfg)
@@ -335,6 +335,18 @@ def test_the_grid_measures_a_stride_of_one_once() -> None:
     assert len({tuple(c.values()) for c in grid}) == len(grid)
     with pytest.raises(GvInputError, match="subsample_passes: each must be one of"):
         SweepConfig(subsample_passes=("twice",))
+
+
+def test_split_rays_are_a_knob_of_the_grid() -> None:
+    cfg = SweepConfig(step_factor=(2.0,), lod_bias=(0.5,), opacity_cutoff=(0.99,), level_filter=("nearest",))
+    assert [c["ray_segments"] for c in cfg.grid()] == [1]
+    grid = dataclasses.replace(cfg, ray_segments=(1, 0, 4)).grid()
+    assert [c["ray_segments"] for c in grid] == [1, 0, 4]
+    with pytest.raises(GvInputError, match=r"ray_segments: each must be in 0..16, got \(1, 17\)"):
+        SweepConfig(ray_segments=(1, 17))
+    # results written before the knob existed read as whole rays
+    old = {k: v for k, v in grid[0].items() if k != "ray_segments"}
+    assert knob_values(old) == knob_values(grid[0])
 
 
 def _small_sweep(tmp_path: Path, name: str, extra: str) -> dict:
