@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # One device call for split rays (runtime/segments.py): the tests that draw with them on the
-# GPU; with GV_BASE=DIR (an export of another commit, carried too), that commit's presets first,
-# the baseline of the whole rays' speed; the presets with whole rays and with ray_segments
-# "auto" (0) at the sweep's size and at large frames, judged against the analytic references at
-# 16,384 sampled pixels a view (carried in .refs/; missing ones are marched there and come back
-# under $OUT/refs); then "auto" with other work items a compute unit (GV_ITEMS). Results under
-# $OUT.
+# GPU; with GV_BASE=DIR (an export of another commit, carried too), that commit's presets
+# first, the baseline of the whole rays' speed; the presets as they are (GV_SEGMENTS=1,0: each
+# with whole rays and with ray_segments "auto") at the sweep's size and at large frames, judged
+# against the analytic references at 16,384 sampled pixels a view (carried in .refs/; missing
+# ones are marched there); then "auto" with other work items a compute unit (GV_ITEMS), and the
+# sweep of GV_SWEEP (a configuration under bench/). Results under $OUT.
 #   bash bench/gpu-segments.sh    (after bench/fetch-gpu-wheels.sh here; carry .wheels, .refs)
 here=$(cd "$(dirname "$0")/.." && pwd)
 out=${OUT:-$here/gpu-results}
@@ -23,10 +23,14 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 timeout "${GV_TESTS_S:-120}" python3 -m pytest -q -p no:cacheprovider "$here/tests/test_segments.py" \
     "$here/tests/test_subsample.py" "$here/tests/test_render_known.py" 2>&1 | tail -4 | tee "$out/tests.txt"
 timeout "${GV_PRESETS_S:-330}" python3 "$here/bench/bench_presets.py" --device nvidia --sizes "$sizes" \
-    --ray-segments "${GV_SEGMENTS:-1,0}" --frames 5 --reference-pixels 16384 --reference-dir "$refs" \
+    ${GV_SEGMENTS:+--ray-segments "$GV_SEGMENTS"} --frames 5 --reference-pixels 16384 --reference-dir "$refs" \
     --jobs "$(nproc)" --json "$out/presets.json" 2>&1 | grep -v "^reference" | tee "$out/presets.txt"
 for items in ${GV_ITEMS:-}; do
     timeout "${GV_MORE_S:-120}" python3 "$here/bench/bench_presets.py" --device nvidia \
         --sizes "${GV_MORE_SIZES:-64x64,1920x1080}" --ray-segments 0 --segment-items "$items" --frames 5 \
         --json "$out/presets-items-$items.json" 2>&1 | tail -4 | tee "$out/presets-items-$items.txt"
 done
+if [ -n "${GV_SWEEP:-}" ]; then
+    timeout "${GV_SWEEP_S:-240}" python3 -m gv.runtime.cli tradeoff "$here/$GV_SWEEP" --device nvidia \
+        --out "$out/sweep" 2>&1 | grep -v " grid " | tee "$out/sweep.txt"
+fi

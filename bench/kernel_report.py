@@ -81,7 +81,11 @@ def main(argv: list[str] | None = None) -> int:
         f = resolve_filter(ctx, "auto")
         with Renderer(ctx, path, cache_mb=FULL.cache_mb[0], filter=f) as r:
             compiler_report(ctx, r, out)
-            plans = {"fast traced": dict(PRESETS["fast"], subsample=1), "accurate": dict(PRESETS["accurate"])}
+            # whole rays: the report times the longest ray's steps
+            plans = {
+                "fast traced": dict(PRESETS["fast"], subsample=1),
+                "accurate": dict(PRESETS["accurate"], ray_segments=1),
+            }
             for width, height in sizes:
                 for view in FULL.views[:2]:
                     cam = orbit(*view)

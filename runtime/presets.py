@@ -82,6 +82,7 @@ PRESETS: dict[str, dict[str, object]] = {
         "lod_bias": 0.25,
         "opacity_cutoff": 0.98,
         "level_filter": "nearest",
+        "ray_segments": 0,  # split where a pass cannot fill a GPU (whole rays on CPUs)
         "filter": "auto",
     },
     # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66); in the suite's sweep 63.82 ms, 6.95x the
@@ -93,6 +94,7 @@ PRESETS: dict[str, dict[str, object]] = {
         "lod_bias": 0.25,
         "opacity_cutoff": 0.995,
         "level_filter": "nearest",
+        "ray_segments": 0,
         "filter": "auto",
     },
 }
