@@ -48,6 +48,15 @@ on an H100 (bench/tradeoff_gpu.toml) picked (2, 0.7, 0.98, nearest) traced for f
 2.9-3.1x the accurate preset's speed at 64x64; the
 presets keep the CPU sweep's settings, whose errors the H100 measured the same to 0.02 dB.
 
+The accurate and balanced presets set ``ray_segments`` "auto" (0): where a pass has too few rays
+to fill a GPU, each ray is traced as up to 8 segments side by side (runtime/segments.py; CPUs
+trace whole rays, so the sweep's figures above stand). On an H100 the accurate preset's 64x64
+views then took 0.306 / 0.406 ms (torus / nebula) against 0.596 / 0.707 whole, at 45.35 / 49.19
+dB; the fast preset's short rays of long steps gain nothing from it (0.238 / 0.267 ms whole,
+0.232 / 0.281 split) and it keeps whole rays. From 512x512 up no pass of the accurate preset is
+split. With the split, the GPU's fast preset is 1.3-1.5x quicker than the accurate one at 64x64
+(bench/RESULTS.md).
+
 At large frames a pixel is finer than the bakes' finest voxel, and every preset errs far less
 than its target: against the analytic references at sampled pixels (runtime/reference_sample.py,
 H200) the fast preset measures 45.3-46.7 dB from 1920x1080 to 3840x2160 and the accurate one
