@@ -294,6 +294,11 @@ typedef struct {
     float T;      /* transmittance so far */
     float3 C;     /* premultiplied colour so far */
     float depth;  /* distance where 1 - T first reached the threshold, or +inf */
+#ifdef GV_SPLIT_RAYS
+    /* a segment of a split ray: its optical depth and rungs (gv_segment, render_types.h) */
+    float tau, tau_end, rung_unit; /* rung_unit: -ln(1 - threshold) / GV_RUNGS */
+    float rung[GV_RUNGS + 1];
+#endif
 } gv_accum;
 
 /* Composite a segment of constant extinction sigma and transmittance trans = exp(-sigma ds):
@@ -307,6 +312,19 @@ inline void gv_composite_seg(gv_accum *acc, float sigma, float ds, float trans, 
     }
     acc->C += acc->T * alpha * c;
     acc->T *= 1.0f - alpha;
+#ifdef GV_SPLIT_RAYS
+    float before = acc->tau, after = before + sigma * ds;
+    if (after > before) {
+        if (before == 0.0f)
+            acc->rung[0] = t_start;
+        /* the rungs this step climbs, each where the optical depth reaches it inside the step */
+        for (uint m = (uint)fmin(before / acc->rung_unit, (float)GV_RUNGS) + 1u;
+             m <= GV_RUNGS && (float)m * acc->rung_unit <= after; ++m)
+            acc->rung[m] = t_start + clamp(((float)m * acc->rung_unit - before) / sigma, 0.0f, ds);
+        acc->tau = after;
+        acc->tau_end = t_start + ds;
+    }
+#endif
 }
 
 inline void gv_composite(gv_accum *acc, float sigma, float ds, float3 c, float t_start, float thr)
@@ -815,7 +833,7 @@ inline float2 gv_ray_extent(GV_SCENE_PARAMS, float3 o, float3 d, float tlim)
 /* Segment k of `count` of a ray of extent e: [wa, wb) of an even split of the extent, the
  * first from -inf and the last to +inf (together they cover the ray). (+inf, +inf), nothing,
  * for all but the first where the extent is empty. */
-inline float2 gv_segment(float2 e, uint k, uint count)
+inline float2 gv_segment_window(float2 e, uint k, uint count)
 {
     if (!(e.x < e.y))
         return k == 0u ? (float2)(-INFINITY, INFINITY) : (float2)(INFINITY);
@@ -838,65 +856,81 @@ inline void gv_pixel_ray(GV_SCENE_PARAMS, __global const float *limit, __global 
     gv_write_pixel(P, color_in, rgba, depth, pixel, R->acc.C, R->acc.T, R->acc.depth, tlim);
 }
 
-/* Segment k of the pixel's ray split in `count`, composited from transmittance T: R->acc. */
-inline void gv_segment_ray(GV_SCENE_PARAMS, __global const float *limit, uint pixel, uint k, uint count, float T,
-                           gv_ray_state *R)
+#ifdef GV_SPLIT_RAYS
+/* Segment k of the pixel's ray split in `count`, into its record. */
+inline void gv_segment_ray(GV_SCENE_PARAMS, __global const float *limit, uint pixel, uint k, uint count,
+                           __global gv_segment *out, gv_ray_state *R)
 {
     float3 o, d;
     gv_camera_ray(P, pixel % P->width, pixel / P->width, &o, &d);
     float tlim = gv_ray_limit(P, limit, pixel);
-    float2 w = gv_segment(gv_ray_extent(GV_SCENE_ARGS, o, d, tlim), k, count);
-    gv_start(&R->acc, T);
+    float2 w = gv_segment_window(gv_ray_extent(GV_SCENE_ARGS, o, d, tlim), k, count);
+    gv_start(&R->acc, 1.0f);
+    R->acc.tau = 0.0f;
+    R->acc.tau_end = INFINITY;
+    R->acc.rung_unit = -log(1.0f - P->depth_threshold) / (float)GV_RUNGS;
+    for (uint m = 0u; m <= GV_RUNGS; ++m)
+        R->acc.rung[m] = INFINITY;
     R->anchor.level = GV_NONE;
     if (w.x < w.y)
         gv_trace_ray(GV_SCENE_ARGS, o, d, w.x, fmin(tlim, w.y), R);
+    out->part = (float4)(R->acc.C, R->acc.T);
+    out->depth = R->acc.depth;
+    out->tau = R->acc.tau;
+    out->tau_end = R->acc.tau_end;
+    for (uint m = 0u; m <= GV_RUNGS; ++m)
+        out->rung[m] = R->acc.rung[m];
 }
 
-/* A pixel's segments composited in order, up to the opacity cutoff. The depth is the crossing
- * of the first segment that takes the opacity to the threshold: the segment's own where
- * nothing lay in front of it, else found by marching that segment again from the
- * transmittance in front of it (its own crossing assumed a clear path up to it). */
-inline void gv_resolve_ray(GV_SCENE_PARAMS, __global const float *limit, __global const float4 *color_in,
-                           __global float4 *rgba, __global float *depth, __global const float4 *seg_part,
-                           __global const float *seg_depth, uint pixel, uint first, uint count, gv_ray_state *R)
+/* Where a segment's optical depth reaches tau (in front of it, the rest of the threshold's):
+ * between the rungs about it, linear in the optical depth, as within a step of one extinction
+ * (exact where both rungs lie in one such stretch; else off by less than their distance). */
+inline float gv_rung_depth(__global const gv_segment *g, float tau, float unit)
 {
-    float T = 1.0f, T_fix = 1.0f, dep = INFINITY;
+    uint m = min((uint)(tau / unit), GV_RUNGS - 1u);
+    float lo_t = g->rung[m], lo_tau = (float)m * unit;
+    /* above the last rung it reached: up to where its optical depth ends */
+    bool top = isinf(g->rung[m + 1u]);
+    float hi_t = top ? g->tau_end : g->rung[m + 1u], hi_tau = top ? g->tau : (float)(m + 1u) * unit;
+    if (isinf(lo_t))
+        return hi_t;
+    return lo_t + (hi_t - lo_t) * clamp((tau - lo_tau) / fmax(hi_tau - lo_tau, 1e-30f), 0.0f, 1.0f);
+}
+
+/* A pixel's segments composited in order, up to the opacity cutoff. The depth is in the first
+ * segment that takes the opacity to the threshold: its own crossing where nothing lay in front
+ * of it, else read off its rungs for the transmittance in front. */
+inline void gv_resolve_ray(__constant gv_render_params *P, __global const float *limit,
+                           __global const float4 *color_in, __global float4 *rgba, __global float *depth,
+                           __global const gv_segment *seg, uint pixel, uint count)
+{
+    float T = 1.0f, dep = INFINITY;
     float3 C = (float3)(0.0f);
-    uint k_fix = GV_NONE;
     for (uint k = 0u; k < count; ++k) {
-        float4 part = seg_part[first + k];
-        if (isinf(dep) && k_fix == GV_NONE && 1.0f - T * part.w >= P->depth_threshold) {
-            float own = seg_depth[first + k];
-            if (T == 1.0f && !isinf(own)) {
-                dep = own;
-            } else {
-                k_fix = k;
-                T_fix = T;
-            }
+        __global const gv_segment *g = seg + k;
+        float4 part = g->part;
+        if (isinf(dep) && 1.0f - T * part.w >= P->depth_threshold) {
+            float unit = -log(1.0f - P->depth_threshold) / (float)GV_RUNGS;
+            /* the optical depth left to the threshold: all of it (T = 1) is the segment's own */
+            dep = T == 1.0f && !isinf(g->depth) ? g->depth : gv_rung_depth(g, unit * (float)GV_RUNGS + log(T), unit);
         }
         C += T * part.xyz;
         T *= part.w;
         if (1.0f - T >= P->opacity_cutoff)
             break;
     }
-    if (k_fix != GV_NONE) {
-        gv_segment_ray(GV_SCENE_ARGS, limit, pixel, k_fix, count, T_fix, R);
-        /* where the march again misses it (its steps refine with the transmittance), the
-         * segment's own crossing, which lies behind it */
-        dep = isinf(R->acc.depth) ? seg_depth[first + k_fix] : R->acc.depth;
-    }
     gv_write_pixel(P, color_in, rgba, depth, pixel, C, T, dep, gv_ray_limit(P, limit, pixel));
 }
+#endif
 
 /* A pass traces one ray per work item, or, built with GV_SPLIT_RAYS (runtime/segments.py),
  * where it has too few rays to fill the device, splits each along its length into up to
  * `segments` pieces traced side by side: on GPUs a pass lasts at least as long as its longest
  * ray. Split, the pass runs as two launches over the same work items (a 1D range): the
- * segments into seg_part / seg_depth, then (resolve) one work item per ray composites them
- * into the frame. The split is a build of its own: in the whole rays' kernel its code would
+ * segments into seg, then (resolve) one work item per ray composites them into the frame. The split is a build of its own: in the whole rays' kernel its code would
  * cost registers, and large frames rays in flight. */
 #ifdef GV_SPLIT_RAYS
-#define GV_SPLIT_PARAMS , uint segments, uint resolve, __global float4 *seg_part, __global float *seg_depth
+#define GV_SPLIT_PARAMS , uint segments, uint resolve, __global gv_segment *seg
 #else
 #define GV_SPLIT_PARAMS
 #endif
@@ -972,15 +1006,12 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
                              gv_ray_pixel(P, pixel_list, pixel_stride, from_list, r), &R);
         } else if (!resolve) {
             uint r = item / split, k = item % split;
-            if (r < rays) {
+            if (r < rays)
                 gv_segment_ray(GV_SCENE_ARGS, limit, gv_ray_pixel(P, pixel_list, pixel_stride, from_list, r), k,
-                               split, 1.0f, &R);
-                seg_part[item] = (float4)(R.acc.C, R.acc.T);
-                seg_depth[item] = R.acc.depth;
-            }
+                               split, seg + item, &R);
         } else if (item < rays) {
-            gv_resolve_ray(GV_SCENE_ARGS, limit, color_in, rgba, depth, seg_part, seg_depth,
-                           gv_ray_pixel(P, pixel_list, pixel_stride, from_list, item), item * split, split, &R);
+            gv_resolve_ray(P, limit, color_in, rgba, depth, seg + item * split,
+                           gv_ray_pixel(P, pixel_list, pixel_stride, from_list, item), split);
         }
     }
 #endif

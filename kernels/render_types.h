@@ -33,6 +33,21 @@ typedef struct {
     uint pad0, pad1, pad2; /* the float4 members align the struct to 16 bytes on every device */
 } gv_render_params;
 
+/* One segment of a split ray (runtime/segments.py), as the compositing pass reads it. A
+ * segment does not know the transmittance in front of it, so besides its own depth crossing
+ * it keeps where its optical depth first reached each of GV_RUNGS even parts of the depth
+ * threshold's, -ln(1 - depth_threshold): the depth for any transmittance in front is read off
+ * them. Host twin: gv.runtime.structs.SEGMENT_DTYPE. */
+#define GV_RUNGS 32
+typedef struct {
+    float4 part;   /* premultiplied colour, transmittance */
+    float depth;   /* where its own opacity reached the threshold (nothing in front), or +inf */
+    float tau;     /* its optical depth */
+    float tau_end; /* where its last absorbing step ended */
+    float rung[GV_RUNGS + 1]; /* rung[m]: where its optical depth first reached m / GV_RUNGS of the
+                                * threshold's; rung[0]: where it first rose above 0; +inf: never */
+} gv_segment;
+
 /* --pixel trace: one record of GV_TRACE_FIELDS floats per event, the count in element 0. */
 #define GV_TRACE_FIELDS 10
 #define GV_TRACE_MAX 4096

@@ -83,6 +83,7 @@ PRESETS: dict[str, dict[str, object]] = {
         "subsample_tolerance": 0.3,
         "subsample_depth_tolerance": 0.1,
         "subsample_fit": True,  # on GPUs subsampling pays only where the frame fills the device
+        "ray_segments": 0,  # split where a pass cannot fill a GPU (whole rays on CPUs)
         "filter": "auto",
     },
     # 42.5 ms, 38.20 dB (torus 38.20, nebula 41.22)
@@ -91,7 +92,7 @@ PRESETS: dict[str, dict[str, object]] = {
         "lod_bias": 0.25,
         "opacity_cutoff": 0.98,
         "level_filter": "nearest",
-        "ray_segments": 0,  # split where a pass cannot fill a GPU (whole rays on CPUs)
+        "ray_segments": 0,
         "filter": "auto",
     },
     # 67.0 ms, 45.22 dB (torus 45.22, nebula 48.66); in the suite's sweep 63.82 ms, 6.95x the

@@ -8,9 +8,11 @@ composite them in order (kernels/render.cl): front-to-back compositing is associ
 colour and transmittance are those of the whole ray, up to where each segment's steps fall. A
 segment cannot stop at the opacity cutoff reached in front of it, so a split pass does more
 work in all; it pays only where the device has room for it, and the kernel splits a pass only
-so far as its work items allow (``SEGMENT_ITEMS_PER_COMPUTE_UNIT``). The depth is exact as for
-a whole ray: where a segment that reaches the depth threshold had something in front of it,
-the compositing pass marches it again from the transmittance in front.
+so far as its work items allow (``SEGMENT_ITEMS_PER_COMPUTE_UNIT``). The depth is the whole
+ray's where the segment that takes the opacity to the depth threshold had nothing in front of
+it; else it is read off where that segment's optical depth reached even parts of the
+threshold's (``gv_segment`` in kernels/render_types.h): exact within a stretch of one
+extinction, off by less than the distance between two such points elsewhere.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import pyopencl as cl
 from gv.cl.device import GvContext
 from gv.cl.programs import build
 from gv.cl.timing import KernelTimer
+from gv.runtime.structs import SEGMENT_DTYPE
 from gv.runtime.subsample import round_up
 
 # ray_segments = 0 ("auto"): segments a ray at most on GPUs; CPUs trace whole rays (a pass
@@ -49,9 +52,7 @@ class RaySegments:
         self.kernel = cl.Kernel(build(ctx, "render.cl", defines | {"GV_SPLIT_RAYS": 1}), "render")
         self.local = (local_size[0] * local_size[1], 1)
         self.items = round_up(max(compute_units, 1) * SEGMENT_ITEMS_PER_COMPUTE_UNIT, self.local[0])
-        c, mf = ctx.context, cl.mem_flags
-        self.part = cl.Buffer(c, mf.READ_WRITE, 16 * self.items)  # premultiplied colour, transmittance
-        self.depth = cl.Buffer(c, mf.READ_WRITE, 4 * self.items)  # each segment's own depth crossing
+        self.records = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, SEGMENT_DTYPE.itemsize * self.items)
 
     def pays(self, rays: int | None) -> bool:
         """Whether a pass of ``rays`` (None: a listed pass, counted on the device) is launched
@@ -69,6 +70,5 @@ class RaySegments:
                 *pass_args,
                 np.uint32(segments),
                 np.uint32(resolve),
-                self.part,
-                self.depth,
+                self.records,
             )

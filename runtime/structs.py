@@ -53,6 +53,18 @@ PARAMS_DTYPE = np.dtype(
 )
 PARAMS = DeviceStruct("gv_render_params", "render_types.h", PARAMS_DTYPE)
 
+RUNGS = 32  # GV_RUNGS (render_types.h): optical-depth rungs a segment of a split ray keeps
+SEGMENT_DTYPE = np.dtype(
+    [
+        ("part", np.float32, (4,)),
+        ("depth", np.float32),
+        ("tau", np.float32),
+        ("tau_end", np.float32),
+        ("rung", np.float32, (RUNGS + 1,)),
+    ]
+)
+SEGMENT = DeviceStruct("gv_segment", "render_types.h", SEGMENT_DTYPE)
+
 # Host twins of the headers' macros; tests/test_device.py reads each macro back from the
 # device, since a header edit alone would otherwise go unnoticed until a frame came out wrong.
 SLOT_BAD = 0xFFFFFFFE  # GV_SLOT_BAD (cache_types.h): a brick that failed its checksum

@@ -237,6 +237,7 @@ def test_every_device_constant_matches_its_host_twin(ctx) -> None:
         "GV_SLOT_BAD": structs.SLOT_BAD,
         "GV_TRACE_FIELDS": structs.TRACE_FIELDS,
         "GV_TRACE_MAX": structs.TRACE_MAX,
+        "GV_RUNGS": structs.RUNGS,
         **{f"GV_DEPTH_{name.upper()}": code for name, code in DEPTH_CODES.items()},
     }
     floats = {

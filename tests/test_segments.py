@@ -2,10 +2,11 @@
 
 Bounds stated here: through a uniform slab (terminal nodes, composited in closed form) a split
 ray's colour, transmittance e^(-sigma d) and depth equal the whole ray's to float32 rounding,
-also where the depth lies in a segment behind another (marched again from the transmittance
-in front); through a varying field each segment's steps fall elsewhere, and a split frame
-stays within 0.01 of the whole frame's RGBA (step 0.5 voxel) and within 1 % of its depths, and
-with steps of 8 voxels errs no more than it against a fine march;
+also where the depth lies in a segment behind another (read off its optical-depth rungs, exact
+within one extinction); through a varying field each segment's steps fall elsewhere, and a
+split frame stays within 0.01 of the whole frame's RGBA (step 0.5 voxel) and within 1 % of its
+depths where they are well posed (opacity not within 0.05 of the threshold), as close to a fine
+march's depths as the whole frame's, and with steps of 8 voxels errs no more than it;
 a pass with more rays than work items traces whole rays, bit for bit the unsplit frame.
 """
 
@@ -61,13 +62,19 @@ def frame(r: Renderer, cam: Camera, w: int, h: int, s: RenderSettings, **kw):
     return r.render(cam, w, h, s, **kw)
 
 
-def assert_close_to(split, whole, rgba_tol: float = 0.01, depth_rel: float = 0.01) -> None:
+def assert_close_to(split, whole, rgba_tol: float = 0.01, depth_rel: float = 0.01, opacity=None) -> None:
+    """RGBA within rgba_tol; the depth within depth_rel where it is well posed: where the
+    volume's opacity (``opacity``, else the frame's alpha) ends near the depth threshold (0.5),
+    the distance where it reaches it moves far for a small change of opacity (a whole ray's at
+    step 0.5 is 0.004 off a fine march there, against 5e-4 elsewhere)."""
     assert "render_resolve" in split.stats.kernels and "render_resolve" not in whole.stats.kernels
     assert np.isfinite(split.rgba).all()
     assert np.abs(split.rgba - whole.rgba).max() <= rgba_tol
-    hit = np.isfinite(whole.depth)
-    assert np.array_equal(np.isfinite(split.depth), hit)
+    posed = np.abs((whole.rgba[..., 3] if opacity is None else opacity) - 0.5) > 0.05
+    hit = np.isfinite(whole.depth) & posed
+    assert np.array_equal(np.isfinite(split.depth) & posed, hit)
     assert (np.abs(split.depth[hit] - whole.depth[hit]) <= depth_rel * whole.depth[hit]).all()
+    assert hit.sum() > 20
 
 
 @pytest.mark.parametrize("segments", [2, 3, 8])
@@ -90,9 +97,19 @@ def test_a_slab_split_is_the_whole_ray_and_its_exact_depth(ctx, slab_file, segme
 @pytest.mark.parametrize("segments", [2, 4, 8, 16])
 def test_a_varying_field_split_stays_close_to_the_whole_frame(ctx, blob_file, segments: int) -> None:
     with Renderer(ctx, blob_file) as r:
+        fine = frame(r, CAM, 40, 32, dataclasses.replace(BASE, step_factor=0.05, opacity_cutoff=1.0))
         whole = frame(r, CAM, 40, 32, BASE)
         split = frame(r, CAM, 40, 32, dataclasses.replace(BASE, ray_segments=segments))
     assert_close_to(split, whole)
+    # where the depth lies behind another segment it is read off the rungs: against a fine
+    # march, as close as the whole ray's where it is well posed (measured: 2.7e-4 whole,
+    # 2.6e-4 at most split, relative)
+    posed = np.isfinite(fine.depth) & (fine.rgba[..., 3] > 0.55)
+
+    def worst(a) -> float:
+        return float(np.max(np.abs(a.depth[posed] - fine.depth[posed]) / fine.depth[posed]))
+
+    assert worst(split) <= max(1.5 * worst(whole), 3e-4)
     assert split.stats.rays == whole.stats.rays
     # a segment starts afresh: it marches at least the steps of its piece of the whole ray
     assert split.stats.steps >= whole.stats.steps
@@ -192,7 +209,8 @@ def test_depth_limits_and_colour_behind_split(ctx, blob_file) -> None:
         kw = {"depth_limit": limit, "color_in": behind}
         whole = frame(r, CAM, w, h, BASE, **kw)
         split = frame(r, CAM, w, h, dataclasses.replace(BASE, ray_segments=4), **kw)
-    assert_close_to(split, whole)
+        volume = frame(r, CAM, w, h, BASE, depth_limit=limit).rgba[..., 3]  # its own opacity
+    assert_close_to(split, whole, opacity=volume)
     assert (split.depth[:, : w // 2] <= near + 0.15 + 1e-6).all()
     assert np.isfinite(split.depth[:, : w // 2]).all()  # the limit where the opacity never got there
     assert (split.rgba[..., 3] >= 0.5 - 1e-6).all()
