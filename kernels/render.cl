@@ -320,7 +320,8 @@ inline void gv_composite_seg(gv_accum *acc, float sigma, float ds, float trans, 
         /* the rungs this step climbs, each where the optical depth reaches it inside the step */
         for (uint m = (uint)fmin(before / acc->rung_unit, (float)GV_RUNGS) + 1u;
              m <= GV_RUNGS && (float)m * acc->rung_unit <= after; ++m)
-            acc->rung[m] = t_start + clamp(((float)m * acc->rung_unit - before) / sigma, 0.0f, ds);
+            if ((float)m * acc->rung_unit > before) /* not climbed already (the division rounds) */
+                acc->rung[m] = t_start + clamp(((float)m * acc->rung_unit - before) / sigma, 0.0f, ds);
         acc->tau = after;
         acc->tau_end = t_start + ds;
     }
@@ -869,8 +870,6 @@ inline void gv_segment_ray(GV_SCENE_PARAMS, __global const float *limit, uint pi
     R->acc.tau = 0.0f;
     R->acc.tau_end = INFINITY;
     R->acc.rung_unit = -log(1.0f - P->depth_threshold) / (float)GV_RUNGS;
-    for (uint m = 0u; m <= GV_RUNGS; ++m)
-        R->acc.rung[m] = INFINITY;
     R->anchor.level = GV_NONE;
     if (w.x < w.y)
         gv_trace_ray(GV_SCENE_ARGS, o, d, w.x, fmin(tlim, w.y), R);
@@ -878,8 +877,10 @@ inline void gv_segment_ray(GV_SCENE_PARAMS, __global const float *limit, uint pi
     out->depth = R->acc.depth;
     out->tau = R->acc.tau;
     out->tau_end = R->acc.tau_end;
-    for (uint m = 0u; m <= GV_RUNGS; ++m)
-        out->rung[m] = R->acc.rung[m];
+    /* only the rungs climbed (m * rung_unit <= tau; rung 0 where tau > 0) are written, and read */
+    if (R->acc.tau > 0.0f)
+        for (uint m = 0u; m <= GV_RUNGS && (float)m * R->acc.rung_unit <= R->acc.tau; ++m)
+            out->rung[m] = R->acc.rung[m];
 }
 
 /* Where a segment's optical depth reaches tau (in front of it, the rest of the threshold's):
@@ -887,13 +888,14 @@ inline void gv_segment_ray(GV_SCENE_PARAMS, __global const float *limit, uint pi
  * (exact where both rungs lie in one such stretch; else off by less than their distance). */
 inline float gv_rung_depth(__global const gv_segment *g, float tau, float unit)
 {
+    if (!(g->tau > 0.0f))
+        return INFINITY; /* nothing absorbed (not reached: the threshold was met in front) */
     uint m = min((uint)(tau / unit), GV_RUNGS - 1u);
-    float lo_t = g->rung[m], lo_tau = (float)m * unit;
-    /* above the last rung it reached: up to where its optical depth ends */
-    bool top = isinf(g->rung[m + 1u]);
+    /* the rungs it climbed, as gv_composite_seg wrote them; above the last one, up to where its
+     * optical depth ends */
+    bool low = (float)m * unit <= g->tau, top = (float)(m + 1u) * unit > g->tau;
+    float lo_t = g->rung[low ? m : 0u], lo_tau = low ? (float)m * unit : 0.0f;
     float hi_t = top ? g->tau_end : g->rung[m + 1u], hi_tau = top ? g->tau : (float)(m + 1u) * unit;
-    if (isinf(lo_t))
-        return hi_t;
     return lo_t + (hi_t - lo_t) * clamp((tau - lo_tau) / fmax(hi_tau - lo_tau, 1e-30f), 0.0f, 1.0f);
 }
 

@@ -45,7 +45,8 @@ typedef struct {
     float tau;     /* its optical depth */
     float tau_end; /* where its last absorbing step ended */
     float rung[GV_RUNGS + 1]; /* rung[m]: where its optical depth first reached m / GV_RUNGS of the
-                                * threshold's; rung[0]: where it first rose above 0; +inf: never */
+                                * threshold's; rung[0]: where it first rose above 0 (written only
+                                * for the rungs reached: m <= tau / unit) */
 } gv_segment;
 
 /* --pixel trace: one record of GV_TRACE_FIELDS floats per event, the count in element 0. */
