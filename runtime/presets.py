@@ -48,14 +48,14 @@ on an H100 (bench/tradeoff_gpu.toml) picked (2, 0.7, 0.98, nearest) traced for f
 2.9-3.1x the accurate preset's speed at 64x64; the
 presets keep the CPU sweep's settings, whose errors the H100 measured the same to 0.02 dB.
 
-The accurate and balanced presets set ``ray_segments`` "auto" (0): where a pass has too few rays
-to fill a GPU, each ray is traced as up to 8 segments side by side (runtime/segments.py; CPUs
-trace whole rays, so the sweep's figures above stand). On an H100 the accurate preset's 64x64
-views then took 0.306 / 0.406 ms (torus / nebula) against 0.596 / 0.707 whole, at 45.35 / 49.19
-dB; the fast preset's short rays of long steps gain nothing from it (0.238 / 0.267 ms whole,
-0.232 / 0.281 split) and it keeps whole rays. From 512x512 up no pass of the accurate preset is
-split. With the split, the GPU's fast preset is 1.3-1.5x quicker than the accurate one at 64x64
-(bench/RESULTS.md).
+Every preset sets ``ray_segments`` "auto" (0): where a pass has too few rays to fill a GPU,
+each ray is traced as up to 8 segments side by side (runtime/segments.py; CPUs trace whole
+rays, so the sweep's figures above stand). On an H200 the accurate preset's 64x64 views then
+took 0.244 / 0.302 ms (torus / nebula) against 0.561 / 0.685 whole, at 45.35 / 49.19 dB; the
+fast preset's 0.192 / 0.213 against 0.242 / 0.268, and 1.302 / 1.161 against 1.438 / 1.312 ms at
+1920x1080, where its listed pass is split. From 512x512 up no pass of the accurate preset is
+split. Fast over accurate on the H200, every preset split: 1.26 / 1.36x at 64x64, 2.83 / 3.57x
+at 1920x1080, 5.25 / 6.31x at 3840x2160 (bench/RESULTS.md).
 
 At large frames a pixel is finer than the bakes' finest voxel, and every preset errs far less
 than its target: against the analytic references at sampled pixels (runtime/reference_sample.py,
