@@ -606,6 +606,12 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
     R->steps += step; /* once per instance, not through R at every iteration */
 }
 
+/* 1 / d for the slab tests, with no zero components (0 * inf would make them NaN on a face). */
+inline float3 gv_box_inv_dir(float3 d)
+{
+    return 1.0f / select(d, copysign((float3)(1e-30f), d), fabs(d) < (float3)(1e-30f));
+}
+
 /* Slab test of a BVH box: (entry, exit) world distances along the ray, entry clamped at 0. */
 inline float2 gv_box_span(__global const gv_bvh_node *b, float3 o, float3 inv_d)
 {
@@ -669,8 +675,7 @@ inline void gv_trace_ray(GV_SCENE_PARAMS, float3 o, float3 d, float wa, float tl
      * nearest instances entered after the last one marched (by entry distance, ties
      * by index, as the loop above), pruning boxes that start beyond the batch's
      * farthest, then marches them in order. Rays usually end within the first pass. */
-    float3 dd = select(d, copysign((float3)(1e-30f), d), fabs(d) < (float3)(1e-30f));
-    float3 inv_d = 1.0f / dd;
+    float3 inv_d = gv_box_inv_dir(d);
     float last_t = -1.0f;
     uint last_i = GV_NONE;
     while (!done) {
@@ -825,8 +830,7 @@ inline float2 gv_ray_extent(GV_SCENE_PARAMS, float3 o, float3 d, float tlim)
             }
         }
     } else {
-        float3 dd = select(d, copysign((float3)(1e-30f), d), fabs(d) < (float3)(1e-30f));
-        e = gv_box_span(bvh, o, 1.0f / dd);
+        e = gv_box_span(bvh, o, gv_box_inv_dir(d));
     }
     return (float2)(e.x, fmin(e.y, tlim));
 }

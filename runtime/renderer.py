@@ -35,7 +35,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.compact import Compactor
 from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
-from gv.runtime.segments import RaySegments, ray_segments
+from gv.runtime.segments import RaySegments, ray_segments, split_pays
 from gv.runtime.settings import RenderSettings
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
 from gv.runtime.subsample import Subsampler, fitted_stride, round_up, single_listed_pass
@@ -314,7 +314,6 @@ class Renderer:
 
         # a ray traced for --pixel is traced whole: its trace is one ray's
         segments = 1 if pixel is not None else ray_segments(settings.ray_segments, self.ctx.info.kind)
-        split = self._split() if segments > 1 else None
 
         def launch_rays(gsize: tuple[int, int], listed: cl.Buffer | None, stride: int) -> None:
             name = "render" if listed is None else "render_list"  # a frame's first pass / its listed pixels
@@ -325,8 +324,8 @@ class Renderer:
                 np.uint32(listed is not None),
             )
             rays = None if listed is not None else -(-width // stride) * -(-height // stride)
-            if split is not None and split.pays(rays):
-                split.launch(self.timer, name, pass_args, segments)
+            if segments > 1 and split_pays(rays, self._compute_units):
+                self._split().launch(self.timer, name, pass_args, segments)
             else:
                 self.timer.launch(name, self.kernel, gsize, self.local_size, *pass_args)
 

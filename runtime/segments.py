@@ -41,23 +41,28 @@ def ray_segments(setting: int, kind: str) -> int:
     return setting
 
 
+def split_pays(rays: int | None, compute_units: int) -> bool:
+    """Whether a pass of ``rays`` (None: a listed pass, counted on the device) is launched
+    split: where it has at most half the work items; the kernel splits it only so far as they
+    allow."""
+    return rays is None or 2 * rays <= max(compute_units, 1) * SEGMENT_ITEMS_PER_COMPUTE_UNIT
+
+
 class RaySegments:
     """The work items of a split pass and the buffers of their segments, for one renderer."""
 
     def __init__(
         self, ctx: GvContext, defines: dict[str, object], compute_units: int, local_size: tuple[int, int]
     ) -> None:
-        """``defines``: the render kernel's build (runtime/cache.py BrickCache.defines)."""
+        """``defines``: the render kernel's build (runtime/cache.py BrickCache.defines);
+        ``local_size``: its work groups, whose pixels a split pass's groups take in a row."""
         self.ctx = ctx
         self.kernel = cl.Kernel(build(ctx, "render.cl", defines | {"GV_SPLIT_RAYS": 1}), "render")
-        self.local = (local_size[0] * local_size[1], 1)
+        # the split build holds more per work item: its groups may have to be smaller
+        most = self.kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.device)
+        self.local = (min(local_size[0] * local_size[1], most), 1)
         self.items = round_up(max(compute_units, 1) * SEGMENT_ITEMS_PER_COMPUTE_UNIT, self.local[0])
         self.records = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, SEGMENT_DTYPE.itemsize * self.items)
-
-    def pays(self, rays: int | None) -> bool:
-        """Whether a pass of ``rays`` (None: a listed pass, counted on the device) is launched
-        split; the kernel splits it only so far as the work items allow."""
-        return rays is None or 2 * rays <= self.items
 
     def launch(self, timer: KernelTimer, name: str, pass_args: tuple, segments: int) -> None:
         """The two launches of a split pass: the segments, then their compositing per ray."""
