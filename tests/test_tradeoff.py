@@ -171,7 +171,7 @@ def test_preset_option() -> None:
     fast = PRESETS["fast"]
     a = parse(["render", "f.gvo", "--preset", "fast"])
     keys = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter", "filter")
-    keys += ("subsample", "subsample_tolerance", "subsample_depth_tolerance", "subsample_fit")
+    keys += ("subsample", "subsample_tolerance", "subsample_depth_tolerance", "subsample_fit", "ray_segments")
     assert set(fast) == set(keys)
     assert tuple(getattr(a, k) for k in keys) == tuple(fast[k] for k in keys)
     b = parse(["render", "f.gvo", "--step-factor", "0.3", "--preset", "accurate", "--lod-bias", "3"])
