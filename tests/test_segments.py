@@ -17,8 +17,10 @@ import math
 
 import numpy as np
 import pytest
+import test_instances
+import test_subsample
 from test_instances import grid, matrix
-from test_render_scenes import build_full_tree
+from test_subsample import CAM, frame
 
 import gv.runtime.segments as segments_module
 from gv.errors import GvInputError
@@ -28,22 +30,9 @@ from gv.runtime.instances import Instance
 from gv.runtime.renderer import Renderer
 from gv.runtime.segments import ray_segments
 from gv.runtime.settings import RenderSettings
-from gv.tools.sample import bake_sphere
 
-
-def blob(p: np.ndarray) -> np.ndarray:
-    r2 = np.sum((p - np.array([0.45, 0.55, 0.5])) ** 2, axis=-1)
-    return np.where(r2 < 0.12, np.exp(-r2 / 0.06) * (0.8 + 0.2 * np.sin(9.0 * p[..., 0])), 0.0)
-
-
-@pytest.fixture(scope="module")
-def blob_file(tmp_path_factory):
-    return build_full_tree(tmp_path_factory.mktemp("seg") / "blob.gvo", blob, depth=2, res=4)
-
-
-@pytest.fixture(scope="module")
-def slab_file(tmp_path_factory):
-    return build_full_tree(tmp_path_factory.mktemp("slab") / "slab.gvo", lambda p: np.full(p.shape[:-1], 0.5), depth=1)
+# the scenes of the subsampling and instancing tests
+blob_file, slab_file, sphere = test_subsample.blob_file, test_subsample.slab_file, test_instances.sphere
 
 
 @pytest.fixture(autouse=True)
@@ -53,13 +42,7 @@ def room_to_split(monkeypatch):
     monkeypatch.setattr(segments_module, "SEGMENT_ITEMS_PER_COMPUTE_UNIT", 1 << 14)
 
 
-CAM = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=45)
-BASE = RenderSettings(density_scale=6.0, step_factor=0.5)
-
-
-def frame(r: Renderer, cam: Camera, w: int, h: int, s: RenderSettings, **kw):
-    r.render_until_converged(cam, w, h, s, **kw)
-    return r.render(cam, w, h, s, **kw)
+BASE = RenderSettings(density_scale=6.0, step_factor=0.5)  # test_subsample's BASE
 
 
 def assert_close_to(split, whole, rgba_tol: float = 0.01, depth_rel: float = 0.01, opacity=None) -> None:
@@ -159,11 +142,6 @@ def test_more_rays_than_work_items_are_traced_whole(ctx, blob_file, monkeypatch)
     np.testing.assert_array_equal(split.rgba, whole.rgba)
     np.testing.assert_array_equal(split.depth, whole.depth)
     assert split.stats.steps == whole.stats.steps
-
-
-@pytest.fixture(scope="module")
-def sphere(tmp_path_factory):
-    return bake_sphere(tmp_path_factory.mktemp("inst") / "s.gvo", depth=3, radius=0.7, shell=0.3)
 
 
 @pytest.mark.parametrize("bvh", [False, True])
