@@ -7,7 +7,10 @@ within one extinction); through a varying field each segment's steps fall elsewh
 split frame stays within 0.01 of the whole frame's RGBA (step 0.5 voxel) and within 1 % of its
 depths where they are well posed (opacity not within 0.05 of the threshold), as close to a fine
 march's depths as the whole frame's, and with steps of 8 voxels errs no more than it;
-a pass with more rays than work items traces whole rays, bit for bit the unsplit frame.
+a pass with more rays than work items traces whole rays, bit for bit the unsplit frame; at
+the stability matrix's extremes (scales 1e-4 and 1e4, a volume 1e5 from the origin, the camera
+inside a brick or on its corner, an opaque cube up to sigma 1e7) a split frame keeps the whole
+rays' bounds, with no NaN or Inf pixel.
 """
 
 from __future__ import annotations
@@ -18,15 +21,20 @@ import math
 import numpy as np
 import pytest
 import test_instances
+import test_stability
 import test_subsample
 from test_instances import grid, matrix
+from test_render_scenes import DENSITY32, build_full_tree
 from test_subsample import CAM, frame
 
 import gv.runtime.segments as segments_module
 from gv.errors import GvInputError
+from gv.format.builder import OctreeBuilder
+from gv.format.channels import BrickLayout
 from gv.runtime.camera import Camera
 from gv.runtime.cli import build_parser
 from gv.runtime.instances import Instance
+from gv.runtime.reference import reference_gvo
 from gv.runtime.renderer import Renderer
 from gv.runtime.segments import ray_segments
 from gv.runtime.settings import RenderSettings
@@ -213,3 +221,75 @@ def test_the_setting_and_its_auto() -> None:
     parse = build_parser().parse_args
     assert parse(["render", "f.gvo"]).ray_segments == 1
     assert parse(["render", "f.gvo", "--ray-segments", "0"]).ray_segments == 0
+
+
+# ---- the stability matrix's extremes, split (tests/test_stability.py) ------------------------
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1e4])
+def test_split_images_are_invariant_under_scale(ctx, tmp_path, scale: float) -> None:
+    """The segments' windows are world distances: a volume scaled by 1e-4 or 1e4, seen from a
+    camera scaled with it, gives the unit volume's split image (within 2e-4, the whole rays'
+    bound) and depths scaled by it."""
+
+    def view(s: float, path, origin: np.ndarray):
+        cam = Camera(tuple(origin + s * np.array([1.3, 1.1, 2.0])), tuple(origin + s * 0.5), fov=45)
+        settings = RenderSettings(density_scale=test_stability.SIGMA / s, opacity_cutoff=1.0, ray_segments=4)
+        res = test_stability.render(ctx, path, cam, 24, s=settings)
+        assert res.stats.kernels["render_resolve"][0] >= 1
+        return res
+
+    a = view(1.0, *test_stability.scaled_tree(tmp_path / "unit.gvo", 1.0))
+    b = view(scale, *test_stability.scaled_tree(tmp_path / "scaled.gvo", scale))
+    assert a.rgba[..., 3].max() > 0.3
+    assert np.abs(a.rgba - b.rgba).max() < 2e-4
+    hit = np.isfinite(a.depth)
+    assert np.array_equal(hit, np.isfinite(b.depth))
+    assert np.abs(b.depth[hit] / scale - a.depth[hit]).max() < 1e-5 * np.abs(a.depth[hit]).max()
+
+
+def test_a_split_volume_far_from_the_origin(ctx, tmp_path) -> None:
+    images = []
+    for off in (0.0, 1e5):
+        origin = np.array([off, -off, 0.5 * off]) + np.array([0.3, 0.2, 0.1])
+        path = test_stability.offset_tree(tmp_path / f"o{off:g}.gvo", origin)
+        cam = Camera(tuple(origin + np.array([1.3, 1.1, 2.0])), tuple(origin + 0.5), fov=45)
+        s = RenderSettings(density_scale=test_stability.SIGMA, opacity_cutoff=1.0, ray_segments=4)
+        images.append(test_stability.render(ctx, path, cam, 24, s=s))
+    assert all("render_resolve" in im.stats.kernels for im in images)
+    assert np.abs(images[0].rgba - images[1].rgba).max() < 2e-4
+    assert np.array_equal(np.isfinite(images[0].depth), np.isfinite(images[1].depth))
+
+
+@pytest.mark.parametrize("eye", [(0.4, 0.55, 0.45), (0.5, 0.5, 0.5)], ids=["inside", "corner"])
+def test_a_split_camera_inside_or_on_a_brick_corner(ctx, tmp_path, eye) -> None:
+    """The ray's extent starts at the camera: the first segment from there, the reference's
+    alpha within the whole rays' bound (2e-3)."""
+    path = build_full_tree(tmp_path / "blob.gvo", test_stability.blob, depth=2, res=4)
+    cam = Camera(eye, (0.95, 0.3, 0.8), fov=70)
+    s = dataclasses.replace(test_stability.FINEST, ray_segments=8)
+    res = test_stability.render(ctx, path, cam, 24, s=s)
+    assert "render_resolve" in res.stats.kernels
+    ref = reference_gvo(path, cam, 24, 24, density_scale=test_stability.SIGMA, dt=1.0 / 16 / 16)
+    assert np.abs(res.rgba[..., 3] - ref.rgba[..., 3]).max() < 2e-3
+
+
+@pytest.mark.parametrize("sigma", [1.0, 1e3, 1e7])
+def test_a_split_opaque_cube_keeps_its_exact_depth(ctx, tmp_path, sigma: float) -> None:
+    """A terminal cube of density 1: opacity 1 - e^-sigma, depth 1 + ln 2 / sigma, whether the
+    threshold is reached in the first segment (sigma 1e3, 1e7) or in a later one (sigma 1: at
+    0.69 of the chord, in the third of four)."""
+    with OctreeBuilder(tmp_path / "o.gvo", BrickLayout(4, 1, (DENSITY32,)), origin=(0.0, 0.0, 0.0), size=1.0) as b:
+        b.set_terminal(b.root, {"density": 1.0})
+        path = b.finish({"tool": "test"})
+    cam = Camera((0.5, 0.5, 2.0), (0.5, 0.5, 0.0), ortho_height=2.0)
+    with Renderer(ctx, path) as r:
+        res = r.render(cam, 16, 16, RenderSettings(density_scale=sigma, opacity_cutoff=1.0, ray_segments=4))
+    test_stability.assert_finite(res)
+    assert "render_resolve" in res.stats.kernels
+    inside = np.zeros((16, 16), dtype=bool)
+    inside[4:12, 4:12] = True
+    assert np.abs(res.rgba[..., 3][inside] - (1 - math.exp(-sigma))).max() < 1e-5
+    assert np.isinf(res.depth[~inside]).all()
+    expected = 1.0 + math.log(2.0) / sigma
+    assert np.abs(res.depth[inside] - expected).max() < 1e-5 * expected
