@@ -780,9 +780,9 @@ inline float gv_ray_limit(__constant gv_render_params *P, __global const float *
     return (isnan(l) || l <= 0.0f) ? INFINITY : l;
 }
 
-inline void gv_start(gv_accum *acc, float T)
+inline void gv_start(gv_accum *acc)
 {
-    acc->T = T;
+    acc->T = 1.0f;
     acc->C = (float3)(0.0f);
     acc->depth = INFINITY;
 }
@@ -796,6 +796,20 @@ inline void gv_write_pixel(__constant gv_render_params *P, __global const float4
     depth[pixel] = isinf(dep) ? tlim : dep;
 }
 
+/* One pixel's whole ray, written to the frame. */
+inline void gv_pixel_ray(GV_SCENE_PARAMS, __global const float *limit, __global const float4 *color_in,
+                         __global float4 *rgba, __global float *depth, uint pixel, gv_ray_state *R)
+{
+    float3 o, d;
+    gv_camera_ray(P, pixel % P->width, pixel / P->width, &o, &d);
+    float tlim = gv_ray_limit(P, limit, pixel);
+    gv_start(&R->acc);
+    R->anchor.level = GV_NONE;
+    gv_trace_ray(GV_SCENE_ARGS, o, d, -INFINITY, tlim, R);
+    gv_write_pixel(P, color_in, rgba, depth, pixel, R->acc.C, R->acc.T, R->acc.depth, tlim);
+}
+
+#ifdef GV_SPLIT_RAYS
 /* Rays of a pass: its grid's (every pixel_stride-th pixel of every pixel_stride-th row) or
  * the pixels a fill pass listed (the count first; runtime/subsample.py). */
 inline uint gv_pass_rays(__constant gv_render_params *P, __global const uint *pixel_list, uint stride, uint from_list)
@@ -848,20 +862,6 @@ inline float2 gv_segment_window(float2 e, uint k, uint count)
     return (float2)(wa, wb);
 }
 
-/* One pixel's whole ray, written to the frame. */
-inline void gv_pixel_ray(GV_SCENE_PARAMS, __global const float *limit, __global const float4 *color_in,
-                         __global float4 *rgba, __global float *depth, uint pixel, gv_ray_state *R)
-{
-    float3 o, d;
-    gv_camera_ray(P, pixel % P->width, pixel / P->width, &o, &d);
-    float tlim = gv_ray_limit(P, limit, pixel);
-    gv_start(&R->acc, 1.0f);
-    R->anchor.level = GV_NONE;
-    gv_trace_ray(GV_SCENE_ARGS, o, d, -INFINITY, tlim, R);
-    gv_write_pixel(P, color_in, rgba, depth, pixel, R->acc.C, R->acc.T, R->acc.depth, tlim);
-}
-
-#ifdef GV_SPLIT_RAYS
 /* Segment k of the pixel's ray split in `count`, into its record. */
 inline void gv_segment_ray(GV_SCENE_PARAMS, __global const float *limit, uint pixel, uint k, uint count,
                            __global gv_segment *out, gv_ray_state *R)
@@ -870,7 +870,7 @@ inline void gv_segment_ray(GV_SCENE_PARAMS, __global const float *limit, uint pi
     gv_camera_ray(P, pixel % P->width, pixel / P->width, &o, &d);
     float tlim = gv_ray_limit(P, limit, pixel);
     float2 w = gv_segment_window(gv_ray_extent(GV_SCENE_ARGS, o, d, tlim), k, count);
-    gv_start(&R->acc, 1.0f);
+    gv_start(&R->acc);
     R->acc.tau = 0.0f;
     R->acc.tau_end = INFINITY;
     R->acc.rung_unit = -log(1.0f - P->depth_threshold) / (float)GV_RUNGS;
