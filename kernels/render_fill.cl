@@ -1,4 +1,4 @@
-/* Adaptive subsampling: the fill pass of one refinement level (OpenCL C 1.2).
+/* Adaptive subsampling: the fill passes of a subsampled frame (OpenCL C 1.2).
  *
  * A subsampled frame traces every s-th pixel of every s-th row first; then, level by level
  * (h = s/2, s/4, ..., 1), each pixel at a multiple of h not yet done is either filled with
@@ -12,7 +12,8 @@
  * A listed pixel's alpha is set to NaN until its ray writes it (no ray writes NaN): where
  * the levels are all filled before one pass traces every listed pixel, a pixel next to one
  * still to be traced is listed too, and every pixel filled then has the value it would have
- * had with a pass after each level.
+ * had with a pass after each level. Such a frame fills all its levels in one launch
+ * (fill_levels); a frame with a pass per level launches fill_level for each.
  */
 
 /* an occluder's distance as the render kernel reads it: NaN, +inf and <= 0 mean none */
@@ -30,51 +31,54 @@ inline bool gv_fill_depths_agree(float lo, float hi, float rel)
     return !isinf(hi) && hi - lo <= rel * lo;
 }
 
-/* Whether pixel (x, y) of level h is filled (its value written) or must be traced. */
-inline bool gv_fill_pixel(__global float4 *rgba, __global float *depth, __global const float *limit,
-                          __global const float4 *color_in, uint has_limit, uint has_color_in, uint width,
-                          uint height, uint x, uint y, uint h, uint odd_x, uint odd_y, float tol, float depth_tol,
-                          uint debug_pixel)
+/* The neighbours at distance h of a pixel of a level (as offsets in units of h): left/right,
+ * above/below, or the four diagonals; returns how many. */
+inline uint gv_fill_neighbours(uint odd_x, uint odd_y, int *dx, int *dy)
 {
-    /* neighbours at distance h: left/right, above/below, or the four diagonals */
-    int dx[4], dy[4];
-    uint n;
     if (odd_x && !odd_y) {
         dx[0] = -1, dy[0] = 0, dx[1] = 1, dy[1] = 0;
-        n = 2u;
-    } else if (!odd_x && odd_y) {
-        dx[0] = 0, dy[0] = -1, dx[1] = 0, dy[1] = 1;
-        n = 2u;
-    } else {
-        dx[0] = -1, dy[0] = -1, dx[1] = 1, dy[1] = -1, dx[2] = -1, dy[2] = 1, dx[3] = 1, dy[3] = 1;
-        n = 4u;
+        return 2u;
     }
-    uint p = y * width + x;
-    if (p == debug_pixel || (odd_x && x + h >= width) || (odd_y && y + h >= height))
-        return false;
+    if (!odd_x && odd_y) {
+        dx[0] = 0, dy[0] = -1, dx[1] = 0, dy[1] = 1;
+        return 2u;
+    }
+    dx[0] = -1, dy[0] = -1, dx[1] = 1, dy[1] = -1, dx[2] = -1, dy[2] = 1, dx[3] = 1, dy[3] = 1;
+    return 4u;
+}
+
+/* A pixel traced whatever its neighbours: the --pixel ray, and one at the image's border
+ * without a neighbour on the far side */
+inline bool gv_fill_always_traced(uint p, uint x, uint y, uint h, uint odd_x, uint odd_y, uint width, uint height,
+                                  uint debug_pixel)
+{
+    return p == debug_pixel || (odd_x && x + h >= width) || (odd_y && y + h >= height);
+}
+
+/* Whether pixel p is filled from its n neighbours (pixels q, values c and d, none pending):
+ * if so, their mean goes to *fill and *fill_depth. */
+inline bool gv_fill_agree(const float4 *c, const float *d, const uint *q, uint n, uint p,
+                          __global const float *limit, __global const float4 *color_in, uint has_limit,
+                          uint has_color_in, float tol, float depth_tol, float4 *fill, float *fill_depth)
+{
     float4 lo = (float4)(INFINITY), hi = (float4)(-INFINITY), sum = (float4)(0.0f);
     float dlo = INFINITY, dhi = -INFINITY, dsum = 0.0f;
     float4 clo = has_color_in ? color_in[p] : (float4)(0.0f), chi = clo;
     float llo = has_limit ? gv_fill_limit(limit, p) : INFINITY, lhi = llo;
     for (uint k = 0u; k < n; ++k) {
-        uint q = (uint)((int)y + dy[k] * (int)h) * width + (uint)((int)x + dx[k] * (int)h);
-        float4 c = rgba[q];
-        if (isnan(c.w))
-            return false; /* a neighbour still to be traced */
-        float d = depth[q];
-        lo = fmin(lo, c);
-        hi = fmax(hi, c);
-        sum += c;
-        dlo = fmin(dlo, d);
-        dhi = fmax(dhi, d);
-        dsum += d;
+        lo = fmin(lo, c[k]);
+        hi = fmax(hi, c[k]);
+        sum += c[k];
+        dlo = fmin(dlo, d[k]);
+        dhi = fmax(dhi, d[k]);
+        dsum += d[k];
         if (has_color_in) {
-            float4 ci = color_in[q];
+            float4 ci = color_in[q[k]];
             clo = fmin(clo, ci);
             chi = fmax(chi, ci);
         }
         if (has_limit) {
-            float l = gv_fill_limit(limit, q);
+            float l = gv_fill_limit(limit, q[k]);
             llo = fmin(llo, l);
             lhi = fmax(lhi, l);
         }
@@ -85,9 +89,56 @@ inline bool gv_fill_pixel(__global float4 *rgba, __global float *depth, __global
     if (!gv_fill_depths_agree(dlo, dhi, depth_tol) || !gv_fill_depths_agree(llo, lhi, depth_tol))
         return false;
     float inv = 1.0f / (float)n;
-    rgba[p] = sum * inv;
-    depth[p] = isinf(dlo) ? INFINITY : dsum * inv;
+    *fill = sum * inv;
+    *fill_depth = isinf(dlo) ? INFINITY : dsum * inv;
     return true;
+}
+
+/* Whether pixel (x, y) of level h is filled (its value written) or must be traced. */
+inline bool gv_fill_pixel(__global float4 *rgba, __global float *depth, __global const float *limit,
+                          __global const float4 *color_in, uint has_limit, uint has_color_in, uint width,
+                          uint height, uint x, uint y, uint h, uint odd_x, uint odd_y, float tol, float depth_tol,
+                          uint debug_pixel)
+{
+    uint p = y * width + x;
+    if (gv_fill_always_traced(p, x, y, h, odd_x, odd_y, width, height, debug_pixel))
+        return false;
+    int dx[4], dy[4];
+    uint n = gv_fill_neighbours(odd_x, odd_y, dx, dy), q[4];
+    float4 c[4];
+    float d[4];
+    for (uint k = 0u; k < n; ++k) {
+        q[k] = (uint)((int)y + dy[k] * (int)h) * width + (uint)((int)x + dx[k] * (int)h);
+        c[k] = rgba[q[k]];
+        if (isnan(c[k].w))
+            return false; /* a neighbour still to be traced */
+        d[k] = depth[q[k]];
+    }
+    float4 fill;
+    float fill_depth;
+    if (!gv_fill_agree(c, d, q, n, p, limit, color_in, has_limit, has_color_in, tol, depth_tol, &fill, &fill_depth))
+        return false;
+    rgba[p] = fill;
+    depth[p] = fill_depth;
+    return true;
+}
+
+/* Appends the work group's pixels to trace to the list with one global atomic (a frame lists
+ * up to a million pixels); every work item of the group calls it. */
+inline void gv_fill_list_group(bool trace, uint pixel, __local uint *count, __local uint *base,
+                               __global uint *list)
+{
+    uint lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
+    if (lid == 0u)
+        *count = 0u;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    uint mine = trace ? atomic_inc(count) : 0u;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (lid == 0u)
+        *base = *count ? atomic_add(&list[0], *count) : 0u;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (trace)
+        list[1u + *base + mine] = pixel;
 }
 
 __kernel void fill_level(__global float4 *rgba, __global float *depth, __global const float *limit,
@@ -104,22 +155,88 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
     if (trace)
         rgba[y * width + x].w = NAN; /* to be traced: the finer levels' fills see it pending */
 #ifdef GV_LOCAL_COUNTERS
-    /* GPUs: one global atomic per work group (a frame lists up to a million pixels); on CPUs
-     * the barriers cost more than the atomics they save */
+    /* GPUs: one global atomic per work group; on CPUs the barriers cost more than the atomics
+     * they save */
     __local uint l_count, l_base;
-    uint lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
-    if (lid == 0u)
-        l_count = 0u;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    uint mine = trace ? atomic_inc(&l_count) : 0u;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    if (lid == 0u)
-        l_base = l_count ? atomic_add(&list[0], l_count) : 0u;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    if (trace)
-        list[1u + l_base + mine] = y * width + x;
+    gv_fill_list_group(trace, y * width + x, &l_count, &l_base, list);
 #else
     if (trace)
         list[1u + atomic_inc(&list[0])] = y * width + x;
 #endif
+}
+
+/* Every level of a frame of stride `stride` filled in one launch, for a frame that traces all
+ * its listed pixels in one pass: a work group takes a tile of GV_FILL_TILE^2 pixels (a
+ * multiple of every stride) and fills it level by level in local memory, so the image is read
+ * once (its first rays) and written once, where a launch per level reads and writes it at
+ * each level. A tile's pixels need only neighbours in the tile and on the first row and
+ * column past it, which lie on the first pass's rows or columns: the group fills those too,
+ * with the same values their own group gives them. Pixels, values and list are those of the
+ * launches per level (fill_level), bit for bit. */
+#ifndef GV_FILL_TILE
+#define GV_FILL_TILE 16
+#endif
+#define GV_FILL_SIDE (GV_FILL_TILE + 1)
+
+__kernel void fill_levels(__global float4 *rgba, __global float *depth, __global const float *limit,
+                          __global const float4 *color_in, uint has_limit, uint has_color_in, uint width,
+                          uint height, uint stride, float tol, float depth_tol, uint debug_pixel,
+                          __global uint *list)
+{
+    __local float4 l_rgba[GV_FILL_SIDE * GV_FILL_SIDE];
+    __local float l_depth[GV_FILL_SIDE * GV_FILL_SIDE];
+    __local uint l_count, l_base;
+    uint x0 = get_group_id(0) * GV_FILL_TILE, y0 = get_group_id(1) * GV_FILL_TILE;
+    uint lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
+    uint items = get_local_size(0) * get_local_size(1);
+    for (uint i = lid; i < GV_FILL_SIDE * GV_FILL_SIDE; i += items) {
+        uint x = x0 + i % GV_FILL_SIDE, y = y0 + i / GV_FILL_SIDE;
+        if (x < width && y < height && x % stride == 0u && y % stride == 0u) {
+            l_rgba[i] = rgba[y * width + x]; /* the first pass's rays */
+            l_depth[i] = depth[y * width + x];
+        }
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint h = stride / 2u; h >= 1u; h /= 2u) {
+        for (uint i = lid; i < GV_FILL_SIDE * GV_FILL_SIDE; i += items) {
+            uint lx = i % GV_FILL_SIDE, ly = i / GV_FILL_SIDE, x = x0 + lx, y = y0 + ly;
+            /* x0 and y0 are multiples of 2h: the parities are the image's */
+            uint odd_x = (lx / h) & 1u, odd_y = (ly / h) & 1u;
+            if (x >= width || y >= height || lx % h != 0u || ly % h != 0u || !(odd_x || odd_y))
+                continue; /* outside, or not of this level */
+            uint p = y * width + x;
+            bool filled = false;
+            float4 fill;
+            float fill_depth;
+            if (!gv_fill_always_traced(p, x, y, h, odd_x, odd_y, width, height, debug_pixel)) {
+                int dx[4], dy[4];
+                uint n = gv_fill_neighbours(odd_x, odd_y, dx, dy), q[4];
+                float4 c[4];
+                float d[4];
+                bool pending = false;
+                for (uint k = 0u; k < n; ++k) {
+                    uint j = (uint)((int)i + (dy[k] * GV_FILL_SIDE + dx[k]) * (int)h);
+                    q[k] = (uint)((int)y + dy[k] * (int)h) * width + (uint)((int)x + dx[k] * (int)h);
+                    c[k] = l_rgba[j];
+                    d[k] = l_depth[j];
+                    pending |= isnan(c[k].w); /* a neighbour still to be traced */
+                }
+                filled = !pending && gv_fill_agree(c, d, q, n, p, limit, color_in, has_limit, has_color_in, tol,
+                                                   depth_tol, &fill, &fill_depth);
+            }
+            l_rgba[i] = filled ? fill : (float4)(NAN);
+            l_depth[i] = filled ? fill_depth : INFINITY;
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    /* a work group of GV_FILL_TILE x GV_FILL_TILE items: one a pixel of its tile */
+    uint x = x0 + get_local_id(0), y = y0 + get_local_id(1), j = get_local_id(1) * GV_FILL_SIDE + get_local_id(0);
+    bool todo = x < width && y < height && (x % stride != 0u || y % stride != 0u);
+    bool trace = todo && isnan(l_rgba[j].w);
+    if (todo) {
+        rgba[y * width + x] = l_rgba[j];
+        if (!trace)
+            depth[y * width + x] = l_depth[j];
+    }
+    gv_fill_list_group(trace, y * width + x, &l_count, &l_base, list);
 }

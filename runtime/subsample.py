@@ -15,6 +15,8 @@ the device, so there a frame of few pixels costs about its passes, not its rays,
 passes can cost more than the rays they save. On GPUs a frame therefore traces all its listed
 pixels in one pass after every level is filled (``RenderSettings.subsample_passes``), and
 ``RenderSettings.subsample_fit`` traces small frames at every pixel (``fitted_stride``).
+Such a frame fills every level in one launch, a tile of pixels a work group in local memory:
+the image is then read and written once, not at each level.
 """
 
 from __future__ import annotations
@@ -30,6 +32,10 @@ from gv.cl.timing import KernelTimer
 from gv.runtime.settings import SUBSAMPLES
 
 SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the largest stride
+# pixels a side of the tile a work group fills every level of at once (fill_levels in
+# kernels/render_fill.cl): a multiple of every stride
+FILL_TILE = 16
+assert FILL_TILE % max(SUBSAMPLES) == 0
 
 # Where subsampling pays on a GPU, from the fast preset on an H100 and an H200 (132 compute
 # units each; bench/bench_subsample.py, bench/RESULTS.md). With one listed pass (a frame then
@@ -77,8 +83,16 @@ class Subsampler:
     def __init__(self, ctx: GvContext, timer: KernelTimer) -> None:
         self.ctx = ctx
         self.timer = timer
-        defines = {"GV_LOCAL_COUNTERS": 1} if ctx.info.kind == "gpu" else {}
-        self.kernel = cl.Kernel(build(ctx, "render_fill.cl", defines), "fill_level")
+        defines: dict[str, object] = {"GV_FILL_TILE": FILL_TILE}
+        defines |= {"GV_LOCAL_COUNTERS": 1} if ctx.info.kind == "gpu" else {}
+        program = build(ctx, "render_fill.cl", defines)
+        self.kernel = cl.Kernel(program, "fill_level")
+        # every level at once, where the frame's listed pixels are traced in one pass (and
+        # the device takes a tile's work group)
+        self.all_levels: cl.Kernel | None = cl.Kernel(program, "fill_levels")
+        most = self.all_levels.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.device)
+        if most < FILL_TILE * FILL_TILE:
+            self.all_levels = None
         self._list: cl.Buffer | None = None
         self._pixels = 0
         # the list's count after each level's fill, gathered on the device and read back with
@@ -121,36 +135,31 @@ class Subsampler:
         launch_rays((round_up(cols, lw), round_up(rows, lh)), None, stride)
         self._first_pass = cols * rows
         listed = self._list_for(width * height)
-        h, self._levels = stride // 2, 0
-        while h >= 1:
-            cols, rows = -(-width // h), -(-height // h)
-            if self._levels == 0 or not single_pass:
-                self.timer.record("clear_list", cl.enqueue_fill_buffer(q, listed, np.zeros(1, np.uint32), 0, 4))
-            self.timer.launch(
-                "render_fill",
-                self.kernel,
-                (round_up(cols, 8), round_up(rows, 8)),
-                (8, 8),
-                rgba,
-                depth,
-                limit,
-                color_in,
-                np.uint32(has_limit),
-                np.uint32(has_color_in),
-                np.uint32(width),
-                np.uint32(height),
-                np.uint32(h),
-                np.float32(tolerance),
-                np.float32(depth_tolerance),
-                np.uint32(debug_pixel),
-                listed,
-            )
-            h, self._levels = h // 2, self._levels + 1
-            if h == 0 or not single_pass:
-                # at most cols * rows pixels are listed: a launch that large, its surplus idle
-                launch_rays((round_up(cols, lw), round_up(-(-cols * rows // round_up(cols, lw)), lh)), listed, 1)
-                count = 0 if single_pass else self._levels - 1  # where this pass's count goes
-                cl.enqueue_copy(q, self._listed, listed, byte_count=4, dst_offset=4 * count)
+        fill_args = (*(rgba, depth, limit, color_in), *(np.uint32(v) for v in (has_limit, has_color_in, width, height)))
+        tail_args = (np.float32(tolerance), np.float32(depth_tolerance), np.uint32(debug_pixel), listed)
+
+        def trace_listed(cols: int, rows: int, count: int) -> None:
+            # at most cols * rows pixels are listed: a launch that large, its surplus idle
+            launch_rays((round_up(cols, lw), round_up(-(-cols * rows // round_up(cols, lw)), lh)), listed, 1)
+            cl.enqueue_copy(q, self._listed, listed, byte_count=4, dst_offset=4 * count)  # where its count goes
+
+        clear = cl.enqueue_fill_buffer
+        self._levels = stride.bit_length() - 1
+        if single_pass and self.all_levels is not None:
+            self.timer.record("clear_list", clear(q, listed, np.zeros(1, np.uint32), 0, 4))
+            tiles, tile = (round_up(width, FILL_TILE), round_up(height, FILL_TILE)), (FILL_TILE, FILL_TILE)
+            self.timer.launch("render_fill", self.all_levels, tiles, tile, *fill_args, np.uint32(stride), *tail_args)
+            trace_listed(width, height, 0)
+        else:
+            for level in range(self._levels):
+                h = stride >> (level + 1)
+                cols, rows = -(-width // h), -(-height // h)
+                if level == 0 or not single_pass:
+                    self.timer.record("clear_list", clear(q, listed, np.zeros(1, np.uint32), 0, 4))
+                level_size = (round_up(cols, 8), round_up(rows, 8))
+                self.timer.launch("render_fill", self.kernel, level_size, (8, 8), *fill_args, np.uint32(h), *tail_args)
+                if h == 1 or not single_pass:
+                    trace_listed(cols, rows, 0 if single_pass else level)
         cl.enqueue_copy(q, self._counts, self._listed, is_blocking=False)
         self._counted = 1 if single_pass else self._levels
 

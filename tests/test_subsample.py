@@ -22,7 +22,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.cli import build_parser
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
-from gv.runtime.subsample import fitted_stride
+from gv.runtime.subsample import FILL_TILE, fitted_stride
 
 
 def blob(p: np.ndarray) -> np.ndarray:
@@ -269,26 +269,43 @@ def test_the_fast_preset_fits_and_the_option_undoes_it() -> None:
         parse(["render", "f.gvo", "--subsample-passes", "twice"])
 
 
-def run_fill(ctx, defines: dict, rgba: np.ndarray, depth: np.ndarray, h: int, tol: float) -> tuple:
-    """One fill pass of kernels/render_fill.cl on host arrays: (image, depth, listed pixels)."""
+def fill_on_device(ctx, defines: dict, rgba: np.ndarray, depth: np.ndarray, launches: list, tol: float, **kw) -> tuple:
+    """Fill launches of kernels/render_fill.cl, in order, on host arrays: (image, depth, listed
+    pixels). ``launches``: (kernel, global size, local size, level or stride); ``kw``: the
+    inputs (``limit``, ``color_in``) and ``debug_pixel``."""
     mf = cl.mem_flags
     height, width = depth.shape
-    kernel = cl.Kernel(build(ctx, "render_fill.cl", defines), "fill_level")
+    program = build(ctx, "render_fill.cl", defines)
     img = cl.Buffer(ctx.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=rgba)
     dep = cl.Buffer(ctx.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=depth)
-    dummy = cl.Buffer(ctx.context, mf.READ_ONLY, 16)
+    inputs = []
+    for key in ("limit", "color_in"):
+        host = kw.get(key)
+        buf = cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host) if host is not None else None
+        inputs.append(buf or cl.Buffer(ctx.context, mf.READ_ONLY, 16))
+    has = (np.uint32(kw.get("limit") is not None), np.uint32(kw.get("color_in") is not None))
     listed = cl.Buffer(ctx.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(1 + width * height, np.uint32))
-    cols, rows = -(-width // h), -(-height // h)
-    gsize = (-(-cols // 8) * 8, -(-rows // 8) * 8)
-    args = (img, dep, dummy, dummy, np.uint32(0), np.uint32(0), np.uint32(width), np.uint32(height))
-    args += (np.uint32(h), np.float32(tol), np.float32(0.1), np.uint32(0xFFFFFFFF), listed)
-    kernel(ctx.queue, gsize, (8, 8), *args)
+    for name, gsize, lsize, level in launches:
+        args = (img, dep, *inputs, *has, np.uint32(width), np.uint32(height), np.uint32(level))
+        args += (np.float32(tol), np.float32(0.1), np.uint32(kw.get("debug_pixel", 0xFFFFFFFF)), listed)
+        cl.Kernel(program, name)(ctx.queue, gsize, lsize, *args)
     out_rgba, out_depth = np.empty_like(rgba), np.empty_like(depth)
     out_list = np.empty(1 + width * height, np.uint32)
     cl.enqueue_copy(ctx.queue, out_rgba, img)
     cl.enqueue_copy(ctx.queue, out_depth, dep)
     cl.enqueue_copy(ctx.queue, out_list, listed)
     return out_rgba, out_depth, out_list[1 : 1 + out_list[0]]
+
+
+def level_launch(width: int, height: int, h: int) -> tuple:
+    cols, rows = -(-width // h), -(-height // h)
+    return ("fill_level", (-(-cols // 8) * 8, -(-rows // 8) * 8), (8, 8), h)
+
+
+def run_fill(ctx, defines: dict, rgba: np.ndarray, depth: np.ndarray, h: int, tol: float) -> tuple:
+    """One fill pass of kernels/render_fill.cl on host arrays: (image, depth, listed pixels)."""
+    height, width = depth.shape
+    return fill_on_device(ctx, defines, rgba, depth, [level_launch(width, height, h)], tol)
 
 
 @pytest.mark.parametrize("h", [1, 2])
@@ -333,3 +350,64 @@ def test_spread_and_packed_lists_trace_the_same_rays(ctx, blob_file, shape) -> N
     assert 41 * 33 // 16 < packed.stats.rays < 41 * 33  # some pixels listed, some filled
     np.testing.assert_array_equal(spread.rgba, packed.rgba)
     np.testing.assert_array_equal(spread.depth, packed.depth)
+
+
+@pytest.mark.parametrize("stride", [2, 4, 8])
+@pytest.mark.parametrize("with_inputs", [False, True])
+def test_every_level_at_once_fills_what_a_launch_per_level_fills(ctx, stride, with_inputs) -> None:
+    """A frame with one listed pass fills every level in one launch, a tile a work group
+    (fill_levels): the pixels it fills, their values and the pixels it lists must be those of
+    one launch per level (fill_level) bit for bit, across tiles, at the image's borders (no
+    multiple of the tile) and with the inputs' edges."""
+    rng = np.random.default_rng(stride)
+    height, width = 45, 70
+    x, y = np.meshgrid(np.arange(width), np.arange(height))
+    # a gradient within the tolerance, noise beyond it
+    smooth = ((x + 2 * y) / (4 * (width + 2 * height))).astype(np.float32)[..., None] * np.ones(4, np.float32)
+    noisy = rng.random((height, width, 4), dtype=np.float32)
+    first = (x % stride == 0) & (y % stride == 0)
+    # the first pass's rays; every other pixel is NaN, as neither kernel reads a pixel's own value
+    rgba = np.where((first & ((x < 40) | (y > 30)))[..., None], smooth, noisy)
+    rgba = np.where(first[..., None], rgba, np.nan).astype(np.float32)
+    depth = np.where(rng.random((height, width)) < 0.05, np.inf, 2.0 + 0.01 * rng.random((height, width)))
+    depth = np.where(x > 60, np.inf, depth).astype(np.float32)
+    kw: dict = {"debug_pixel": 20 * width + 33}
+    if with_inputs:
+        kw["limit"] = np.where(x < 25, np.inf, 2.5).astype(np.float32)
+        kw["color_in"] = np.where((y > 20)[..., None], 0.3, 0.0).astype(np.float32) * np.ones(4, np.float32)
+    tile = FILL_TILE
+    fused = [("fill_levels", (-(-width // tile) * tile, -(-height // tile) * tile), (tile, tile), stride)]
+    levels = [level_launch(width, height, h) for h in (stride >> k for k in range(1, stride.bit_length()))]
+    for defines in ({}, {"GV_LOCAL_COUNTERS": 1}):
+        at_once = fill_on_device(ctx, defines | {"GV_FILL_TILE": tile}, rgba, depth, fused, 0.05, **kw)
+        per_level = fill_on_device(ctx, defines, rgba, depth, levels, 0.05, **kw)
+        np.testing.assert_array_equal(at_once[0], per_level[0])
+        np.testing.assert_array_equal(at_once[1], per_level[1])
+        assert len(np.unique(at_once[2])) == len(at_once[2])
+        np.testing.assert_array_equal(np.sort(at_once[2]), np.sort(per_level[2]))
+    # many pixels filled and many listed; the --pixel ray listed
+    filled = np.count_nonzero(np.isfinite(per_level[0][..., 3]) & ~first)
+    assert filled > 0.2 * np.count_nonzero(~first) and len(per_level[2]) > 0.2 * np.count_nonzero(~first)
+    assert 20 * width + 33 in per_level[2] or first[20, 33]
+
+
+@pytest.mark.parametrize("stride", [2, 4, 8])
+def test_a_frame_filled_at_once_is_the_frame_filled_level_by_level(ctx, blob_file, stride) -> None:
+    """The renderer's frames with one listed pass: every level filled in one launch, or (on a
+    device whose work groups cannot hold a tile) a launch per level: the same frame, bit for
+    bit, with a depth limit and a colour behind."""
+    w, h = 45, 38
+    limit = np.full((h, w), np.inf, np.float32)
+    limit[:, w // 2 :] = 2.2
+    color_in = np.zeros((h, w, 4), np.float32)
+    color_in[h // 2 :] = (0.2, 0.1, 0.0, 1.0)
+    s = RenderSettings(**BASE, subsample=stride, subsample_tolerance=0.15, subsample_passes="single")
+    with Renderer(ctx, blob_file) as r:
+        at_once = frame(r, CAM, w, h, s, depth_limit=limit, color_in=color_in)
+        assert at_once.stats.kernels["render_fill"][0] == 1
+        r._subsampler().all_levels = None
+        by_level = frame(r, CAM, w, h, s, depth_limit=limit, color_in=color_in)
+    assert by_level.stats.kernels["render_fill"][0] == stride.bit_length() - 1
+    np.testing.assert_array_equal(at_once.rgba, by_level.rgba)
+    np.testing.assert_array_equal(at_once.depth, by_level.depth)
+    assert at_once.stats.rays == by_level.stats.rays < w * h
