@@ -11,7 +11,8 @@ of runtime/presets.py is timed as the sweep times it (render and fill passes, be
 traced at every pixel (worst PSNR over the views): what the interpolation alone costs, at any
 size, without a reference (the sweep measures the whole error against the reference at its
 size). ``rays`` is the share of the pixels traced; a subsampled line also splits its time
-into the first pass, the listed pixels' passes and the fill passes. The last lines give each configuration's
+into the first pass, the listed pixels' passes, the fill passes and the compositing of split
+rays (runtime/segments.py). The last lines give each configuration's
 speed-up over the accurate preset traced at every pixel.
 """
 
@@ -33,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/: the sweep's 
 from bench_tradeoff import FULL  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
+from gv.runtime import segments  # noqa: E402
 from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
@@ -58,7 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--presets", default="fast", help="presets to subsample (accurate is always timed)")
     ap.add_argument("--passes", default="auto", help="subsample_passes: auto, levels, single or a list")
     ap.add_argument("--quick", action="store_true", help="32x32, one stride and tolerance, 2 frames (a smoke run)")
+    ap.add_argument("--segment-items", type=int, default=None, help="work items a compute unit for split rays")
     args = ap.parse_args(argv)
+    if args.segment_items:
+        segments.SEGMENT_ITEMS_PER_COMPUTE_UNIT = args.segment_items
     if args.quick:
         args.sizes, args.subsample, args.tolerance, args.frames = "32x32", "2", "0.1", 2
     from gv.tools.hypertexture import bake
@@ -125,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                     split = " / ".join(f"{1e3 * by_pass[k]:.3f}" for k in RENDER_KERNELS)
                     print(f"{scene:>7} {width}x{height} {name:>9} subsample {stride} tol {tol:4.2f} {pass_mode:>6}: "
                           f"{total * 1e3:8.3f} ms  rays {100 * row['rays']:5.1f} %  {steps / 1e6:8.3f} M steps  {db}"
-                          + (f"  (first pass / listed / fills {split} ms)" if stride > 1 else ""),
+                          + (f"  (first pass / listed / fills / compositing {split} ms)" if stride > 1 else ""),
                           flush=True)  # fmt: skip
                 for _, rs in renderers:
                     for r in rs:

@@ -4,8 +4,10 @@
 # first, the baseline of the whole rays' speed; the presets as they are (GV_SEGMENTS=1,0: each
 # with whole rays and with ray_segments "auto") at the sweep's size and at large frames, judged
 # against the analytic references at 16,384 sampled pixels a view (carried in .refs/; missing
-# ones are marched there); then "auto" with other work items a compute unit (GV_ITEMS), and the
-# sweep of GV_SWEEP (a configuration under bench/). Results under $OUT.
+# ones are marched there); then "auto" (or GV_ITEMS_SEGMENTS) with other work items a compute
+# unit (GV_ITEMS), the fast preset's passes timed one by one with each of GV_BREAKDOWN's work
+# items, the compiler's report (GV_REPORT=1) and the sweep of GV_SWEEP (a configuration under
+# bench/). Results under $OUT.
 #   bash bench/gpu-segments.sh    (after bench/fetch-gpu-wheels.sh here; carry .wheels, .refs)
 here=$(cd "$(dirname "$0")/.." && pwd)
 out=${OUT:-$here/gpu-results}
@@ -27,9 +29,18 @@ timeout "${GV_PRESETS_S:-330}" python3 "$here/bench/bench_presets.py" --device n
     --jobs "$(nproc)" --json "$out/presets.json" 2>&1 | grep -v "^reference" | tee "$out/presets.txt"
 for items in ${GV_ITEMS:-}; do
     timeout "${GV_MORE_S:-120}" python3 "$here/bench/bench_presets.py" --device nvidia \
-        --sizes "${GV_MORE_SIZES:-64x64,1920x1080}" --ray-segments 0 --segment-items "$items" --frames 5 \
-        --json "$out/presets-items-$items.json" 2>&1 | tail -4 | tee "$out/presets-items-$items.txt"
+        --sizes "${GV_MORE_SIZES:-64x64,1920x1080}" --ray-segments "${GV_ITEMS_SEGMENTS:-0}" \
+        --segment-items "$items" --frames 5 --json "$out/presets-items-$items.json" 2>&1 |
+        grep -v "^reference" | tee "$out/presets-items-$items.txt"
 done
+for items in ${GV_BREAKDOWN:-}; do  # the fast preset's passes, one by one
+    timeout "${GV_MORE_S:-120}" python3 "$here/bench/bench_subsample.py" --device nvidia \
+        --sizes "${GV_BREAKDOWN_SIZES:-1920x1080}" --subsample 4 --passes single --tolerance 0.3 \
+        --depth-tolerance 0.1 --segment-items "$items" --json "$out/passes-items-$items.json" 2>&1 |
+        tee "$out/passes-items-$items.txt"
+done
+[ -n "${GV_REPORT:-}" ] && timeout 120 python3 "$here/bench/kernel_report.py" --device nvidia --report-only \
+    --out "$out" 2>&1 | tee "$out/kernel-report.txt"
 if [ -n "${GV_SWEEP:-}" ]; then
     timeout "${GV_SWEEP_S:-240}" python3 -m gv.runtime.cli tradeoff "$here/$GV_SWEEP" --device nvidia \
         --out "$out/sweep" 2>&1 | grep -v " grid " | tee "$out/sweep.txt"

@@ -4,7 +4,8 @@
 
 On the trade-off sweep's torus (depth 6, 8^3 bricks) and first two views, it prints the
 render kernel's private memory per work item and, on NVIDIA's driver, the register and stack
-report of its compiler (``-cl-nv-verbose``; the PTX goes to ``DIR/render.ptx``). Then it times
+report of its compiler for whole and split rays (``-cl-nv-verbose``; the PTX goes to
+``DIR/render.ptx`` and ``DIR/render_split.ptx``). Then it times
 the fast preset traced at every pixel and the accurate preset with ``max_steps`` capped at
 1, 2, 4, ... steps per ray (best of 10 warm frames): while the cap is below the longest ray,
 the slope of time against the cap is what one step of the longest ray costs, the latency
@@ -49,14 +50,17 @@ def compiler_report(ctx, renderer: Renderer, out: Path | None) -> None:
     print(f"render kernel: {private} B private memory per work item, work groups up to {most}")
     if "NVIDIA" not in ctx.device.platform.name:
         return
-    options = [*_options(renderer.cache.defines()), "-cl-nv-verbose"]
-    program = cl.Program(ctx.context, kernel_source("render.cl")).build(options=options)
-    log = program.get_build_info(ctx.device, cl.program_build_info.LOG)
-    for line in log.splitlines():
-        if any(w in line for w in ("registers", "stack", "spill", "Function properties")):
-            print("  " + line.strip())
-    if out is not None:
-        (out / "render.ptx").write_bytes(program.get_info(cl.program_info.BINARIES)[0])
+    # the whole rays' build and the split rays' (runtime/segments.py)
+    for build_name, extra in (("render", {}), ("render_split", {"GV_SPLIT_RAYS": 1})):
+        options = [*_options(renderer.cache.defines() | extra), "-cl-nv-verbose"]
+        program = cl.Program(ctx.context, kernel_source("render.cl")).build(options=options)
+        log = program.get_build_info(ctx.device, cl.program_build_info.LOG)
+        print(f"{build_name}:")
+        for line in log.splitlines():
+            if any(w in line for w in ("registers", "stack", "spill", "Function properties")):
+                print("  " + line.strip())
+        if out is not None:
+            (out / f"{build_name}.ptx").write_bytes(program.get_info(cl.program_info.BINARIES)[0])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="write the PTX here (NVIDIA)")
     ap.add_argument("--sizes", default="64x64,512x512")
     ap.add_argument("--frames", type=int, default=10)
+    ap.add_argument("--report-only", action="store_true", help="the compiler's report, no timing")
     args = ap.parse_args(argv)
     from gv.tools.hypertexture import bake
 
@@ -81,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
         f = resolve_filter(ctx, "auto")
         with Renderer(ctx, path, cache_mb=FULL.cache_mb[0], filter=f) as r:
             compiler_report(ctx, r, out)
+            if args.report_only:
+                return 0
             # whole rays: the report times the longest ray's steps
             plans = {
                 "fast traced": dict(PRESETS["fast"], subsample=1),
