@@ -170,68 +170,78 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
  * multiple of every stride) and fills it level by level in local memory, so the image is read
  * once (its first rays) and written once, where a launch per level reads and writes it at
  * each level. A tile's pixels need only neighbours in the tile and on the first row and
- * column past it, which lie on the first pass's rows or columns: the group fills those too,
- * with the same values their own group gives them. Pixels, values and list are those of the
- * launches per level (fill_level), bit for bit. */
+ * column past it, which lie on the first pass's rows or columns: the group fills those too
+ * (at every level but the last), with the same values their own group gives them. Pixels,
+ * values and list are those of the launches per level (fill_level), bit for bit. */
 #ifndef GV_FILL_TILE
 #define GV_FILL_TILE 16
 #endif
 #define GV_FILL_SIDE (GV_FILL_TILE + 1)
 
+/* Fills (or marks to be traced) the tile's cell (lx, ly) of level h = 1 << log_h, if it
+ * belongs to that level; its neighbours, of coarser levels, are in local memory. */
+inline void gv_fill_cell(__local float4 *l_rgba, __local float *l_depth, uint lx, uint ly, uint log_h, uint x0,
+                         uint y0, __global const float *limit, __global const float4 *color_in, uint has_limit,
+                         uint has_color_in, uint width, uint height, float tol, float depth_tol, uint debug_pixel)
+{
+    uint h = 1u << log_h, x = x0 + lx, y = y0 + ly;
+    /* x0 and y0 are multiples of 2h: the parities are the image's */
+    uint odd_x = (lx >> log_h) & 1u, odd_y = (ly >> log_h) & 1u;
+    if (lx > GV_FILL_TILE || ly > GV_FILL_TILE || x >= width || y >= height || !(odd_x || odd_y))
+        return; /* outside, or done at a coarser level */
+    uint p = y * width + x, i = ly * GV_FILL_SIDE + lx;
+    bool filled = false;
+    float4 fill;
+    float fill_depth;
+    if (!gv_fill_always_traced(p, x, y, h, odd_x, odd_y, width, height, debug_pixel)) {
+        int dx[4], dy[4];
+        uint n = gv_fill_neighbours(odd_x, odd_y, dx, dy), q[4];
+        float4 c[4];
+        float d[4];
+        bool pending = false;
+        for (uint k = 0u; k < n; ++k) {
+            uint j = (uint)((int)i + (dy[k] * GV_FILL_SIDE + dx[k]) * (int)h);
+            q[k] = (uint)((int)y + dy[k] * (int)h) * width + (uint)((int)x + dx[k] * (int)h);
+            c[k] = l_rgba[j];
+            d[k] = l_depth[j];
+            pending |= isnan(c[k].w); /* a neighbour still to be traced */
+        }
+        filled = !pending && gv_fill_agree(c, d, q, n, p, limit, color_in, has_limit, has_color_in, tol, depth_tol,
+                                           &fill, &fill_depth);
+    }
+    l_rgba[i] = filled ? fill : (float4)(NAN);
+    l_depth[i] = filled ? fill_depth : INFINITY;
+}
+
+/* Work groups of GV_FILL_TILE x GV_FILL_TILE items, one a pixel of the tile; `log_stride`:
+ * log2 of the stride, at least 1. */
 __kernel void fill_levels(__global float4 *rgba, __global float *depth, __global const float *limit,
                           __global const float4 *color_in, uint has_limit, uint has_color_in, uint width,
-                          uint height, uint stride, float tol, float depth_tol, uint debug_pixel,
+                          uint height, uint log_stride, float tol, float depth_tol, uint debug_pixel,
                           __global uint *list)
 {
     __local float4 l_rgba[GV_FILL_SIDE * GV_FILL_SIDE];
     __local float l_depth[GV_FILL_SIDE * GV_FILL_SIDE];
     __local uint l_count, l_base;
+    uint a = get_local_id(0), b = get_local_id(1);
     uint x0 = get_group_id(0) * GV_FILL_TILE, y0 = get_group_id(1) * GV_FILL_TILE;
-    uint lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
-    uint items = get_local_size(0) * get_local_size(1);
-    for (uint i = lid; i < GV_FILL_SIDE * GV_FILL_SIDE; i += items) {
-        uint x = x0 + i % GV_FILL_SIDE, y = y0 + i / GV_FILL_SIDE;
-        if (x < width && y < height && x % stride == 0u && y % stride == 0u) {
-            l_rgba[i] = rgba[y * width + x]; /* the first pass's rays */
-            l_depth[i] = depth[y * width + x];
-        }
+    /* the first pass's rays: the cells (a, b) << log_stride, up to the side's last */
+    uint lx = a << log_stride, ly = b << log_stride;
+    if (lx <= GV_FILL_TILE && ly <= GV_FILL_TILE && x0 + lx < width && y0 + ly < height) {
+        uint p = (y0 + ly) * width + x0 + lx;
+        l_rgba[ly * GV_FILL_SIDE + lx] = rgba[p];
+        l_depth[ly * GV_FILL_SIDE + lx] = depth[p];
     }
     barrier(CLK_LOCAL_MEM_FENCE);
-    for (uint h = stride / 2u; h >= 1u; h /= 2u) {
-        for (uint i = lid; i < GV_FILL_SIDE * GV_FILL_SIDE; i += items) {
-            uint lx = i % GV_FILL_SIDE, ly = i / GV_FILL_SIDE, x = x0 + lx, y = y0 + ly;
-            /* x0 and y0 are multiples of 2h: the parities are the image's */
-            uint odd_x = (lx / h) & 1u, odd_y = (ly / h) & 1u;
-            if (x >= width || y >= height || lx % h != 0u || ly % h != 0u || !(odd_x || odd_y))
-                continue; /* outside, or not of this level */
-            uint p = y * width + x;
-            bool filled = false;
-            float4 fill;
-            float fill_depth;
-            if (!gv_fill_always_traced(p, x, y, h, odd_x, odd_y, width, height, debug_pixel)) {
-                int dx[4], dy[4];
-                uint n = gv_fill_neighbours(odd_x, odd_y, dx, dy), q[4];
-                float4 c[4];
-                float d[4];
-                bool pending = false;
-                for (uint k = 0u; k < n; ++k) {
-                    uint j = (uint)((int)i + (dy[k] * GV_FILL_SIDE + dx[k]) * (int)h);
-                    q[k] = (uint)((int)y + dy[k] * (int)h) * width + (uint)((int)x + dx[k] * (int)h);
-                    c[k] = l_rgba[j];
-                    d[k] = l_depth[j];
-                    pending |= isnan(c[k].w); /* a neighbour still to be traced */
-                }
-                filled = !pending && gv_fill_agree(c, d, q, n, p, limit, color_in, has_limit, has_color_in, tol,
-                                                   depth_tol, &fill, &fill_depth);
-            }
-            l_rgba[i] = filled ? fill : (float4)(NAN);
-            l_depth[i] = filled ? fill_depth : INFINITY;
-        }
+    for (uint log_h = log_stride; log_h-- > 0u;) {
+        /* item (a, b) takes the level's cell (a, b): at h >= 2 that includes the row and
+         * column past the tile; at h = 1 those are read by no cell of the tile */
+        gv_fill_cell(l_rgba, l_depth, a << log_h, b << log_h, log_h, x0, y0, limit, color_in, has_limit,
+                     has_color_in, width, height, tol, depth_tol, debug_pixel);
         barrier(CLK_LOCAL_MEM_FENCE);
     }
-    /* a work group of GV_FILL_TILE x GV_FILL_TILE items: one a pixel of its tile */
-    uint x = x0 + get_local_id(0), y = y0 + get_local_id(1), j = get_local_id(1) * GV_FILL_SIDE + get_local_id(0);
-    bool todo = x < width && y < height && (x % stride != 0u || y % stride != 0u);
+    uint x = x0 + a, y = y0 + b, j = b * GV_FILL_SIDE + a, stride_mask = (1u << log_stride) - 1u;
+    bool todo = x < width && y < height && ((x | y) & stride_mask) != 0u;
     bool trace = todo && isnan(l_rgba[j].w);
     if (todo) {
         rgba[y * width + x] = l_rgba[j];

@@ -148,7 +148,8 @@ class Subsampler:
         if single_pass and self.all_levels is not None:
             self.timer.record("clear_list", clear(q, listed, np.zeros(1, np.uint32), 0, 4))
             tiles, tile = (round_up(width, FILL_TILE), round_up(height, FILL_TILE)), (FILL_TILE, FILL_TILE)
-            self.timer.launch("render_fill", self.all_levels, tiles, tile, *fill_args, np.uint32(stride), *tail_args)
+            log_stride = np.uint32(self._levels)
+            self.timer.launch("render_fill", self.all_levels, tiles, tile, *fill_args, log_stride, *tail_args)
             trace_listed(width, height, 0)
         else:
             for level in range(self._levels):

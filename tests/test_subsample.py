@@ -271,7 +271,7 @@ def test_the_fast_preset_fits_and_the_option_undoes_it() -> None:
 
 def fill_on_device(ctx, defines: dict, rgba: np.ndarray, depth: np.ndarray, launches: list, tol: float, **kw) -> tuple:
     """Fill launches of kernels/render_fill.cl, in order, on host arrays: (image, depth, listed
-    pixels). ``launches``: (kernel, global size, local size, level or stride); ``kw``: the
+    pixels). ``launches``: (kernel, global size, local size, level or log2 of the stride); ``kw``: the
     inputs (``limit``, ``color_in``) and ``debug_pixel``."""
     mf = cl.mem_flags
     height, width = depth.shape
@@ -376,7 +376,8 @@ def test_every_level_at_once_fills_what_a_launch_per_level_fills(ctx, stride, wi
         kw["limit"] = np.where(x < 25, np.inf, 2.5).astype(np.float32)
         kw["color_in"] = np.where((y > 20)[..., None], 0.3, 0.0).astype(np.float32) * np.ones(4, np.float32)
     tile = FILL_TILE
-    fused = [("fill_levels", (-(-width // tile) * tile, -(-height // tile) * tile), (tile, tile), stride)]
+    tiles = (-(-width // tile) * tile, -(-height // tile) * tile)
+    fused = [("fill_levels", tiles, (tile, tile), stride.bit_length() - 1)]  # log2 of the stride
     levels = [level_launch(width, height, h) for h in (stride >> k for k in range(1, stride.bit_length()))]
     for defines in ({}, {"GV_LOCAL_COUNTERS": 1}):
         at_once = fill_on_device(ctx, defines | {"GV_FILL_TILE": tile}, rgba, depth, fused, 0.05, **kw)
