@@ -40,7 +40,7 @@ The sweep ran on a CPU. On a GPU a pass that does not fill the device lasts abou
 its longest ray, so there a subsampled frame traces its listed pixels in one pass
 (``subsample_passes = "auto"``) and the fast preset sets ``subsample_fit``, which traces a
 frame too small to fill the device at every pixel (runtime/subsample.py): on an H100 or H200
-traced up to 640x640, subsampled from 704x704 on. There it is 2.5-2.7x quicker than the
+traced up to 576x576, subsampled from 640x640 on. There it is 2.5-2.7x quicker than the
 accurate preset at 64x64, 1.6-1.9x at 512x512, 2.7-3.3x at 1920x1080 and 5.0-6.3x at
 3840x2160 (bench/RESULTS.md); since descents restart from the ray's path (render.cl), which
 made the accurate preset 7-8 % quicker at those sizes, 2.6-3.2x and 4.9-6.1x. The same sweep
@@ -55,7 +55,8 @@ took 0.244 / 0.302 ms (torus / nebula) against 0.561 / 0.685 whole, at 45.35 / 4
 fast preset's 0.192 / 0.213 against 0.242 / 0.268, and 1.302 / 1.161 against 1.438 / 1.312 ms at
 1920x1080, where its listed pass is split. From 512x512 up no pass of the accurate preset is
 split. Fast over accurate on the H200, every preset split: 1.26 / 1.36x at 64x64, 2.83 / 3.57x
-at 1920x1080, 5.25 / 6.31x at 3840x2160 (bench/RESULTS.md).
+at 1920x1080, 5.25 / 6.31x at 3840x2160; with a subsampled frame's levels filled in one launch
+(runtime/subsample.py), 1.29 / 1.39x, 2.95 / 3.71x and 5.43 / 6.57x (bench/RESULTS.md).
 
 At large frames a pixel is finer than the bakes' finest voxel, and every preset errs far less
 than its target: against the analytic references at sampled pixels (runtime/reference_sample.py,

@@ -39,13 +39,15 @@ assert FILL_TILE % max(SUBSAMPLES) == 0
 
 # Where subsampling pays on a GPU, from the fast preset on an H100 and an H200 (132 compute
 # units each; bench/bench_subsample.py, bench/RESULTS.md). With one listed pass (a frame then
-# lasts about its two passes' longest rays): traced at every pixel was quickest up to 640x640
-# (3,103 pixels a unit), stride 4 from 704x704 (3,755) to 3840x2160; the threshold lies between.
+# lasts about its two passes' longest rays), its levels filled in one launch (an H200): traced
+# at every pixel was as quick at 576x576 (2,513 pixels a unit; the torus 1.62x quicker than the
+# accurate preset traced, against 1.60x with stride 4), stride 4 quicker from 640x640 (3,103) to
+# 3840x2160; the threshold lies between.
 # With a pass per level, the first pass must fill the device: traced was quickest at 64x64
 # and 512x512 (stride 2: 65,536 first rays, 496 a unit), stride 2 at 768x768 to 1920x1080
 # (stride 4 there: up to 129,600 first rays, 982 a unit), stride 4 from 2560x1440 (230,400,
 # 1,745 a unit).
-PIXELS_PER_COMPUTE_UNIT = 3400
+PIXELS_PER_COMPUTE_UNIT = 2800
 FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 1024
 
 

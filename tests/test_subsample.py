@@ -166,12 +166,13 @@ def test_bad_subsample_settings_are_refused(key, value, message) -> None:
 
 @pytest.mark.parametrize(
     ("size", "single", "levels"),
-    # the H100's 132 compute units, and the strides its fast preset was quickest with at each
-    # size (runtime/subsample.py), with one listed pass and with a pass per level
+    # the 132 compute units of an H100 or H200, and the strides their fast preset was quickest
+    # with at each size (runtime/subsample.py), with one listed pass and with a pass per level
     [
         ((64, 64), 1, 1),
         ((512, 512), 1, 1),
-        ((640, 640), 1, 1),
+        ((576, 576), 1, 1),
+        ((640, 640), 4, 1),
         ((704, 704), 4, 1),
         ((768, 768), 4, 2),
         ((1024, 1024), 4, 2),
