@@ -4,8 +4,9 @@
 
 On the trade-off sweep's torus (depth 6, 8^3 bricks) and first two views, it prints the
 render kernel's private memory per work item and, on NVIDIA's driver, the register and stack
-report of its compiler for whole and split rays (``-cl-nv-verbose``; the PTX goes to
-``DIR/render.ptx`` and ``DIR/render_split.ptx``). Then it times
+report of its compiler for whole and split rays and for the fill passes (``-cl-nv-verbose``;
+the PTX goes to ``DIR/render.ptx``, ``DIR/render_split.ptx`` and ``DIR/render_fill.ptx``).
+Then it times
 the fast preset traced at every pixel and the accurate preset with ``max_steps`` capped at
 1, 2, 4, ... steps per ray (best of 10 warm frames): while the cap is below the longest ray,
 the slope of time against the cap is what one step of the longest ray costs, the latency
@@ -37,6 +38,7 @@ from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
+from gv.runtime.subsample import FILL_TILE  # noqa: E402
 from gv.runtime.sweep_config import default_scenes  # noqa: E402
 
 CAPS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 1 << 16)
@@ -50,10 +52,16 @@ def compiler_report(ctx, renderer: Renderer, out: Path | None) -> None:
     print(f"render kernel: {private} B private memory per work item, work groups up to {most}")
     if "NVIDIA" not in ctx.device.platform.name:
         return
-    # the whole rays' build and the split rays' (runtime/segments.py)
-    for build_name, extra in (("render", {}), ("render_split", {"GV_SPLIT_RAYS": 1})):
-        options = [*_options(renderer.cache.defines() | extra), "-cl-nv-verbose"]
-        program = cl.Program(ctx.context, kernel_source("render.cl")).build(options=options)
+    # the whole rays' build, the split rays' (runtime/segments.py) and the fill passes' of a
+    # GPU (runtime/subsample.py)
+    builds = [
+        ("render", "render.cl", renderer.cache.defines()),
+        ("render_split", "render.cl", renderer.cache.defines() | {"GV_SPLIT_RAYS": 1}),
+        ("render_fill", "render_fill.cl", {"GV_FILL_TILE": FILL_TILE, "GV_LOCAL_COUNTERS": 1}),
+    ]
+    for build_name, source, defines in builds:
+        options = [*_options(defines), "-cl-nv-verbose"]
+        program = cl.Program(ctx.context, kernel_source(source)).build(options=options)
         log = program.get_build_info(ctx.device, cl.program_build_info.LOG)
         print(f"{build_name}:")
         for line in log.splitlines():
