@@ -38,7 +38,7 @@ from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
-from gv.runtime.subsample import FILL_TILE  # noqa: E402
+from gv.runtime.subsample import fill_defines  # noqa: E402
 from gv.runtime.sweep_config import default_scenes  # noqa: E402
 
 CAPS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 1 << 16)
@@ -57,7 +57,7 @@ def compiler_report(ctx, renderer: Renderer, out: Path | None) -> None:
     builds = [
         ("render", "render.cl", renderer.cache.defines()),
         ("render_split", "render.cl", renderer.cache.defines() | {"GV_SPLIT_RAYS": 1}),
-        ("render_fill", "render_fill.cl", {"GV_FILL_TILE": FILL_TILE, "GV_LOCAL_COUNTERS": 1}),
+        ("render_fill", "render_fill.cl", fill_defines("gpu")),
     ]
     for build_name, source, defines in builds:
         options = [*_options(defines), "-cl-nv-verbose"]

@@ -47,6 +47,12 @@ inline uint gv_fill_neighbours(uint odd_x, uint odd_y, int *dx, int *dy)
     return 4u;
 }
 
+/* The image index of the neighbour at offset (dx, dy) * h of pixel (x, y) */
+inline uint gv_fill_neighbour_pixel(uint x, uint y, uint h, int dx, int dy, uint width)
+{
+    return (uint)((int)y + dy * (int)h) * width + (uint)((int)x + dx * (int)h);
+}
+
 /* A pixel traced whatever its neighbours: the --pixel ray, and one at the image's border
  * without a neighbour on the far side */
 inline bool gv_fill_always_traced(uint p, uint x, uint y, uint h, uint odd_x, uint odd_y, uint width, uint height,
@@ -108,7 +114,7 @@ inline bool gv_fill_pixel(__global float4 *rgba, __global float *depth, __global
     float4 c[4];
     float d[4];
     for (uint k = 0u; k < n; ++k) {
-        q[k] = (uint)((int)y + dy[k] * (int)h) * width + (uint)((int)x + dx[k] * (int)h);
+        q[k] = gv_fill_neighbour_pixel(x, y, h, dx[k], dy[k], width);
         c[k] = rgba[q[k]];
         if (isnan(c[k].w))
             return false; /* a neighbour still to be traced */
@@ -201,7 +207,7 @@ inline void gv_fill_cell(__local float4 *l_rgba, __local float *l_depth, uint lx
         bool pending = false;
         for (uint k = 0u; k < n; ++k) {
             uint j = (uint)((int)i + (dy[k] * GV_FILL_SIDE + dx[k]) * (int)h);
-            q[k] = (uint)((int)y + dy[k] * (int)h) * width + (uint)((int)x + dx[k] * (int)h);
+            q[k] = gv_fill_neighbour_pixel(x, y, h, dx[k], dy[k], width);
             c[k] = l_rgba[j];
             d[k] = l_depth[j];
             pending |= isnan(c[k].w); /* a neighbour still to be traced */

@@ -51,6 +51,13 @@ PIXELS_PER_COMPUTE_UNIT = 2800
 FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 1024
 
 
+def fill_defines(kind: str) -> dict[str, int]:
+    """The build of kernels/render_fill.cl on a device of ``kind``: GPUs gather a work group's
+    pixels to trace before one global atomic (GV_LOCAL_COUNTERS); on CPUs the barriers cost
+    more than the atomics they save."""
+    return {"GV_FILL_TILE": FILL_TILE} | ({"GV_LOCAL_COUNTERS": 1} if kind == "gpu" else {})
+
+
 def fitted_stride(stride: int, width: int, height: int, kind: str, compute_units: int, single_pass: bool) -> int:
     """The stride ``subsample_fit`` draws a frame with: ``stride`` on CPUs, where a pass costs
     its rays; on GPUs, with one listed pass, ``stride`` where the frame has enough pixels to
@@ -85,9 +92,7 @@ class Subsampler:
     def __init__(self, ctx: GvContext, timer: KernelTimer) -> None:
         self.ctx = ctx
         self.timer = timer
-        defines: dict[str, object] = {"GV_FILL_TILE": FILL_TILE}
-        defines |= {"GV_LOCAL_COUNTERS": 1} if ctx.info.kind == "gpu" else {}
-        program = build(ctx, "render_fill.cl", defines)
+        program = build(ctx, "render_fill.cl", fill_defines(ctx.info.kind))
         self.kernel = cl.Kernel(program, "fill_level")
         # every level at once, where the frame's listed pixels are traced in one pass (and
         # the device takes a tile's work group)

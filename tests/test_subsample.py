@@ -282,8 +282,10 @@ def fill_on_device(ctx, defines: dict, rgba: np.ndarray, depth: np.ndarray, laun
     inputs = []
     for key in ("limit", "color_in"):
         host = kw.get(key)
-        buf = cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host) if host is not None else None
-        inputs.append(buf or cl.Buffer(ctx.context, mf.READ_ONLY, 16))
+        if host is None:  # not read: a stand-in buffer
+            inputs.append(cl.Buffer(ctx.context, mf.READ_ONLY, 16))
+        else:
+            inputs.append(cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host))
     has = (np.uint32(kw.get("limit") is not None), np.uint32(kw.get("color_in") is not None))
     listed = cl.Buffer(ctx.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(1 + width * height, np.uint32))
     for name, gsize, lsize, level in launches:
