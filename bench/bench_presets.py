@@ -74,7 +74,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--zero-blocks", default="auto", help="auto, on, off or a list: zero-block jumps")
     ap.add_argument("--ray-segments", default=None, help="ray segments to time each preset with, e.g. 1,0")
     ap.add_argument("--segment-items", type=int, default=None, help="work items a compute unit for split rays")
-    ap.add_argument("--long-ray-steps", type=int, default=None, help="steps a first pass stops its rays at (0: none)")
     ap.add_argument("--reference-pixels", type=int, default=0, help="judge each frame at N reference pixels a view")
     ap.add_argument("--reference-dir", default=None, help="keep (and reuse) the reference samples here")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="reference samples marched at once")
@@ -82,8 +81,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.segment_items:
         segments.SEGMENT_ITEMS_PER_COMPUTE_UNIT = args.segment_items
-    if args.long_ray_steps is not None:
-        segments.LONG_RAY_STEPS = args.long_ray_steps
     if args.references_only and not (args.reference_pixels > 0 and args.reference_dir):
         ap.error("--references-only needs --reference-pixels and --reference-dir")
     from gv.tools.hypertexture import bake

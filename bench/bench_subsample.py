@@ -11,9 +11,9 @@ of runtime/presets.py is timed as the sweep times it (render and fill passes, be
 traced at every pixel (worst PSNR over the views): what the interpolation alone costs, at any
 size, without a reference (the sweep measures the whole error against the reference at its
 size). ``rays`` is the share of the pixels traced; a subsampled line also splits its time
-into the first pass, the listed pixels' passes, the fill passes, the compositing of split
-rays and the rays a first pass stopped, traced again (runtime/segments.py). The last lines
-give each configuration's speed-up over the accurate preset traced at every pixel.
+into the first pass, the listed pixels' passes, the fill passes and the compositing of split
+rays (runtime/segments.py). The last lines give each configuration's
+speed-up over the accurate preset traced at every pixel.
 """
 
 from __future__ import annotations
@@ -61,12 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--passes", default="auto", help="subsample_passes: auto, levels, single or a list")
     ap.add_argument("--quick", action="store_true", help="32x32, one stride and tolerance, 2 frames (a smoke run)")
     ap.add_argument("--segment-items", type=int, default=None, help="work items a compute unit for split rays")
-    ap.add_argument("--long-ray-steps", type=int, default=None, help="steps a first pass stops its rays at (0: none)")
     args = ap.parse_args(argv)
     if args.segment_items:
         segments.SEGMENT_ITEMS_PER_COMPUTE_UNIT = args.segment_items
-    if args.long_ray_steps is not None:
-        segments.LONG_RAY_STEPS = args.long_ray_steps
     if args.quick:
         args.sizes, args.subsample, args.tolerance, args.frames = "32x32", "2", "0.1", 2
     from gv.tools.hypertexture import bake
@@ -133,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                     split = " / ".join(f"{1e3 * by_pass[k]:.3f}" for k in RENDER_KERNELS)
                     print(f"{scene:>7} {width}x{height} {name:>9} subsample {stride} tol {tol:4.2f} {pass_mode:>6}: "
                           f"{total * 1e3:8.3f} ms  rays {100 * row['rays']:5.1f} %  {steps / 1e6:8.3f} M steps  {db}"
-                          + (f"  (first / listed / fills / compositing / stopped {split} ms)" if stride > 1 else ""),
+                          + (f"  (first pass / listed / fills / compositing {split} ms)" if stride > 1 else ""),
                           flush=True)  # fmt: skip
                 for _, rs in renderers:
                     for r in rs:

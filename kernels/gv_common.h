@@ -65,21 +65,4 @@ inline void gv_add_wide(__global uint *c, uint v)
         atomic_inc(c + 1);
 }
 
-/* Appends the work group's values to a list (its count first) with one global atomic (a frame
- * lists up to a million pixels); every work item of the group calls it. */
-inline void gv_list_group(bool add, uint value, __local uint *count, __local uint *base, __global uint *list)
-{
-    uint lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
-    if (lid == 0u)
-        *count = 0u;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    uint mine = add ? atomic_inc(count) : 0u;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    if (lid == 0u)
-        *base = *count ? atomic_add(&list[0], *count) : 0u;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    if (add)
-        list[1u + *base + mine] = value;
-}
-
 #endif

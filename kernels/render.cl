@@ -370,8 +370,6 @@ typedef struct {
     gv_accum acc;
     uint hits, misses, n_trace;
     uint steps; /* march iterations: the work of the ray, free of timing noise */
-    uint step_cap; /* iterations the ray may take in this pass (all instances) */
-    bool capped;   /* stopped at step_cap short of its end: to be traced again (runtime/segments.py) */
     bool tracing;
     gv_anchor anchor; /* the tree is the same in every instance: it serves them all */
 } gv_ray_state;
@@ -455,8 +453,8 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
     /* exp(-sigma_prev * ds_prev) of the last sample composited, ds_prev < 0 when the last step
      * was not a sample: a step as long as the last one reuses it in the refinement test */
     float trans_prev = 1.0f, ds_prev = -1.0f;
-    uint step = 0u, most = min(P->max_steps, R->step_cap - R->steps);
-    for (; s < L && step < most; ++step) {
+    uint step = 0u;
+    for (; s < L && step < P->max_steps; ++step) {
         float tcam = t0 + s;
         /* the cone's diameter is a world length; in model units it shrinks with the scale */
         float diam = (P->diam0 + P->spread * tcam * sc) / sc;
@@ -605,7 +603,6 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
             break;
         }
     }
-    R->capped = step == most && most < P->max_steps && s < L && 1.0f - R->acc.T < P->opacity_cutoff;
     R->steps += step; /* once per instance, not through R at every iteration */
 }
 
@@ -669,7 +666,7 @@ inline void gv_trace_ray(GV_SCENE_PARAMS, float3 o, float3 d, float wa, float tl
             gv_march(P, V, nodes, GV_POOL_ARGS, instances + best_i, o, d, wa, tlim, slot_time, requests, trace, R);
             last_t = best_t;
             last_i = best_i;
-            done = 1.0f - R->acc.T >= P->opacity_cutoff || R->capped;
+            done = 1.0f - R->acc.T >= P->opacity_cutoff;
         }
         return;
     }
@@ -748,7 +745,7 @@ inline void gv_trace_ray(GV_SCENE_PARAMS, float3 o, float3 d, float wa, float tl
             break;
         for (uint k = 0u; k < m && !done; ++k) {
             gv_march(P, V, nodes, GV_POOL_ARGS, instances + il[k], o, d, wa, tlim, slot_time, requests, trace, R);
-            done = 1.0f - R->acc.T >= P->opacity_cutoff || R->capped;
+            done = 1.0f - R->acc.T >= P->opacity_cutoff;
         }
         /* a batch left short holds every instance entered after the last one: no
          * pass would find more */
@@ -948,7 +945,7 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
                      __global const float *limit, __global const float4 *color_in, __global float4 *rgba,
                      __global float *depth, __global uint *slot_time, __global uchar *requests,
                      __global uint *counters, __global float *trace, __global const uint *pixel_list,
-                     uint pixel_stride, uint from_list, uint step_cap, __global uint *continued GV_SPLIT_PARAMS)
+                     uint pixel_stride, uint from_list GV_SPLIT_PARAMS)
 {
     /* Hit/miss counters: GPUs sum them per work group first (one global atomic per group);
      * on CPUs (PoCL) a barrier costs more than the atomics it saves, twice the frame time. */
@@ -965,11 +962,8 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     R.hits = 0u;
     R.misses = 0u;
     R.steps = 0u;
-    R.step_cap = 0xffffffffu;
-    R.capped = false;
     R.tracing = false;
     R.n_trace = 0u;
-    uint ray_pixel = 0u; /* the pixel of a whole ray (where it is cut at step_cap) */
 #ifndef GV_SPLIT_RAYS
     {
         /* which pixel: one of the grid, or one of the list */
@@ -999,8 +993,6 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
         if (active) {
             uint pixel = y * P->width + x;
             R.tracing = pixel == P->debug_pixel;
-            R.step_cap = step_cap ? step_cap : 0xffffffffu;
-            ray_pixel = pixel;
             gv_pixel_ray(GV_SCENE_ARGS, limit, color_in, rgba, depth, pixel, &R);
             if (R.tracing)
                 trace[0] = (float)R.n_trace;
@@ -1032,10 +1024,6 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     uint hits = R.hits, misses = R.misses, steps = R.steps;
 
 #ifdef GV_LOCAL_COUNTERS
-    /* rays cut at step_cap, listed to be traced again, split (one global atomic per group) */
-    __local uint l_capped, l_capped_base;
-    if (step_cap) /* the same for the whole group: its barriers are too */
-        gv_list_group(R.capped, ray_pixel, &l_capped, &l_capped_base, continued);
     if (hits)
         atomic_add(&l_hits, hits);
     if (misses)
@@ -1052,8 +1040,6 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
             gv_add_wide(counters + 2, l_steps);
     }
 #else
-    if (R.capped)
-        continued[1u + atomic_inc(&continued[0])] = ray_pixel;
     if (hits)
         atomic_add(&counters[0], hits);
     if (misses)

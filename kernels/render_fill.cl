@@ -15,7 +15,6 @@
  * had with a pass after each level. Such a frame fills all its levels in one launch
  * (fill_levels); a frame with a pass per level launches fill_level for each.
  */
-#include "gv_common.h"
 
 /* an occluder's distance as the render kernel reads it: NaN, +inf and <= 0 mean none */
 inline float gv_fill_limit(__global const float *limit, uint p)
@@ -130,6 +129,24 @@ inline bool gv_fill_pixel(__global float4 *rgba, __global float *depth, __global
     return true;
 }
 
+/* Appends the work group's pixels to trace to the list with one global atomic (a frame lists
+ * up to a million pixels); every work item of the group calls it. */
+inline void gv_fill_list_group(bool trace, uint pixel, __local uint *count, __local uint *base,
+                               __global uint *list)
+{
+    uint lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
+    if (lid == 0u)
+        *count = 0u;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    uint mine = trace ? atomic_inc(count) : 0u;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (lid == 0u)
+        *base = *count ? atomic_add(&list[0], *count) : 0u;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (trace)
+        list[1u + *base + mine] = pixel;
+}
+
 __kernel void fill_level(__global float4 *rgba, __global float *depth, __global const float *limit,
                          __global const float4 *color_in, uint has_limit, uint has_color_in, uint width,
                          uint height, uint h, float tol, float depth_tol, uint debug_pixel, __global uint *list)
@@ -147,7 +164,7 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
     /* GPUs: one global atomic per work group; on CPUs the barriers cost more than the atomics
      * they save */
     __local uint l_count, l_base;
-    gv_list_group(trace, y * width + x, &l_count, &l_base, list);
+    gv_fill_list_group(trace, y * width + x, &l_count, &l_base, list);
 #else
     if (trace)
         list[1u + atomic_inc(&list[0])] = y * width + x;
@@ -237,5 +254,5 @@ __kernel void fill_levels(__global float4 *rgba, __global float *depth, __global
         if (!trace)
             depth[y * width + x] = l_depth[j];
     }
-    gv_list_group(trace, y * width + x, &l_count, &l_base, list);
+    gv_fill_list_group(trace, y * width + x, &l_count, &l_base, list);
 }

@@ -35,7 +35,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.compact import Compactor
 from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
-from gv.runtime.segments import RaySegments, long_ray_cap, ray_segments, split_pays
+from gv.runtime.segments import RaySegments, ray_segments, split_pays
 from gv.runtime.settings import RenderSettings
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
 from gv.runtime.subsample import Subsampler, fitted_stride, round_up, single_listed_pass
@@ -48,9 +48,8 @@ LOCAL = (8, 8)  # work-group shape of the render kernel: a warp is 8 x 4 pixels 
 # the render kernel's frame counters (uint32): brick hits, misses, march steps (low, high word)
 COUNTERS = 4
 # a frame's kernels that draw it: the rays of its first pass, those of the pixels a subsampled
-# frame listed, the fill passes that listed them, the compositing of split rays, and the rays a
-# first pass stopped at their longest, traced again split (runtime/segments.py)
-RENDER_KERNELS = ("render", "render_list", "render_fill", "render_resolve", "render_continue")
+# frame listed, the fill passes that listed them, and the compositing of split rays
+RENDER_KERNELS = ("render", "render_list", "render_fill", "render_resolve")
 
 
 @dataclass
@@ -65,7 +64,6 @@ class FrameStats:
     bytes_read: int = 0  # stored bytes read from the file
     bytes_uploaded: int = 0  # raw brick bytes sent to the device
     rays: int = 0  # pixels traced (all of them, unless the frame was subsampled)
-    continued: int = 0  # rays of the first pass stopped at their longest and traced again split
     subsample: int = 1  # the stride the frame was drawn with (see RenderSettings.subsample_fit)
     steps: int = 0  # march iterations of all rays: their work, which timing noise does not blur
     wall_s: float = 0.0
@@ -317,30 +315,19 @@ class Renderer:
         # a ray traced for --pixel is traced whole: its trace is one ray's
         segments = 1 if pixel is not None else ray_segments(settings.ray_segments, self.ctx.info.kind)
 
-        continued = False  # whether the frame's first pass stopped its long rays
-
         def launch_rays(gsize: tuple[int, int], listed: cl.Buffer | None, stride: int) -> None:
-            nonlocal continued
             name = "render" if listed is None else "render_list"  # a frame's first pass / its listed pixels
-            rays = None if listed is not None else -(-width // stride) * -(-height // stride)
             pass_args = (
                 *args,
                 self._none if listed is None else listed,
                 np.uint32(stride),
                 np.uint32(listed is not None),
             )
+            rays = None if listed is not None else -(-width // stride) * -(-height // stride)
             if segments > 1 and split_pays(rays, self._compute_units):
-                self._split().launch(self.timer, name, (*pass_args, np.uint32(0), self._none), segments)
-                return
-            cap = long_ray_cap(rays, self._compute_units, segments) if rays is not None and stride > 1 else 0
-            if cap:
-                self._split().clear_continued(self.timer)
-            stopped = self._split().continued if cap else self._none
-            self.timer.launch(name, self.kernel, gsize, self.local_size, *pass_args, np.uint32(cap), stopped)
-            if cap:
-                list_args = (*args, stopped, np.uint32(1), np.uint32(1), np.uint32(0), self._none)
-                self._split().continue_long(self.timer, list_args, segments)
-                continued = True
+                self._split().launch(self.timer, name, pass_args, segments)
+            else:
+                self.timer.launch(name, self.kernel, gsize, self.local_size, *pass_args)
 
         lw, lh = self.local_size
         kind = self.ctx.info.kind
@@ -395,7 +382,6 @@ class Renderer:
             bytes_read=bytes_read,
             bytes_uploaded=uploads * cache.raw_size,
             rays=rays,
-            continued=self._split().continued_rays() if continued else 0,
             subsample=frame_stride,
             kernels={name: (n, sec) for name, n, sec in self.timer.report()},
         )

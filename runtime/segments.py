@@ -34,16 +34,6 @@ AUTO_RAY_SEGMENTS = 8
 SEGMENT_ITEMS_PER_COMPUTE_UNIT = 512
 
 
-# A first pass of a subsampled frame with too many rays to split (more than half the items)
-# but few enough to be in flight together, about twice over (up to this many a compute unit),
-# lasts about as long as its longest rays, which are few: the rest take a few steps (the fast
-# preset at 1920x1080 on the trade-off sweep's views: 3 to 9 steps on average, the longest 36
-# to 80). Such a pass stops each ray at LONG_RAY_STEPS and traces the rays it stopped again
-# split, each a list of its own (bench/pass_caps.py, bench/RESULTS.md).
-CONTINUE_RAYS_PER_COMPUTE_UNIT = 1024
-LONG_RAY_STEPS = 20
-
-
 def ray_segments(setting: int, kind: str) -> int:
     """The segments a ray may be split into (1: whole rays) for ``RenderSettings.ray_segments``."""
     if setting == 0:
@@ -56,15 +46,6 @@ def split_pays(rays: int | None, compute_units: int) -> bool:
     split: where it has at most half the work items; the kernel splits it only so far as they
     allow."""
     return rays is None or 2 * rays <= max(compute_units, 1) * SEGMENT_ITEMS_PER_COMPUTE_UNIT
-
-
-def long_ray_cap(rays: int, compute_units: int, segments: int) -> int:
-    """The steps at which a first pass of ``rays`` stops its rays, to trace those it stopped
-    again split into up to ``segments``; 0: none stopped."""
-    units = max(compute_units, 1)
-    if segments <= 1 or split_pays(rays, units) or rays > CONTINUE_RAYS_PER_COMPUTE_UNIT * units:
-        return 0
-    return LONG_RAY_STEPS
 
 
 class RaySegments:
@@ -82,10 +63,6 @@ class RaySegments:
         self.local = (min(local_size[0] * local_size[1], most), 1)
         self.items = round_up(max(compute_units, 1) * SEGMENT_ITEMS_PER_COMPUTE_UNIT, self.local[0])
         self.records = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, SEGMENT_DTYPE.itemsize * self.items)
-        # the rays a first pass stopped at long_ray_cap's steps (the count first)
-        rays = CONTINUE_RAYS_PER_COMPUTE_UNIT * max(compute_units, 1)
-        self.continued = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, 4 * (1 + rays))
-        self._continued = np.zeros(1, dtype=np.uint32)
 
     def launch(self, timer: KernelTimer, name: str, pass_args: tuple, segments: int) -> None:
         """The two launches of a split pass: the segments, then their compositing per ray."""
@@ -100,17 +77,3 @@ class RaySegments:
                 np.uint32(resolve),
                 self.records,
             )
-
-    def clear_continued(self, timer: KernelTimer) -> None:
-        """Empty the list of stopped rays, before a first pass that stops them."""
-        timer.record("clear_list", cl.enqueue_fill_buffer(self.ctx.queue, self.continued, np.zeros(1, np.uint32), 0, 4))
-
-    def continue_long(self, timer: KernelTimer, list_args: tuple, segments: int) -> None:
-        """Trace again, split, the rays the first pass stopped: ``list_args`` are a listed
-        pass's (the list being ``continued``)."""
-        self.launch(timer, "render_continue", list_args, segments)
-        cl.enqueue_copy(self.ctx.queue, self._continued, self.continued, is_blocking=False)
-
-    def continued_rays(self) -> int:
-        """Rays the last continue_long traced again (once the queue has finished it)."""
-        return int(self._continued[0])

@@ -139,51 +139,17 @@ def test_subsampled_frames_split_their_passes(ctx, blob_file) -> None:
 def test_more_rays_than_work_items_are_traced_whole(ctx, blob_file, monkeypatch) -> None:
     """With one work item per compute unit, rounded to a work group (64 on this device), a
     listed pass of more rays than that traces them whole, several to a work item: the frame
-    is the unsplit frame bit for bit. The first pass (more rays still) is not split; so are
-    the rays it stops at their longest (segments.long_ray_cap), traced again, here also more
-    than the items."""
+    is the unsplit frame bit for bit; the first pass (more rays still) is not split at all."""
     monkeypatch.setattr(segments_module, "SEGMENT_ITEMS_PER_COMPUTE_UNIT", 1)
     s = dataclasses.replace(BASE, subsample=2, subsample_tolerance=0.0, subsample_passes="single")
     with Renderer(ctx, blob_file) as r:
         whole = frame(r, CAM, 48, 40, s)
         split = frame(r, CAM, 48, 40, dataclasses.replace(s, ray_segments=8))
         assert r._split().items < split.stats.rays - 24 * 20  # the listed pass outnumbers the items
-        assert split.stats.continued > r._split().items
-    assert split.stats.kernels["render_resolve"][0] == 2  # the listed pass's and the stopped rays'
+    assert split.stats.kernels["render_resolve"][0] == 1  # the listed pass's; the first is whole
     np.testing.assert_array_equal(split.rgba, whole.rgba)
     np.testing.assert_array_equal(split.depth, whole.depth)
-    # the stopped rays' first steps are taken twice
-    assert split.stats.steps == whole.stats.steps + split.stats.continued * segments_module.LONG_RAY_STEPS
-
-
-def test_a_first_pass_traces_its_longest_rays_again_split(ctx, blob_file, monkeypatch) -> None:
-    """A subsampled frame's first pass of too many rays to split, but few enough to be in
-    flight together, stops its rays at LONG_RAY_STEPS steps and traces those it stopped again,
-    split: the frame keeps the split rays' bounds from the whole rays' frame."""
-    monkeypatch.setattr(segments_module, "SEGMENT_ITEMS_PER_COMPUTE_UNIT", 512)  # the default
-    units = ctx.device.max_compute_units
-    width, height = 64, 32 * units  # stride 2: 512 first rays a compute unit
-    s = dataclasses.replace(BASE, subsample=2, subsample_passes="single")
-    with Renderer(ctx, blob_file) as r:
-        whole = frame(r, CAM, width, height, s)
-        split = frame(r, CAM, width, height, dataclasses.replace(s, ray_segments=8))
-        items = r._split().items
-    assert whole.stats.continued == 0
-    assert 0 < 2 * split.stats.continued <= items  # some stopped, each split in two at least
-    assert split.stats.kernels["render_continue"][0] == 1
-    assert_close_to(split, whole)
-
-
-def test_which_first_passes_stop_their_longest_rays(monkeypatch) -> None:
-    monkeypatch.setattr(segments_module, "SEGMENT_ITEMS_PER_COMPUTE_UNIT", 512)  # the default
-    items = 512 * 132  # on 132 compute units
-    most = segments_module.CONTINUE_RAYS_PER_COMPUTE_UNIT * 132
-    cap = segments_module.long_ray_cap
-    assert cap(items // 2, 132, 8) == 0  # split already
-    assert cap(items // 2 + 1, 132, 8) == cap(most, 132, 8) == segments_module.LONG_RAY_STEPS
-    assert cap(most + 1, 132, 8) == 0  # enough rays to fill the device many times over
-    assert cap(most, 132, 1) == 0  # whole rays asked for (and on CPUs, "auto")
-    assert 480 * 270 <= most  # the first pass of 1920x1080 at stride 4
+    assert split.stats.steps == whole.stats.steps
 
 
 @pytest.mark.parametrize("bvh", [False, True])
