@@ -365,7 +365,9 @@ inline void gv_trace(__global float *trace, uint *count, float ev, float t, floa
  * |sigma - sigma_prev| * ds); 0.05 gave the best trade of the values measured (docs/GUIDE.md). */
 #define GV_REFINE_TAU 0.05f
 
-/* Everything one ray carries from instance to instance. */
+/* Everything one ray carries from instance to instance. Its fields are every work item's
+ * registers: the kernel uses 127 (the H100 compiler's report), and two more fields (a step budget
+ * and a flag) made the frames that fill an H200 17-19 % slower (bench/RESULTS.md). */
 typedef struct {
     gv_accum acc;
     uint hits, misses, n_trace;
