@@ -1,6 +1,7 @@
 """What a step of the render kernel costs on a device: its compiler report, and time against steps.
 
     python bench/kernel_report.py [--device pocl|nvidia|P:D] [--out DIR] [--sizes 64x64,512x512]
+                                  [--views 2] [--passes]
 
 On the trade-off sweep's torus (depth 6, 8^3 bricks) and first two views, it prints the
 render kernel's private memory per work item and, on NVIDIA's driver, the register and stack
@@ -10,7 +11,9 @@ Then it times
 the fast preset traced at every pixel and the accurate preset with ``max_steps`` capped at
 1, 2, 4, ... steps per ray (best of 10 warm frames): while the cap is below the longest ray,
 the slope of time against the cap is what one step of the longest ray costs, the latency
-that bounds a frame too small to fill the device.
+that bounds a frame too small to fill the device. ``--passes`` adds the fast preset as it is
+set (subsampled where the frame fits the device), with each cap's time split by pass: the
+first rays, the listed pixels, the fills and the split rays' compositing.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from gv.cl.programs import _options, kernel_source  # noqa: E402
 from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
-from gv.runtime.renderer import Renderer  # noqa: E402
+from gv.runtime.renderer import RENDER_KERNELS, Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
 from gv.runtime.subsample import fill_defines  # noqa: E402
 from gv.runtime.sweep_config import default_scenes  # noqa: E402
@@ -78,6 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="64x64,512x512")
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--report-only", action="store_true", help="the compiler's report, no timing")
+    ap.add_argument("--views", type=int, default=2, help="views of the sweep to time, from the first")
+    ap.add_argument("--passes", action="store_true",
+                    help="also the fast preset as set (subsampled where it fits), its time split by pass")
     args = ap.parse_args(argv)
     from gv.tools.hypertexture import bake
 
@@ -101,20 +107,28 @@ def main(argv: list[str] | None = None) -> int:
                 "fast traced": dict(PRESETS["fast"], subsample=1),
                 "accurate": dict(PRESETS["accurate"], ray_segments=1),
             }
+            if args.passes:
+                plans["fast"] = dict(PRESETS["fast"])
             for width, height in sizes:
-                for view in FULL.views[:2]:
+                for view in FULL.views[: args.views]:
                     cam = orbit(*view)
                     for name, preset in plans.items():
                         knobs = {k: v for k, v in preset.items() if k != "filter"}
                         base = RenderSettings(density_scale=FULL.density_scale, **knobs)  # type: ignore[arg-type]
                         r.render_until_converged(cam, width, height, base)
-                        cells = []
+                        cells, by_pass = [], {k: [] for k in RENDER_KERNELS}
                         for cap in CAPS:
                             s = dataclasses.replace(base, max_steps=cap)
-                            best = min(r.render(cam, width, height, s, download=False).stats.render_s
-                                       for _ in range(args.frames))  # fmt: skip
-                            cells.append(f"{1e6 * best:7.1f}")
+                            frames = [r.render(cam, width, height, s, download=False).stats for _ in range(args.frames)]
+                            best = min(frames, key=lambda f: f.render_s)
+                            cells.append(f"{1e6 * best.render_s:7.1f}")
+                            for k in RENDER_KERNELS:
+                                by_pass[k].append(f"{1e6 * best.kernels.get(k, (0, 0.0))[1]:7.1f}")
                         print(f"{width}x{height} view {view} {name:>11}: " + " ".join(cells) + " us")
+                        if name == "fast":  # a subsampled frame's passes (runtime/renderer.py)
+                            for k in RENDER_KERNELS:
+                                print(f"{'':>{len(str(width)) + len(str(height)) + len(str(view)) + 7}}"
+                                      f"{k:>14}: " + " ".join(by_pass[k]) + " us")
     print("columns: max_steps " + " ".join(str(c) for c in CAPS))
     return 0
 
