@@ -82,8 +82,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--report-only", action="store_true", help="the compiler's report, no timing")
     ap.add_argument("--views", type=int, default=2, help="views of the sweep to time, from the first")
-    ap.add_argument("--passes", action="store_true",
-                    help="also the fast preset as set (subsampled where it fits), its time split by pass")
+    ap.add_argument(
+        "--passes",
+        action="store_true",
+        help="also the fast preset as set (subsampled where it fits), its time split by pass",
+    )
     args = ap.parse_args(argv)
     from gv.tools.hypertexture import bake
 
@@ -127,8 +130,10 @@ def main(argv: list[str] | None = None) -> int:
                         print(f"{width}x{height} view {view} {name:>11}: " + " ".join(cells) + " us")
                         if name == "fast":  # a subsampled frame's passes (runtime/renderer.py)
                             for k in RENDER_KERNELS:
-                                print(f"{'':>{len(str(width)) + len(str(height)) + len(str(view)) + 7}}"
-                                      f"{k:>14}: " + " ".join(by_pass[k]) + " us")
+                                print(
+                                    f"{'':>{len(str(width)) + len(str(height)) + len(str(view)) + 7}}"
+                                    f"{k:>14}: " + " ".join(by_pass[k]) + " us"
+                                )
     print("columns: max_steps " + " ".join(str(c) for c in CAPS))
     return 0
 
