@@ -3,17 +3,31 @@
 # compiler report and machine code (its size, from NVIDIA's PTX through ptxas and cuobjdump),
 # the time of each of the fast preset's passes against max_steps at GV_SIZES (1920x1080 and
 # 3840x2160), then, where Nsight Compute can see OpenCL launches, its warp-state report of the
-# render launches of one fast frame at 1920x1080. Results under $OUT.
+# render launches of one fast frame at 1920x1080; with GV_BASE, another commit's presets, and
+# with GV_VARIANTS, build options against each other. Results under $OUT.
 #   bash bench/gpu-floor.sh    (after bench/fetch-gpu-wheels.sh here; carry .wheels)
 here=$(cd "$(dirname "$0")/.." && pwd)
 out=${OUT:-$here/gpu-results}
 mkdir -p "$out"
 source "$here/bench/gpu-env.sh"
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader | tee "$out/gpu.txt"
-export PATH=$PATH:/usr/local/cuda/bin
+export PATH=$PATH:/usr/local/cuda/bin$(printf ":%s" /opt/nvidia/nsight-compute/*/)
+# with GV_BASE=DIR (an export of another commit, carried too), that commit's presets first
+if [ -n "${GV_BASE:-}" ]; then
+    (source "$GV_BASE/bench/gpu-env.sh" && timeout "${GV_BASE_S:-150}" python3 "$GV_BASE/bench/bench_presets.py" \
+        --device nvidia --sizes "${GV_VARIANT_SIZES:-1920x1080}" --frames 5 --json "$out/base.json" 2>&1 |
+        grep -E "^ *(torus|nebula) [0-9x]+ +(fast|accurate) |quicker" | sed 's/^/base: /')
+    source "$here/bench/gpu-env.sh"
+fi
+# build options against each other at 1920x1080 (bench/gpu-variants.sh), e.g.
+# GV_VARIANTS='"" "-cl-nv-maxrregcount=64"'
+if [ -n "${GV_VARIANTS:-}" ]; then
+    eval "set -- $GV_VARIANTS"
+    OUT=$out GV_SIZES=${GV_VARIANT_SIZES:-1920x1080} bash "$here/bench/gpu-variants.sh" "$@"
+fi
 timeout "${GV_REPORT_S:-200}" python3 "$here/bench/kernel_report.py" --device nvidia --out "$out" \
     --sizes "${GV_SIZES:-1920x1080,3840x2160}" --views 1 --passes --frames 5 2>&1 | tee "$out/report.txt"
-for ptx in render render_split render_fill; do
+for ptx in render render_split render_specialized render_split_specialized render_fill; do
     [ -f "$out/$ptx.ptx" ] || continue
     if ptxas -arch=sm_90 -v "$out/$ptx.ptx" -o "/tmp/$ptx.cubin" 2>"/tmp/$ptx.ptxas"; then
         n=$(cuobjdump -sass "/tmp/$ptx.cubin" | grep -cE '^\s+/\*[0-9a-f]{4,}\*/')
@@ -35,10 +49,4 @@ if command -v ncu >/dev/null; then
         ncu -i "$out/ncu.ncu-rep" --page details --print-units base >"$out/ncu.txt" 2>&1
         grep -E "render|Warp Cycles|Stall|Issued|Eligible|Active Warps|Occupancy|Registers|Duration|Grid Size|Block Size|Hit Rate|Waves" "$out/ncu.txt" | head -150
     fi
-fi
-# build options against each other at 1920x1080 (bench/gpu-variants.sh), e.g.
-# GV_VARIANTS='"" "-cl-nv-maxrregcount=64"'
-if [ -n "${GV_VARIANTS:-}" ]; then
-    eval "set -- $GV_VARIANTS"
-    OUT=$out GV_SIZES=${GV_VARIANT_SIZES:-1920x1080} bash "$here/bench/gpu-variants.sh" "$@"
 fi

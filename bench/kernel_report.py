@@ -6,7 +6,9 @@
 On the trade-off sweep's torus (depth 6, 8^3 bricks) and first two views, it prints the
 render kernel's private memory per work item and, on NVIDIA's driver, the register and stack
 report of its compiler for whole and split rays and for the fill passes (``-cl-nv-verbose``;
-the PTX goes to ``DIR/render.ptx``, ``DIR/render_split.ptx`` and ``DIR/render_fill.ptx``).
+the PTX goes to ``DIR/render.ptx``, ``DIR/render_split.ptx``, their builds for the presets'
+frames, ``DIR/render_specialized.ptx`` and ``DIR/render_split_specialized.ptx``, and
+``DIR/render_fill.ptx``).
 Then it times
 the fast preset traced at every pixel and the accurate preset with ``max_steps`` capped at
 1, 2, 4, ... steps per ray (best of 10 warm frames): while the cap is below the longest ray,
@@ -41,6 +43,7 @@ from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.renderer import RENDER_KERNELS, Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
+from gv.runtime.specialize import frame_defines  # noqa: E402
 from gv.runtime.subsample import fill_defines  # noqa: E402
 from gv.runtime.sweep_config import default_scenes  # noqa: E402
 
@@ -57,9 +60,13 @@ def compiler_report(ctx, renderer: Renderer, out: Path | None) -> None:
         return
     # the whole rays' build, the split rays' (runtime/segments.py) and the fill passes' of a
     # GPU (runtime/subsample.py)
+    spec = frame_defines(RenderSettings(level_filter="nearest"), traced_pixel=False, bvh=False)
     builds = [
         ("render", "render.cl", renderer.cache.defines()),
         ("render_split", "render.cl", renderer.cache.defines() | {"GV_SPLIT_RAYS": 1}),
+        # the build a GPU draws the presets' frames with (runtime/specialize.py)
+        ("render_specialized", "render.cl", renderer.cache.defines() | spec),
+        ("render_split_specialized", "render.cl", renderer.cache.defines() | {"GV_SPLIT_RAYS": 1} | spec),
         ("render_fill", "render_fill.cl", fill_defines("gpu")),
     ]
     for build_name, source, defines in builds:

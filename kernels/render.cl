@@ -18,6 +18,32 @@
 #include "render_sample.h"
 #include "instance_types.h"
 
+/* Settings the host can fix at build time, for the frames whose settings have them (the
+ * renderer builds one program per such set): their code is then left out of the march, which
+ * a pass too small to fill a GPU runs at the latency of each of its instructions.
+ * GV_ONLY_NEAREST: level_filter "nearest"; GV_UNLIT: no light; GV_NO_TRACE: no --pixel ray
+ * traced; GV_NO_BVH: the instances are looped over, not a BVH (few instances). */
+#ifdef GV_ONLY_NEAREST
+#define GV_LOD_NEAREST(P) true
+#else
+#define GV_LOD_NEAREST(P) ((P)->lod_nearest != 0u)
+#endif
+#ifdef GV_UNLIT
+#define GV_LIT(P, I) false
+#else
+#define GV_LIT(P, I) ((P)->light_dir.w > 0.0f && (I)->shading == 1u)
+#endif
+#ifdef GV_NO_TRACE
+#define GV_TRACING(R) false
+#else
+#define GV_TRACING(R) ((R)->tracing)
+#endif
+#ifdef GV_NO_BVH
+#define GV_USE_BVH(P) false
+#else
+#define GV_USE_BVH(P) ((P)->n_bvh != 0u)
+#endif
+
 typedef struct {
     uint region; /* an empty or terminal node covering u at a level <= la, else GV_NONE */
     uint na, nb; /* nodes sampled at levels la and lb (nb == na where na is the finest data) */
@@ -436,7 +462,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
     float res = (float)V->brick_res;
     float ext = P->density_scale * I->color.w * sc; /* extinction per model unit per unit density */
     float3 tint = I->color.xyz;
-    bool lit = P->light_dir.w > 0.0f && I->shading == 1u;
+    bool lit = GV_LIT(P, I);
     float3 light = (float3)(dot(I->inv_rot0.xyz, P->light_dir.xyz), dot(I->inv_rot1.xyz, P->light_dir.xyz),
                             dot(I->inv_rot2.xyz, P->light_dir.xyz));
     /* march from the entry point: keeps precision when the camera is far away */
@@ -461,14 +487,14 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
         /* the cone's diameter is a world length; in model units it shrinks with the scale */
         float diam = (P->diam0 + P->spread * tcam * sc) / sc;
         float lf, x = size / (res * P->lod_bias * diam);
-        if (P->lod_nearest) { /* one brick per sample, not two */
+        if (GV_LOD_NEAREST(P)) { /* one brick per sample, not two */
             lf = (float)clamp(gv_round_log2(x), (int)P->lod_min, (int)P->lod_max);
         } else {
             lf = log2(x);
             lf = clamp(isnan(lf) ? (float)P->lod_max : lf, (float)P->lod_min, (float)P->lod_max);
         }
         uint la = (uint)lf;
-        float frac = lf - (float)la;
+        float frac = GV_LOD_NEAREST(P) ? 0.0f : lf - (float)la; /* lf is whole where nearest */
         uint lb = (frac > 0.0f && la < P->lod_max) ? la + 1u : la;
         if (lb == la)
             frac = 0.0f;
@@ -499,7 +525,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                 dens = c.d;
                 gv_composite(&R->acc, fmax(c.d, 0.0f) * ext / sc, ds * sc, c.c * tint, tcam * sc, thr);
             }
-            if (R->tracing)
+            if (GV_TRACING(R))
                 gv_trace(trace, &R->n_trace, GV_NODE_KIND(n) == GV_TERMINAL ? GV_EV_TERMINAL : GV_EV_EMPTY,
                          tcam * sc, lf, path.level_b, V->origin.xyz + (ub + ud * s) * size, dens, 1.0f - R->acc.T,
                          ds * sc);
@@ -514,7 +540,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
                                   &R->hits);
 #endif
             if (run > 0.0f) {
-                if (R->tracing)
+                if (GV_TRACING(R))
                     gv_trace(trace, &R->n_trace, GV_EV_ZERO, tcam * sc, lf, path.level_b,
                              V->origin.xyz + (ub + ud * s) * size, 0.0f, 1.0f - R->acc.T, run * sc);
                 s += run;
@@ -595,7 +621,7 @@ inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __
             }
             /* composited in world units: the depth found is a world distance */
             gv_composite_seg(&R->acc, sigma / sc, ds * sc, trans, c, tcam * sc, thr);
-            if (R->tracing)
+            if (GV_TRACING(R))
                 gv_trace(trace, &R->n_trace, GV_EV_SAMPLE, (tcam + 0.5f * ds) * sc, lf, path.level_b,
                          V->origin.xyz + um * size, sm.d, 1.0f - R->acc.T, ds * sc);
             s += ds;
@@ -647,7 +673,7 @@ inline bool gv_box_useful(float2 span, float after, float before, float tlim)
 inline void gv_trace_ray(GV_SCENE_PARAMS, float3 o, float3 d, float wa, float tlim, gv_ray_state *R)
 {
     bool done = false;
-    if (P->n_bvh == 0u) {
+    if (!GV_USE_BVH(P)) {
         /* the seed's prototype: every instance for every ray (the reference), front to
          * back by entry distance, ties in index order */
         float last_t = -1.0f;
@@ -835,7 +861,7 @@ inline uint gv_ray_pixel(__constant gv_render_params *P, __global const uint *pi
 inline float2 gv_ray_extent(GV_SCENE_PARAMS, float3 o, float3 d, float tlim)
 {
     float2 e;
-    if (P->n_bvh == 0u) {
+    if (!GV_USE_BVH(P)) {
         e = (float2)(INFINITY, -INFINITY);
         for (uint i = 0u; i < P->n_instances; ++i) {
             float3 uo, ud;

@@ -37,6 +37,7 @@ from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
 from gv.runtime.segments import RaySegments, ray_segments, split_pays
 from gv.runtime.settings import RenderSettings
+from gv.runtime.specialize import frame_defines, specializes
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
 from gv.runtime.subsample import Subsampler, fitted_stride, round_up, single_listed_pass
 
@@ -125,6 +126,7 @@ class Renderer:
         zero_blocks: bool | None = None,
         empty_runs: bool = True,
         local_size: tuple[int, int] = LOCAL,
+        specialize: bool | None = None,
     ) -> None:
         """Open ``path`` and build the cache and kernels on ``ctx`` (None: the default device).
 
@@ -133,7 +135,9 @@ class Renderer:
         "hw" (3D-image trilinear filtering), "sw" (software) or "auto" (images on GPUs, software
         on CPUs); ``upload``, ``zero_blocks`` and ``empty_runs`` as for runtime/cache.py
         BrickCache. ``local_size``: the render kernel's work-group shape in pixels (x, y), a
-        speed knob that changes no pixel. Bad values raise GvInputError.
+        speed knob that changes no pixel. ``specialize``: draw each frame with a build of the
+        render kernel for its settings (runtime/specialize.py; None: on GPUs), another knob
+        that changes no pixel. Bad values raise GvInputError.
         """
         shape = tuple(int(v) for v in local_size)
         if len(shape) != 2 or min(shape) < 1:
@@ -159,7 +163,9 @@ class Renderer:
         self.producer = Producer(self.gvo)
         self.compactor = Compactor(self.ctx, self.cache.n_nodes, self.timer)
         self.program = build(self.ctx, "render.cl", self.cache.defines())
-        self.kernel = cl.Kernel(self.program, "render")
+        self.kernel = cl.Kernel(self.program, "render")  # every frame's settings
+        self._specialize = specializes(specialize, self.ctx.info.kind)
+        self._kernels: dict[tuple[tuple[str, int], ...], cl.Kernel] = {}  # by frame_defines
         self.local_size = self._within_device_limit(shape[0], shape[1])
         c, mf = self.ctx.context, cl.mem_flags
         layout = self.gvo.layout
@@ -184,6 +190,15 @@ class Renderer:
         if self._fill is None:  # built on the first subsampled frame
             self._fill = Subsampler(self.ctx, self.timer)
         return self._fill
+
+    def _frame_kernel(self, defines: dict[str, int]) -> cl.Kernel:
+        """The render kernel built with a frame's ``defines`` (frame_defines), built once."""
+        if not defines:
+            return self.kernel
+        key = tuple(sorted(defines.items()))
+        if key not in self._kernels:
+            self._kernels[key] = cl.Kernel(build(self.ctx, "render.cl", self.cache.defines() | defines), "render")
+        return self._kernels[key]
 
     def _split(self) -> RaySegments:
         if self._segments is None:  # built on the first frame that splits its rays
@@ -302,6 +317,8 @@ class Renderer:
         params["has_limit"], params["has_color_in"] = depth_limit is not None, color_in is not None
         inst_buf, bvh_buf, n_bvh = self.instances.device_buffers(np.asarray(camera.position, dtype=np.float64))
         params["n_bvh"] = n_bvh
+        spec = frame_defines(settings, traced_pixel=pixel is not None, bvh=n_bvh > 0) if self._specialize else {}
+        kernel = self._frame_kernel(spec)
         self.timer.record("write_params", cl.enqueue_copy(q, self._params, params.tobytes()))
         clear = cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 4 * COUNTERS)
         self.timer.record("clear_counters", clear)
@@ -325,9 +342,9 @@ class Renderer:
             )
             rays = None if listed is not None else -(-width // stride) * -(-height // stride)
             if segments > 1 and split_pays(rays, self._compute_units):
-                self._split().launch(self.timer, name, pass_args, segments)
+                self._split().launch(self.timer, name, pass_args, segments, spec)
             else:
-                self.timer.launch(name, self.kernel, gsize, self.local_size, *pass_args)
+                self.timer.launch(name, kernel, gsize, self.local_size, *pass_args)
 
         lw, lh = self.local_size
         kind = self.ctx.info.kind

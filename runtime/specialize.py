@@ -1,0 +1,37 @@
+"""Render kernels built for a frame's settings: code the settings never run left out.
+
+The render kernel reads most settings at run time, so one build draws every frame. Some of
+them decide whole stretches of the march: the second brick sample of a blended level, the
+shading's six extra reads, the --pixel ray's trace records, the BVH's traversal. A frame
+whose settings leave them unused can be drawn by a build without them (kernels/render.cl,
+GV_ONLY_NEAREST, GV_UNLIT, GV_NO_TRACE, GV_NO_BVH), which draws the same pixels bit for bit.
+On a GPU a pass too small to fill the device lasts about as long as its longest ray, one
+instruction after the other (bench/RESULTS.md), and the march's code is what its warp fetches
+at each step; on CPUs a pass costs its work, which the branches left out hardly add to, and
+each build costs seconds of compiling, so CPUs keep one build unless asked.
+"""
+
+from __future__ import annotations
+
+from gv.runtime.settings import RenderSettings
+
+
+def specializes(setting: bool | None, kind: str) -> bool:
+    """Whether a renderer builds for each frame's settings (``None``: on GPUs only)."""
+    return kind == "gpu" if setting is None else setting
+
+
+def frame_defines(settings: RenderSettings, *, traced_pixel: bool, bvh: bool) -> dict[str, int]:
+    """The build options of kernels/render.cl that a frame of ``settings`` can be drawn with:
+    ``traced_pixel`` when the frame traces a --pixel ray, ``bvh`` when its instances are drawn
+    through a BVH."""
+    d: dict[str, int] = {}
+    if settings.level_filter == "nearest":
+        d["GV_ONLY_NEAREST"] = 1
+    if settings.light is None:
+        d["GV_UNLIT"] = 1
+    if not traced_pixel:
+        d["GV_NO_TRACE"] = 1
+    if not bvh:
+        d["GV_NO_BVH"] = 1
+    return d
