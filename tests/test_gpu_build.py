@@ -3,8 +3,9 @@
 GPUs build render.cl with per-work-group counters (GV_LOCAL_COUNTERS), halves read by
 vload_half rather than decoded with integer operations (no GV_HALF_BITS), the subsampled
 frame's list packed into the first work groups (no GV_SPREAD_LIST) and no zero-block jumps
-(runtime/cache.py ``defines``). CI has no GPU, so these paths are built on PoCL too, and
-every frame, counter and request must agree with the CPU build's.
+(runtime/cache.py ``defines``), and draw each frame with a build for its settings
+(runtime/specialize.py). CI has no GPU, so these paths are built on PoCL too, and every frame,
+counter and request must agree with the CPU build's.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.presets import preset
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
+from gv.runtime.specialize import frame_defines
 from gv.tools.hypertexture import HypertextureParams, bake
 from gv.tools.noise import FractalParams
 
@@ -34,17 +36,20 @@ def torus(ctx, tmp_path_factory) -> Path:
     return path
 
 
-def gpu_kernel(ctx, r: Renderer) -> cl.Kernel:
+def gpu_kernel(ctx, r: Renderer, spec: dict[str, int] | None = None) -> cl.Kernel:
+    """The GPU build; ``spec``: with a frame's defines, as GPUs draw it (runtime/specialize.py)."""
     defines = {k: v for k, v in r.cache.defines().items() if k not in CPU_ONLY}
-    return cl.Kernel(build(ctx, "render.cl", defines | {"GV_LOCAL_COUNTERS": 1}), "render")
+    return cl.Kernel(build(ctx, "render.cl", defines | {"GV_LOCAL_COUNTERS": 1} | (spec or {})), "render")
 
 
-def frames(ctx, path: Path, settings: RenderSettings, gpu: bool) -> list:
-    """Every frame from a cold cache until it converges, then one more (the warm one)."""
+def frames(ctx, path: Path, settings: RenderSettings, gpu: bool, specialized: bool = False) -> list:
+    """Every frame from a cold cache until it converges, then one more (the warm one);
+    ``specialized``: the GPU build for the settings' frames."""
     cam = Camera((2.2, 1.3, 2.6), (0.0, 0.0, 0.0), fov=40)
-    with Renderer(ctx, path, filter="sw", zero_blocks=False, cache_mb=64) as r:
+    with Renderer(ctx, path, filter="sw", zero_blocks=False, cache_mb=64, specialize=False) as r:
         if gpu:
-            r.kernel = gpu_kernel(ctx, r)
+            spec = frame_defines(settings, traced_pixel=False, bvh=False) if specialized else None
+            r.kernel = gpu_kernel(ctx, r, spec)
         out = [r.render(cam, 45, 37, settings) for _ in range(12)]
     assert out[-1].stats.converged
     return out
@@ -58,8 +63,9 @@ def frames(ctx, path: Path, settings: RenderSettings, gpu: bool) -> list:
     ],
     ids=["defaults lit", "fast preset (subsampled)"],
 )
-def test_the_gpu_build_draws_what_the_cpu_build_draws(ctx, torus, settings) -> None:
-    cpu, gpu = frames(ctx, torus, settings, False), frames(ctx, torus, settings, True)
+@pytest.mark.parametrize("specialized", [False, True], ids=["one build", "built for the settings"])
+def test_the_gpu_build_draws_what_the_cpu_build_draws(ctx, torus, settings, specialized) -> None:
+    cpu, gpu = frames(ctx, torus, settings, False), frames(ctx, torus, settings, True, specialized)
     for a, b in zip(cpu, gpu, strict=True):
         for field in ("hits", "misses", "steps", "rays", "requests", "uploads"):
             assert getattr(a.stats, field) == getattr(b.stats, field), field
