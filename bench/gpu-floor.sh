@@ -25,8 +25,8 @@ if [ -n "${GV_VARIANTS:-}" ]; then
     eval "set -- $GV_VARIANTS"
     OUT=$out GV_SIZES=${GV_VARIANT_SIZES:-1920x1080} bash "$here/bench/gpu-variants.sh" "$@"
 fi
-timeout "${GV_REPORT_S:-200}" python3 "$here/bench/kernel_report.py" --device nvidia --out "$out" \
-    --sizes "${GV_SIZES:-1920x1080,3840x2160}" --views 1 --passes --frames 5 2>&1 | tee "$out/report.txt"
+timeout 100 python3 "$here/bench/kernel_report.py" --device nvidia --out "$out" --report-only 2>&1 |
+    tee "$out/report.txt"
 for ptx in render render_split render_specialized render_split_specialized render_fill; do
     [ -f "$out/$ptx.ptx" ] || continue
     if ptxas -arch=sm_90 -v "$out/$ptx.ptx" -o "/tmp/$ptx.cubin" 2>"/tmp/$ptx.ptxas"; then
@@ -37,6 +37,9 @@ for ptx in render render_split render_specialized render_split_specialized rende
     fi
 done 2>&1 | tee "$out/sass.txt"
 rm -f "$out"/*.ptx  # the files that come back are few
+timeout "${GV_REPORT_S:-200}" python3 "$here/bench/kernel_report.py" --device nvidia \
+    --sizes "${GV_SIZES:-1920x1080,3840x2160}" --views 1 --passes --frames 5 2>&1 | grep -v "^render" |
+    tee -a "$out/report.txt"
 if command -v ncu >/dev/null; then
     python3 "$here/bench/one_frame.py" --device nvidia | tee "$out/frame.txt"
     read -r skip count < <(sed -n 's/^SKIP \([0-9]*\) COUNT \([0-9]*\).*/\1 \2/p' "$out/frame.txt")
