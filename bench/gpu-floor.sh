@@ -37,8 +37,8 @@ for ptx in render render_split render_specialized render_split_specialized rende
     fi
 done 2>&1 | tee "$out/sass.txt"
 rm -f "$out"/*.ptx  # the files that come back are few
-timeout "${GV_REPORT_S:-200}" python3 "$here/bench/kernel_report.py" --device nvidia \
-    --sizes "${GV_SIZES:-1920x1080,3840x2160}" --views 1 --passes --frames 5 2>&1 | grep -v "^render" |
+timeout "${GV_REPORT_S:-200}" python3 "$here/bench/kernel_report.py" --device nvidia --timing-only \
+    --sizes "${GV_SIZES:-1920x1080,3840x2160}" --views 1 --passes --frames 5 2>&1 |
     tee -a "$out/report.txt"
 if command -v ncu >/dev/null; then
     python3 "$here/bench/one_frame.py" --device nvidia | tee "$out/frame.txt"

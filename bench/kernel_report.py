@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="64x64,512x512")
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--report-only", action="store_true", help="the compiler's report, no timing")
+    ap.add_argument("--timing-only", action="store_true", help="the timing, no compiler's report")
     ap.add_argument("--views", type=int, default=2, help="views of the sweep to time, from the first")
     ap.add_argument(
         "--passes",
@@ -109,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
         bake(ctx, dataclasses.replace(params, brick=FULL.brick[0], max_depth=FULL.max_depth[0]), path)
         f = resolve_filter(ctx, "auto")
         with Renderer(ctx, path, cache_mb=FULL.cache_mb[0], filter=f) as r:
-            compiler_report(ctx, r, out)
+            if not args.timing_only:
+                compiler_report(ctx, r, out)
             if args.report_only:
                 return 0
             # whole rays: the report times the longest ray's steps
