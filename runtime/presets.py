@@ -56,7 +56,11 @@ fast preset's 0.192 / 0.213 against 0.242 / 0.268, and 1.302 / 1.161 against 1.4
 1920x1080, where its listed pass is split. From 512x512 up no pass of the accurate preset is
 split. Fast over accurate on the H200, every preset split: 1.26 / 1.36x at 64x64, 2.83 / 3.57x
 at 1920x1080, 5.25 / 6.31x at 3840x2160; with a subsampled frame's levels filled in one launch
-(runtime/subsample.py), 1.29 / 1.39x, 2.95 / 3.71x and 5.43 / 6.57x (bench/RESULTS.md).
+(runtime/subsample.py), 1.29 / 1.39x, 2.95 / 3.71x and 5.43 / 6.57x (bench/RESULTS.md). Since a
+GPU draws each frame with a build for its settings (runtime/specialize.py: 80 registers where
+the one build held 127), the accurate preset's frames that fill the device are 17-19 % quicker
+and the fast preset's 1-5 %: 1.33 / 1.39x at 64x64, 2.52 / 3.12x at 1920x1080 and 4.71 / 5.67x
+at 3840x2160 (H200, 2026-12-23).
 
 At large frames a pixel is finer than the bakes' finest voxel, and every preset errs far less
 than its target: against the analytic references at sampled pixels (runtime/reference_sample.py,
