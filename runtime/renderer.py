@@ -23,7 +23,6 @@ import numpy as np
 import pyopencl as cl
 
 from gv.cl.device import GvContext, get_context
-from gv.cl.programs import build
 from gv.cl.timing import KernelTimer
 from gv.cl.volume import VOLUME_DTYPE, volume_record
 from gv.errors import GvInputError, GvoFormatError
@@ -37,7 +36,7 @@ from gv.runtime.instances import Instance, InstanceSet
 from gv.runtime.producer import Producer
 from gv.runtime.segments import RaySegments, ray_segments, split_pays
 from gv.runtime.settings import RenderSettings
-from gv.runtime.specialize import frame_defines, specializes
+from gv.runtime.specialize import RenderBuilds, frame_defines, specializes
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
 from gv.runtime.subsample import Subsampler, fitted_stride, round_up, single_listed_pass
 
@@ -162,10 +161,9 @@ class Renderer:
             raise
         self.producer = Producer(self.gvo)
         self.compactor = Compactor(self.ctx, self.cache.n_nodes, self.timer)
-        self.program = build(self.ctx, "render.cl", self.cache.defines())
-        self.kernel = cl.Kernel(self.program, "render")  # every frame's settings
+        self._builds = RenderBuilds(self.ctx, self.cache.defines())
+        self.kernel = self._builds.kernel  # every frame's settings
         self._specialize = specializes(specialize, self.ctx.info.kind)
-        self._kernels: dict[tuple[tuple[str, int], ...], cl.Kernel] = {}  # by frame_defines
         self.local_size = self._within_device_limit(shape[0], shape[1])
         c, mf = self.ctx.context, cl.mem_flags
         layout = self.gvo.layout
@@ -190,15 +188,6 @@ class Renderer:
         if self._fill is None:  # built on the first subsampled frame
             self._fill = Subsampler(self.ctx, self.timer)
         return self._fill
-
-    def _frame_kernel(self, defines: dict[str, int]) -> cl.Kernel:
-        """The render kernel built with a frame's ``defines`` (frame_defines), built once."""
-        if not defines:
-            return self.kernel
-        key = tuple(sorted(defines.items()))
-        if key not in self._kernels:
-            self._kernels[key] = cl.Kernel(build(self.ctx, "render.cl", self.cache.defines() | defines), "render")
-        return self._kernels[key]
 
     def _split(self) -> RaySegments:
         if self._segments is None:  # built on the first frame that splits its rays
@@ -318,7 +307,7 @@ class Renderer:
         inst_buf, bvh_buf, n_bvh = self.instances.device_buffers(np.asarray(camera.position, dtype=np.float64))
         params["n_bvh"] = n_bvh
         spec = frame_defines(settings, traced_pixel=pixel is not None, bvh=n_bvh > 0) if self._specialize else {}
-        kernel = self._frame_kernel(spec)
+        kernel = self._builds(spec) if spec else self.kernel
         self.timer.record("write_params", cl.enqueue_copy(q, self._params, params.tobytes()))
         clear = cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 4 * COUNTERS)
         self.timer.record("clear_counters", clear)

@@ -21,8 +21,8 @@ import numpy as np
 import pyopencl as cl
 
 from gv.cl.device import GvContext
-from gv.cl.programs import build
 from gv.cl.timing import KernelTimer
+from gv.runtime.specialize import RenderBuilds
 from gv.runtime.structs import SEGMENT_DTYPE
 from gv.runtime.subsample import round_up
 
@@ -57,28 +57,20 @@ class RaySegments:
         """``defines``: the render kernel's build (runtime/cache.py BrickCache.defines);
         ``local_size``: its work groups, whose pixels a split pass's groups take in a row."""
         self.ctx = ctx
-        self.defines = defines | {"GV_SPLIT_RAYS": 1}
-        self.kernel = cl.Kernel(build(ctx, "render.cl", self.defines), "render")
-        self._kernels: dict[tuple[tuple[str, int], ...], cl.Kernel] = {(): self.kernel}
+        self._builds = RenderBuilds(ctx, defines | {"GV_SPLIT_RAYS": 1})
+        self.kernel = self._builds.kernel
         # the split build holds more per work item: its groups may have to be smaller
         most = self.kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.device)
         self.local = (min(local_size[0] * local_size[1], most), 1)
         self.items = round_up(max(compute_units, 1) * SEGMENT_ITEMS_PER_COMPUTE_UNIT, self.local[0])
         self.records = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, SEGMENT_DTYPE.itemsize * self.items)
 
-    def _kernel(self, spec: dict[str, int]) -> cl.Kernel:
-        """The split build with a frame's defines (runtime/specialize.py), built once."""
-        key = tuple(sorted(spec.items()))
-        if key not in self._kernels:
-            self._kernels[key] = cl.Kernel(build(self.ctx, "render.cl", self.defines | spec), "render")
-        return self._kernels[key]
-
     def launch(
         self, timer: KernelTimer, name: str, pass_args: tuple, segments: int, spec: dict[str, int] | None = None
     ) -> None:
         """The two launches of a split pass: the segments, then their compositing per ray;
         ``spec``: the frame's defines (runtime/specialize.py frame_defines)."""
-        kernel = self._kernel(spec or {})
+        kernel = self._builds(spec)
         for resolve in (0, 1):
             timer.launch(
                 "render_resolve" if resolve else name,

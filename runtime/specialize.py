@@ -13,6 +13,10 @@ each build costs seconds of compiling, so CPUs keep one build unless asked.
 
 from __future__ import annotations
 
+import pyopencl as cl
+
+from gv.cl.device import GvContext
+from gv.cl.programs import build
 from gv.runtime.settings import RenderSettings
 
 
@@ -35,3 +39,22 @@ def frame_defines(settings: RenderSettings, *, traced_pixel: bool, bvh: bool) ->
     if not bvh:
         d["GV_NO_BVH"] = 1
     return d
+
+
+class RenderBuilds:
+    """The kernel ``render`` of kernels/render.cl built with ``defines`` and, frame by frame,
+    with each frame's defines too: each build made once (gv/cl/programs.py caches the programs
+    per context, this the kernels of one renderer)."""
+
+    def __init__(self, ctx: GvContext, defines: dict[str, object]) -> None:
+        self.ctx = ctx
+        self.defines = defines
+        self.kernel = cl.Kernel(build(ctx, "render.cl", defines), "render")  # every frame's settings
+        self._kernels: dict[tuple[tuple[str, int], ...], cl.Kernel] = {(): self.kernel}
+
+    def __call__(self, spec: dict[str, int] | None = None) -> cl.Kernel:
+        """The build for a frame's defines (frame_defines; None or empty: the one build)."""
+        key = tuple(sorted((spec or {}).items()))
+        if key not in self._kernels:
+            self._kernels[key] = cl.Kernel(build(self.ctx, "render.cl", self.defines | dict(key)), "render")
+        return self._kernels[key]
