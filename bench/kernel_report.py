@@ -78,7 +78,8 @@ def compiler_report(ctx, renderer: Renderer, out: Path | None) -> None:
             if any(w in line for w in ("registers", "stack", "spill", "Function properties")):
                 print("  " + line.strip())
         if out is not None:
-            (out / f"{build_name}.ptx").write_bytes(program.get_info(cl.program_info.BINARIES)[0])
+            ptx = program.get_info(cl.program_info.BINARIES)[0].rstrip(b"\0")  # ptxas refuses a NUL
+            (out / f"{build_name}.ptx").write_bytes(ptx)
 
 
 def main(argv: list[str] | None = None) -> int:
