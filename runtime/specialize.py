@@ -5,10 +5,10 @@ them decide whole stretches of the march: the second brick sample of a blended l
 shading's six extra reads, the --pixel ray's trace records, the BVH's traversal. A frame
 whose settings leave them unused can be drawn by a build without them (kernels/render.cl,
 GV_ONLY_NEAREST, GV_UNLIT, GV_NO_TRACE, GV_NO_BVH), which draws the same pixels bit for bit.
-On a GPU a pass too small to fill the device lasts about as long as its longest ray, one
-instruction after the other (bench/RESULTS.md), and the march's code is what its warp fetches
-at each step; on CPUs a pass costs its work, which the branches left out hardly add to, and
-each build costs seconds of compiling, so CPUs keep one build unless asked.
+On an H200 the presets' build holds 80 registers where the one build holds 127, so a compute
+unit holds more rays at once: frames that fill the device took 17-19 % less time, passes
+bound by their longest ray 1-5 % (bench/RESULTS.md). On PoCL the builds were within the
+run-to-run spread, so CPUs keep one build (and compile one program) unless asked.
 """
 
 from __future__ import annotations
