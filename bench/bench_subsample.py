@@ -3,6 +3,7 @@
     python bench/bench_subsample.py [--device pocl|nvidia|P:D] [--json OUT] [--frames 5] [--quick]
                                     [--sizes WxH,...] [--subsample 2,4,8] [--tolerance 0.1,0.3]
                                     [--depth-tolerance 0.05] [--presets fast,accurate]
+                                    [--fill-tile 16|32]
 
 On the trade-off sweep's bakes (torus and nebula, depth 6, 8^3 bricks) and views, each preset
 of runtime/presets.py is timed as the sweep times it (render and fill passes, best of
@@ -34,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/: the sweep's 
 from bench_tradeoff import FULL  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
-from gv.runtime import segments  # noqa: E402
+from gv.runtime import segments, subsample  # noqa: E402
 from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
@@ -61,9 +62,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--passes", default="auto", help="subsample_passes: auto, levels, single or a list")
     ap.add_argument("--quick", action="store_true", help="32x32, one stride and tolerance, 2 frames (a smoke run)")
     ap.add_argument("--segment-items", type=int, default=None, help="work items a compute unit for split rays")
+    ap.add_argument("--fill-tile", type=int, default=None, help="pixels a side of a tile the fills take a group")
     args = ap.parse_args(argv)
     if args.segment_items:
         segments.SEGMENT_ITEMS_PER_COMPUTE_UNIT = args.segment_items
+    if args.fill_tile:
+        subsample.FILL_TILE = args.fill_tile
     if args.quick:
         args.sizes, args.subsample, args.tolerance, args.frames = "32x32", "2", "0.1", 2
     from gv.tools.hypertexture import bake

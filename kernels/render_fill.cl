@@ -129,22 +129,21 @@ inline bool gv_fill_pixel(__global float4 *rgba, __global float *depth, __global
     return true;
 }
 
-/* Appends the work group's pixels to trace to the list with one global atomic (a frame lists
- * up to a million pixels); every work item of the group calls it. */
-inline void gv_fill_list_group(bool trace, uint pixel, __local uint *count, __local uint *base,
-                               __global uint *list)
+/* Reserves room in the list for the work group's pixels to trace, `n` of them this work
+ * item's, with one global atomic (a frame lists up to a million pixels): returns where this
+ * item's first goes (after the count). Every work item of the group calls it. */
+inline uint gv_fill_list_reserve(uint n, __local uint *count, __local uint *base, __global uint *list)
 {
     uint lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
     if (lid == 0u)
         *count = 0u;
     barrier(CLK_LOCAL_MEM_FENCE);
-    uint mine = trace ? atomic_inc(count) : 0u;
+    uint mine = n ? atomic_add(count, n) : 0u;
     barrier(CLK_LOCAL_MEM_FENCE);
     if (lid == 0u)
         *base = *count ? atomic_add(&list[0], *count) : 0u;
     barrier(CLK_LOCAL_MEM_FENCE);
-    if (trace)
-        list[1u + *base + mine] = pixel;
+    return 1u + *base + mine;
 }
 
 __kernel void fill_level(__global float4 *rgba, __global float *depth, __global const float *limit,
@@ -164,7 +163,9 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
     /* GPUs: one global atomic per work group; on CPUs the barriers cost more than the atomics
      * they save */
     __local uint l_count, l_base;
-    gv_fill_list_group(trace, y * width + x, &l_count, &l_base, list);
+    uint at = gv_fill_list_reserve(trace ? 1u : 0u, &l_count, &l_base, list);
+    if (trace)
+        list[at] = y * width + x;
 #else
     if (trace)
         list[1u + atomic_inc(&list[0])] = y * width + x;
@@ -178,11 +179,18 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
  * each level. A tile's pixels need only neighbours in the tile and on the first row and
  * column past it, which lie on the first pass's rows or columns: the group fills those too
  * (at every level but the last), with the same values their own group gives them. Pixels,
- * values and list are those of the launches per level (fill_level), bit for bit. */
+ * values and list are those of the launches per level (fill_level), bit for bit.
+ * A group has GV_FILL_ITEMS^2 work items, each taking every GV_FILL_ITEMS-th cell of a row
+ * and column: a tile larger than the group gives each item more cells between the same
+ * barriers and list reservation. */
 #ifndef GV_FILL_TILE
 #define GV_FILL_TILE 16
 #endif
+#define GV_FILL_ITEMS 16
 #define GV_FILL_SIDE (GV_FILL_TILE + 1)
+#if GV_FILL_TILE % GV_FILL_ITEMS
+#error "GV_FILL_TILE must be a multiple of GV_FILL_ITEMS"
+#endif
 
 /* Fills (or marks to be traced) the tile's cell (lx, ly) of level h = 1 << log_h, if it
  * belongs to that level; its neighbours, of coarser levels, are in local memory. */
@@ -193,7 +201,7 @@ inline void gv_fill_cell(__local float4 *l_rgba, __local float *l_depth, uint lx
     uint h = 1u << log_h, x = x0 + lx, y = y0 + ly;
     /* x0 and y0 are multiples of 2h: the parities are the image's */
     uint odd_x = (lx >> log_h) & 1u, odd_y = (ly >> log_h) & 1u;
-    if (lx > GV_FILL_TILE || ly > GV_FILL_TILE || x >= width || y >= height || !(odd_x || odd_y))
+    if (x >= width || y >= height || !(odd_x || odd_y))
         return; /* outside, or done at a coarser level */
     uint p = y * width + x, i = ly * GV_FILL_SIDE + lx;
     bool filled = false;
@@ -219,8 +227,15 @@ inline void gv_fill_cell(__local float4 *l_rgba, __local float *l_depth, uint lx
     l_depth[i] = filled ? fill_depth : INFINITY;
 }
 
-/* Work groups of GV_FILL_TILE x GV_FILL_TILE items, one a pixel of the tile; `log_stride`:
- * log2 of the stride, at least 1. */
+/* Whether the tile's pixel (x, y) at cell j is one of the levels' (not a first ray) and
+ * inside the image */
+inline bool gv_fill_todo(uint x, uint y, uint width, uint height, uint stride_mask)
+{
+    return x < width && y < height && ((x | y) & stride_mask) != 0u;
+}
+
+/* Work groups of GV_FILL_ITEMS x GV_FILL_ITEMS items; `log_stride`: log2 of the stride, at
+ * least 1. */
 __kernel void fill_levels(__global float4 *rgba, __global float *depth, __global const float *limit,
                           __global const float4 *color_in, uint has_limit, uint has_color_in, uint width,
                           uint height, uint log_stride, float tol, float depth_tol, uint debug_pixel,
@@ -231,28 +246,42 @@ __kernel void fill_levels(__global float4 *rgba, __global float *depth, __global
     __local uint l_count, l_base;
     uint a = get_local_id(0), b = get_local_id(1);
     uint x0 = get_group_id(0) * GV_FILL_TILE, y0 = get_group_id(1) * GV_FILL_TILE;
-    /* the first pass's rays: the cells (a, b) << log_stride, up to the side's last */
-    uint lx = a << log_stride, ly = b << log_stride;
-    if (lx <= GV_FILL_TILE && ly <= GV_FILL_TILE && x0 + lx < width && y0 + ly < height) {
-        uint p = (y0 + ly) * width + x0 + lx;
-        l_rgba[ly * GV_FILL_SIDE + lx] = rgba[p];
-        l_depth[ly * GV_FILL_SIDE + lx] = depth[p];
-    }
+    /* the first pass's rays: the cells (i, j) << log_stride, up to the side's last */
+    for (uint j = b << log_stride; j <= GV_FILL_TILE; j += GV_FILL_ITEMS << log_stride)
+        for (uint i = a << log_stride; i <= GV_FILL_TILE; i += GV_FILL_ITEMS << log_stride)
+            if (x0 + i < width && y0 + j < height) {
+                uint p = (y0 + j) * width + x0 + i;
+                l_rgba[j * GV_FILL_SIDE + i] = rgba[p];
+                l_depth[j * GV_FILL_SIDE + i] = depth[p];
+            }
     barrier(CLK_LOCAL_MEM_FENCE);
     for (uint log_h = log_stride; log_h-- > 0u;) {
-        /* item (a, b) takes the level's cell (a, b): at h >= 2 that includes the row and
-         * column past the tile; at h = 1 those are read by no cell of the tile */
-        gv_fill_cell(l_rgba, l_depth, a << log_h, b << log_h, log_h, x0, y0, limit, color_in, has_limit,
-                     has_color_in, width, height, tol, depth_tol, debug_pixel);
+        /* the level's cells (i, j) << log_h: at h >= 2 they include the row and column past
+         * the tile; at h = 1 those are read by no cell of the tile */
+        uint last = log_h ? GV_FILL_TILE : GV_FILL_TILE - 1u, step = GV_FILL_ITEMS << log_h;
+        for (uint j = b << log_h; j <= last; j += step)
+            for (uint i = a << log_h; i <= last; i += step)
+                gv_fill_cell(l_rgba, l_depth, i, j, log_h, x0, y0, limit, color_in, has_limit, has_color_in, width,
+                             height, tol, depth_tol, debug_pixel);
         barrier(CLK_LOCAL_MEM_FENCE);
     }
-    uint x = x0 + a, y = y0 + b, j = b * GV_FILL_SIDE + a, stride_mask = (1u << log_stride) - 1u;
-    bool todo = x < width && y < height && ((x | y) & stride_mask) != 0u;
-    bool trace = todo && isnan(l_rgba[j].w);
-    if (todo) {
-        rgba[y * width + x] = l_rgba[j];
-        if (!trace)
-            depth[y * width + x] = l_depth[j];
-    }
-    gv_fill_list_group(trace, y * width + x, &l_count, &l_base, list);
+    uint stride_mask = (1u << log_stride) - 1u, traced = 0u;
+    for (uint j = b; j < GV_FILL_TILE; j += GV_FILL_ITEMS)
+        for (uint i = a; i < GV_FILL_TILE; i += GV_FILL_ITEMS) {
+            uint x = x0 + i, y = y0 + j, c = j * GV_FILL_SIDE + i;
+            if (gv_fill_todo(x, y, width, height, stride_mask)) {
+                bool trace = isnan(l_rgba[c].w);
+                rgba[y * width + x] = l_rgba[c];
+                if (!trace)
+                    depth[y * width + x] = l_depth[c];
+                traced += trace;
+            }
+        }
+    uint at = gv_fill_list_reserve(traced, &l_count, &l_base, list);
+    for (uint j = b; traced && j < GV_FILL_TILE; j += GV_FILL_ITEMS)
+        for (uint i = a; i < GV_FILL_TILE; i += GV_FILL_ITEMS) {
+            uint x = x0 + i, y = y0 + j;
+            if (gv_fill_todo(x, y, width, height, stride_mask) && isnan(l_rgba[j * GV_FILL_SIDE + i].w))
+                list[at++] = y * width + x;
+        }
 }

@@ -35,7 +35,8 @@ SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the
 # pixels a side of the tile a work group fills every level of at once (fill_levels in
 # kernels/render_fill.cl): a multiple of every stride
 FILL_TILE = 16
-assert FILL_TILE % max(SUBSAMPLES) == 0
+FILL_ITEMS = 16  # work items a side of its work group (GV_FILL_ITEMS): a multiple of it
+assert FILL_TILE % max(SUBSAMPLES) == 0 and FILL_TILE % FILL_ITEMS == 0
 
 # Where subsampling pays on a GPU, from the fast preset on an H100 and an H200 (132 compute
 # units each; bench/bench_subsample.py, bench/RESULTS.md). With one listed pass (a frame then
@@ -49,6 +50,9 @@ assert FILL_TILE % max(SUBSAMPLES) == 0
 # 1,745 a unit).
 PIXELS_PER_COMPUTE_UNIT = 2800
 FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 1024
+# With one listed pass, a frame whose first pass would fill the device several times over is
+# drawn with a coarser first pass where that still has this many rays a compute unit (0: never)
+COARSER_FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 0
 
 
 def fill_defines(kind: str) -> dict[str, int]:
@@ -61,16 +65,34 @@ def fill_defines(kind: str) -> dict[str, int]:
 def fitted_stride(stride: int, width: int, height: int, kind: str, compute_units: int, single_pass: bool) -> int:
     """The stride ``subsample_fit`` draws a frame with: ``stride`` on CPUs, where a pass costs
     its rays; on GPUs, with one listed pass, ``stride`` where the frame has enough pixels to
-    fill the device traced, else 1; with a pass per level, the largest stride up to
-    ``stride`` whose first pass fills the device, else 1."""
+    fill the device traced, else 1, and a larger stride (up to the largest) where its first
+    pass still has COARSER_FIRST_PASS_RAYS_PER_COMPUTE_UNIT rays a unit; with a pass per level,
+    the largest stride up to ``stride`` whose first pass fills the device, else 1."""
     if kind != "gpu":
         return stride
+
+    def first_rays(s: int) -> int:
+        return -(-width // s) * -(-height // s)
+
     units = max(compute_units, 1)
     if single_pass:
-        return stride if width * height >= PIXELS_PER_COMPUTE_UNIT * units else 1
-    while stride > 1 and -(-width // stride) * -(-height // stride) < FIRST_PASS_RAYS_PER_COMPUTE_UNIT * units:
+        if stride == 1 or width * height < PIXELS_PER_COMPUTE_UNIT * units:
+            return 1
+        coarser = COARSER_FIRST_PASS_RAYS_PER_COMPUTE_UNIT * units
+        while coarser and 2 * stride <= max(SUBSAMPLES) and first_rays(2 * stride) >= coarser:
+            stride *= 2
+        return stride
+    while stride > 1 and first_rays(stride) < FIRST_PASS_RAYS_PER_COMPUTE_UNIT * units:
         stride //= 2
     return stride
+
+
+def fill_levels_size(width: int, height: int, tile: int | None = None) -> tuple[tuple[int, int], tuple[int, int]]:
+    """The global and local size of fill_levels over a frame: a work group a tile of ``tile``
+    (default FILL_TILE) pixels a side."""
+    tile = tile or FILL_TILE
+    tiles = (-(-width // tile) * FILL_ITEMS, -(-height // tile) * FILL_ITEMS)
+    return tiles, (FILL_ITEMS, FILL_ITEMS)
 
 
 # launch_rays(global size, pixel list (or None: a grid), grid stride)
@@ -98,7 +120,7 @@ class Subsampler:
         # the device takes a tile's work group)
         self.all_levels: cl.Kernel | None = cl.Kernel(program, "fill_levels")
         most = self.all_levels.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.device)
-        if most < FILL_TILE * FILL_TILE:
+        if most < FILL_ITEMS * FILL_ITEMS:
             self.all_levels = None
         self._list: cl.Buffer | None = None
         self._pixels = 0
@@ -154,9 +176,9 @@ class Subsampler:
         self._levels = stride.bit_length() - 1
         if single_pass and self.all_levels is not None:
             self.timer.record("clear_list", clear(q, listed, np.zeros(1, np.uint32), 0, 4))
-            tiles, tile = (round_up(width, FILL_TILE), round_up(height, FILL_TILE)), (FILL_TILE, FILL_TILE)
             log_stride = np.uint32(self._levels)
-            self.timer.launch("render_fill", self.all_levels, tiles, tile, *fill_args, log_stride, *tail_args)
+            self.timer.launch("render_fill", self.all_levels, *fill_levels_size(width, height), *fill_args,
+                              log_stride, *tail_args)  # fmt: skip
             trace_listed(width, height, 0)
         else:
             for level in range(self._levels):

@@ -22,7 +22,7 @@ from gv.runtime.camera import Camera
 from gv.runtime.cli import build_parser
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
-from gv.runtime.subsample import FILL_TILE, fitted_stride
+from gv.runtime.subsample import FILL_TILE, fill_levels_size, fitted_stride
 
 
 def blob(p: np.ndarray) -> np.ndarray:
@@ -355,13 +355,15 @@ def test_spread_and_packed_lists_trace_the_same_rays(ctx, blob_file, shape) -> N
     np.testing.assert_array_equal(spread.depth, packed.depth)
 
 
+@pytest.mark.parametrize("tile", sorted({FILL_TILE, 32}))
 @pytest.mark.parametrize("stride", [2, 4, 8])
 @pytest.mark.parametrize("with_inputs", [False, True])
-def test_every_level_at_once_fills_what_a_launch_per_level_fills(ctx, stride, with_inputs) -> None:
+def test_every_level_at_once_fills_what_a_launch_per_level_fills(ctx, stride, with_inputs, tile) -> None:
     """A frame with one listed pass fills every level in one launch, a tile a work group
     (fill_levels): the pixels it fills, their values and the pixels it lists must be those of
     one launch per level (fill_level) bit for bit, across tiles, at the image's borders (no
-    multiple of the tile) and with the inputs' edges."""
+    multiple of the tile) and with the inputs' edges; with tiles of as many pixels as a work
+    group's items, and of four a work item."""
     rng = np.random.default_rng(stride)
     height, width = 45, 70
     x, y = np.meshgrid(np.arange(width), np.arange(height))
@@ -378,9 +380,7 @@ def test_every_level_at_once_fills_what_a_launch_per_level_fills(ctx, stride, wi
     if with_inputs:
         kw["limit"] = np.where(x < 25, np.inf, 2.5).astype(np.float32)
         kw["color_in"] = np.where((y > 20)[..., None], 0.3, 0.0).astype(np.float32) * np.ones(4, np.float32)
-    tile = FILL_TILE
-    tiles = (-(-width // tile) * tile, -(-height // tile) * tile)
-    fused = [("fill_levels", tiles, (tile, tile), stride.bit_length() - 1)]  # log2 of the stride
+    fused = [("fill_levels", *fill_levels_size(width, height, tile), stride.bit_length() - 1)]  # log2 of the stride
     levels = [level_launch(width, height, h) for h in (stride >> k for k in range(1, stride.bit_length()))]
     for defines in ({}, {"GV_LOCAL_COUNTERS": 1}):
         at_once = fill_on_device(ctx, defines | {"GV_FILL_TILE": tile}, rgba, depth, fused, 0.05, **kw)
