@@ -3,7 +3,7 @@
     python bench/bench_presets.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--frames 5]
                                   [--sizes WxH,WxH...] [--filters auto,hw,sw] [--empty-runs on,off]
                                   [--zero-blocks auto,on,off] [--ray-segments 1,0,4]
-                                  [--reference-pixels N] [--fill-tile 16|32] [--coarser-first-pass N]
+                                  [--reference-pixels N] [--fill-tile 16|32]
                                   [--reference-dir DIR] [--jobs J] [--references-only]
 
 The sweep (bench/bench_tradeoff.py) measures time and error for every configuration and picks
@@ -75,7 +75,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ray-segments", default=None, help="ray segments to time each preset with, e.g. 1,0")
     ap.add_argument("--segment-items", type=int, default=None, help="work items a compute unit for split rays")
     ap.add_argument("--fill-tile", type=int, default=None, help="pixels a side of a tile the fills take a group")
-    ap.add_argument("--coarser-first-pass", type=int, default=None, help="first rays a compute unit for stride x2")
     ap.add_argument("--reference-pixels", type=int, default=0, help="judge each frame at N reference pixels a view")
     ap.add_argument("--reference-dir", default=None, help="keep (and reuse) the reference samples here")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="reference samples marched at once")
@@ -85,8 +84,6 @@ def main(argv: list[str] | None = None) -> int:
         segments.SEGMENT_ITEMS_PER_COMPUTE_UNIT = args.segment_items
     if args.fill_tile:
         subsample.FILL_TILE = args.fill_tile
-    if args.coarser_first_pass is not None:
-        subsample.COARSER_FIRST_PASS_RAYS_PER_COMPUTE_UNIT = args.coarser_first_pass
     if args.references_only and not (args.reference_pixels > 0 and args.reference_dir):
         ap.error("--references-only needs --reference-pixels and --reference-dir")
     from gv.tools.hypertexture import bake

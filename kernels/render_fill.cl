@@ -9,9 +9,9 @@
  * neighbours within the same bounds (a triangle's edge is traced, not blurred). Pixels at the
  * image border without a neighbour, and the --pixel ray, are always traced.
  *
- * A listed pixel's alpha is set to NaN until its ray writes it (no ray writes NaN): where
- * the levels are all filled before one pass traces every listed pixel, a pixel next to one
- * still to be traced is listed too, and every pixel filled then has the value it would have
+ * A listed pixel's alpha is set to NaN until its ray writes it (no ray writes NaN), its depth
+ * to infinity. Where the levels are all filled before one pass traces every listed pixel, a
+ * pixel next to one still to be traced is listed too, and every pixel filled then has the value it would have
  * had with a pass after each level. Such a frame fills all its levels in one launch
  * (fill_levels); a frame with a pass per level launches fill_level for each.
  */
@@ -157,8 +157,10 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
     bool todo = x < width && y < height && (odd_x || odd_y);
     bool trace = todo && !gv_fill_pixel(rgba, depth, limit, color_in, has_limit, has_color_in, width, height, x, y,
                                         h, odd_x, odd_y, tol, depth_tol, debug_pixel);
-    if (trace)
-        rgba[y * width + x].w = NAN; /* to be traced: the finer levels' fills see it pending */
+    if (trace) { /* to be traced: the finer levels' fills see it pending (its ray writes both) */
+        rgba[y * width + x].w = NAN;
+        depth[y * width + x] = INFINITY;
+    }
 #ifdef GV_LOCAL_COUNTERS
     /* GPUs: one global atomic per work group; on CPUs the barriers cost more than the atomics
      * they save */
@@ -256,25 +258,28 @@ __kernel void fill_levels(__global float4 *rgba, __global float *depth, __global
             }
     barrier(CLK_LOCAL_MEM_FENCE);
     for (uint log_h = log_stride; log_h-- > 0u;) {
-        /* the level's cells (i, j) << log_h: at h >= 2 they include the row and column past
-         * the tile; at h = 1 those are read by no cell of the tile */
-        uint last = log_h ? GV_FILL_TILE : GV_FILL_TILE - 1u, step = GV_FILL_ITEMS << log_h;
-        for (uint j = b << log_h; j <= last; j += step)
-            for (uint i = a << log_h; i <= last; i += step)
-                gv_fill_cell(l_rgba, l_depth, i, j, log_h, x0, y0, limit, color_in, has_limit, has_color_in, width,
-                             height, tol, depth_tol, debug_pixel);
+        /* the level's cells, up to the row and column past the tile at h >= 2 (at h = 1 no cell
+         * of the tile reads those), a kind at a time: odd column, odd row, or both (in units of
+         * h). A warp's items then take the same neighbours, where cells taken in rows would mix
+         * the three kinds in each warp and run the branches of all of them. */
+        uint last = log_h ? GV_FILL_TILE : GV_FILL_TILE - 1u, step = GV_FILL_ITEMS << (log_h + 1u);
+        for (uint kind = 1u; kind <= 3u; ++kind) {
+            uint ox = (kind & 1u) << log_h, oy = (kind >> 1) << log_h;
+            for (uint j = (b << (log_h + 1u)) + oy; j <= last; j += step)
+                for (uint i = (a << (log_h + 1u)) + ox; i <= last; i += step)
+                    gv_fill_cell(l_rgba, l_depth, i, j, log_h, x0, y0, limit, color_in, has_limit, has_color_in,
+                                 width, height, tol, depth_tol, debug_pixel);
+        }
         barrier(CLK_LOCAL_MEM_FENCE);
     }
     uint stride_mask = (1u << log_stride) - 1u, traced = 0u;
     for (uint j = b; j < GV_FILL_TILE; j += GV_FILL_ITEMS)
         for (uint i = a; i < GV_FILL_TILE; i += GV_FILL_ITEMS) {
             uint x = x0 + i, y = y0 + j, c = j * GV_FILL_SIDE + i;
-            if (gv_fill_todo(x, y, width, height, stride_mask)) {
-                bool trace = isnan(l_rgba[c].w);
+            if (x < width && y < height) {
                 rgba[y * width + x] = l_rgba[c];
-                if (!trace)
-                    depth[y * width + x] = l_depth[c];
-                traced += trace;
+                depth[y * width + x] = l_depth[c];
+                traced += gv_fill_todo(x, y, width, height, stride_mask) && isnan(l_rgba[c].w);
             }
         }
     uint at = gv_fill_list_reserve(traced, &l_count, &l_base, list);

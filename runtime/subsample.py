@@ -52,9 +52,6 @@ assert FILL_TILE % max(SUBSAMPLES) == 0 and FILL_TILE % FILL_ITEMS == 0
 # 1,745 a unit).
 PIXELS_PER_COMPUTE_UNIT = 2800
 FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 1024
-# With one listed pass, a frame whose first pass would fill the device several times over is
-# drawn with a coarser first pass where that still has this many rays a compute unit (0: never)
-COARSER_FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 0
 
 
 def fill_defines(kind: str) -> dict[str, int]:
@@ -67,24 +64,14 @@ def fill_defines(kind: str) -> dict[str, int]:
 def fitted_stride(stride: int, width: int, height: int, kind: str, compute_units: int, single_pass: bool) -> int:
     """The stride ``subsample_fit`` draws a frame with: ``stride`` on CPUs, where a pass costs
     its rays; on GPUs, with one listed pass, ``stride`` where the frame has enough pixels to
-    fill the device traced, else 1, and a larger stride (up to the largest) where its first
-    pass still has COARSER_FIRST_PASS_RAYS_PER_COMPUTE_UNIT rays a unit; with a pass per level,
-    the largest stride up to ``stride`` whose first pass fills the device, else 1."""
+    fill the device traced, else 1; with a pass per level, the largest stride up to
+    ``stride`` whose first pass fills the device, else 1."""
     if kind != "gpu":
         return stride
-
-    def first_rays(s: int) -> int:
-        return -(-width // s) * -(-height // s)
-
     units = max(compute_units, 1)
     if single_pass:
-        if stride == 1 or width * height < PIXELS_PER_COMPUTE_UNIT * units:
-            return 1
-        coarser = COARSER_FIRST_PASS_RAYS_PER_COMPUTE_UNIT * units
-        while coarser and 2 * stride <= max(SUBSAMPLES) and first_rays(2 * stride) >= coarser:
-            stride *= 2
-        return stride
-    while stride > 1 and first_rays(stride) < FIRST_PASS_RAYS_PER_COMPUTE_UNIT * units:
+        return stride if width * height >= PIXELS_PER_COMPUTE_UNIT * units else 1
+    while stride > 1 and -(-width // stride) * -(-height // stride) < FIRST_PASS_RAYS_PER_COMPUTE_UNIT * units:
         stride //= 2
     return stride
 

@@ -355,7 +355,7 @@ def test_spread_and_packed_lists_trace_the_same_rays(ctx, blob_file, shape) -> N
     np.testing.assert_array_equal(spread.depth, packed.depth)
 
 
-@pytest.mark.parametrize("tile", sorted({FILL_TILE, 32}))
+@pytest.mark.parametrize("tile", sorted({16, FILL_TILE}))
 @pytest.mark.parametrize("stride", [2, 4, 8])
 @pytest.mark.parametrize("with_inputs", [False, True])
 def test_every_level_at_once_fills_what_a_launch_per_level_fills(ctx, stride, with_inputs, tile) -> None:
