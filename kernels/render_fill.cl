@@ -182,9 +182,9 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
  * column past it, which lie on the first pass's rows or columns: the group fills those too
  * (at every level but the last), with the same values their own group gives them. Pixels,
  * values and list are those of the launches per level (fill_level), bit for bit.
- * A group has GV_FILL_ITEMS^2 work items, each taking every GV_FILL_ITEMS-th cell of a row
- * and column: a tile larger than the group gives each item more cells between the same
- * barriers and list reservation. */
+ * A group has GV_FILL_ITEMS^2 work items; a tile larger than the group gives each item more
+ * cells between the same barriers and list reservation (the fills are bound by their
+ * instructions: bench/RESULTS.md). */
 #ifndef GV_FILL_TILE
 #define GV_FILL_TILE 16
 #endif
@@ -229,8 +229,7 @@ inline void gv_fill_cell(__local float4 *l_rgba, __local float *l_depth, uint lx
     l_depth[i] = filled ? fill_depth : INFINITY;
 }
 
-/* Whether the tile's pixel (x, y) at cell j is one of the levels' (not a first ray) and
- * inside the image */
+/* Whether pixel (x, y) is inside the image and one of the levels' (not a first ray) */
 inline bool gv_fill_todo(uint x, uint y, uint width, uint height, uint stride_mask)
 {
     return x < width && y < height && ((x | y) & stride_mask) != 0u;
@@ -272,6 +271,8 @@ __kernel void fill_levels(__global float4 *rgba, __global float *depth, __global
         }
         barrier(CLK_LOCAL_MEM_FENCE);
     }
+    /* the whole tile written back, its first rays unchanged and its pixels to trace with an
+     * infinite depth (their rays write both), as fill_level leaves them */
     uint stride_mask = (1u << log_stride) - 1u, traced = 0u;
     for (uint j = b; j < GV_FILL_TILE; j += GV_FILL_ITEMS)
         for (uint i = a; i < GV_FILL_TILE; i += GV_FILL_ITEMS) {

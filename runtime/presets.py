@@ -60,7 +60,9 @@ at 1920x1080, 5.25 / 6.31x at 3840x2160; with a subsampled frame's levels filled
 GPU draws each frame with a build for its settings (runtime/specialize.py: 80 registers where
 the one build held 127), the accurate preset's frames that fill the device are 17-19 % quicker
 and the fast preset's 1-5 %: 1.33 / 1.39x at 64x64, 2.52 / 3.12x at 1920x1080 and 4.71 / 5.67x
-at 3840x2160 (H200, 2026-12-23).
+at 3840x2160 (H200, 2026-12-23). With the fills of a subsampled frame taking tiles of 32 pixels
+a work group and a level's cells a kind at a time (kernels/render_fill.cl: 0.75 -> 0.42 ms at
+3840x2160), 2.56 / 3.06x at 1920x1080 and 5.23 / 6.34x at 3840x2160 (H200, 2026-12-24).
 
 At large frames a pixel is finer than the bakes' finest voxel, and every preset errs far less
 than its target: against the analytic references at sampled pixels (runtime/reference_sample.py,

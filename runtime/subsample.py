@@ -35,7 +35,7 @@ SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the
 # pixels a side of the tile a work group fills every level of at once (fill_levels in
 # kernels/render_fill.cl): a multiple of every stride. Tiles of 32 (four pixels a work item)
 # took 22-26 % less time than tiles of 16 on an H200 (bench/bench_subsample.py --fill-tile,
-# 2560x1440 and 3840x2160, bench/RESULTS.md).
+# 2560x1440 and 3840x2160, bench/RESULTS.md); the fills are bound by their instructions.
 FILL_TILE = 32
 FILL_ITEMS = 16  # work items a side of its work group (GV_FILL_ITEMS): a multiple of it
 assert FILL_TILE % max(SUBSAMPLES) == 0 and FILL_TILE % FILL_ITEMS == 0
