@@ -37,7 +37,7 @@ SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the
 # took 22-26 % less time than tiles of 16 on an H200 (bench/bench_subsample.py --fill-tile,
 # 2560x1440 and 3840x2160, bench/RESULTS.md); the fills are bound by their instructions.
 FILL_TILE = 32
-FILL_ITEMS = 16  # work items a side of its work group (GV_FILL_ITEMS): a multiple of it
+FILL_ITEMS = 16  # work items a side of its work group (GV_FILL_ITEMS); the tile is a multiple of it
 assert FILL_TILE % max(SUBSAMPLES) == 0 and FILL_TILE % FILL_ITEMS == 0
 
 # Where subsampling pays on a GPU, from the fast preset on an H100 and an H200 (132 compute
@@ -106,10 +106,12 @@ class Subsampler:
         program = build(ctx, "render_fill.cl", fill_defines(ctx.info.kind))
         self.kernel = cl.Kernel(program, "fill_level")
         # every level at once, where the frame's listed pixels are traced in one pass (and
-        # the device takes a tile's work group)
+        # the device takes a tile's work group and its local memory)
         self.all_levels: cl.Kernel | None = cl.Kernel(program, "fill_levels")
-        most = self.all_levels.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.device)
-        if most < FILL_ITEMS * FILL_ITEMS:
+        info = self.all_levels.get_work_group_info
+        most = info(cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.device)
+        tile_bytes = info(cl.kernel_work_group_info.LOCAL_MEM_SIZE, ctx.device)
+        if most < FILL_ITEMS * FILL_ITEMS or tile_bytes > ctx.device.local_mem_size:
             self.all_levels = None
         self._list: cl.Buffer | None = None
         self._pixels = 0
