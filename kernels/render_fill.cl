@@ -194,8 +194,9 @@ __kernel void fill_level(__global float4 *rgba, __global float *depth, __global 
 #error "GV_FILL_TILE must be a multiple of GV_FILL_ITEMS"
 #endif
 
-/* Fills (or marks to be traced) the tile's cell (lx, ly) of level h = 1 << log_h, if it
- * belongs to that level; its neighbours, of coarser levels, are in local memory. */
+/* Fills (or marks to be traced) the tile's cell (lx, ly) of level h = 1 << log_h (odd in
+ * units of h along one axis or both), if it lies in the image; its neighbours, of coarser
+ * levels, are in local memory. */
 inline void gv_fill_cell(__local float4 *l_rgba, __local float *l_depth, uint lx, uint ly, uint log_h, uint x0,
                          uint y0, __global const float *limit, __global const float4 *color_in, uint has_limit,
                          uint has_color_in, uint width, uint height, float tol, float depth_tol, uint debug_pixel)
@@ -203,8 +204,8 @@ inline void gv_fill_cell(__local float4 *l_rgba, __local float *l_depth, uint lx
     uint h = 1u << log_h, x = x0 + lx, y = y0 + ly;
     /* x0 and y0 are multiples of 2h: the parities are the image's */
     uint odd_x = (lx >> log_h) & 1u, odd_y = (ly >> log_h) & 1u;
-    if (x >= width || y >= height || !(odd_x || odd_y))
-        return; /* outside, or done at a coarser level */
+    if (x >= width || y >= height)
+        return;
     uint p = y * width + x, i = ly * GV_FILL_SIDE + lx;
     bool filled = false;
     float4 fill;
