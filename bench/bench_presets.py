@@ -24,7 +24,7 @@ empty runs (runtime/empty_runs.py: empty nodes crossed a cube at a time, or one 
 0 is "auto"; default: the preset's own), ``--segment-items N`` with N work items a compute unit
 for a split pass instead of runtime/segments.py's.
 ``--reference-pixels N`` also measures each preset's last frame of each view against the
-analytic reference at N of its pixels (runtime/reference_sample.py: those outside the
+analytic reference at N of its pixels (pipelines/reference_sample.py: those outside the
 scene's cube exactly, a sample of the others with a 95 % interval), at the sweep's reference
 step; the samples are marched first, ``--jobs`` at a time, and kept in ``--reference-dir``
 (march them on one machine, carry the folder to another; ``--references-only`` stops there).
@@ -51,15 +51,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/: the sweep's 
 from bench_tradeoff import FULL, QUICK  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
+from gv.pipelines.reference_sample import hypertexture_sample  # noqa: E402
+from gv.pipelines.sweep_config import default_scenes  # noqa: E402
+from gv.pipelines.tradeoff import warm_render_time  # noqa: E402
 from gv.runtime import segments, subsample  # noqa: E402
 from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
-from gv.runtime.reference_sample import hypertexture_sample  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
-from gv.runtime.sweep_config import default_scenes  # noqa: E402
-from gv.runtime.tradeoff import warm_render_time  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

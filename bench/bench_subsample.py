@@ -35,14 +35,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/: the sweep's 
 from bench_tradeoff import FULL  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
+from gv.pipelines.reference import image_errors  # noqa: E402
+from gv.pipelines.sweep_config import default_scenes  # noqa: E402
 from gv.runtime import segments, subsample  # noqa: E402
 from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
-from gv.runtime.reference import image_errors  # noqa: E402
 from gv.runtime.renderer import RENDER_KERNELS, Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
-from gv.runtime.sweep_config import default_scenes  # noqa: E402
 
 
 def _numbers(text: str, kind: type) -> list:

@@ -3,7 +3,7 @@
     python bench/bench_tradeoff.py [--device pocl|nvidia|P:D] [--json OUT] [--quick] [--out DIR]
                                    [--grid-only] [--pixel-samples K] [--config SWEEP.toml]
 
-Runs the sweep of runtime/tradeoff.py (64x64 views, depth-6 bakes; --quick: 32x32, depth 4,
+Runs the sweep of pipelines/tradeoff.py (64x64 views, depth-6 bakes; --quick: 32x32, depth 4,
 a smaller grid), prints the presets it derives and whether the goals are met
 (accurate >= 45 dB, fast > 30 dB and >= 5x quicker), and writes rows per preset for
 bench/run_all.py. ``--out`` keeps the CSV, JSON and PNG of the sweep. ``--pixel-samples K``
@@ -29,9 +29,9 @@ except ImportError:
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from gv.cl.device import get_context  # noqa: E402
-from gv.runtime.cli_tradeoff import preset_table, write_outputs  # noqa: E402
-from gv.runtime.sweep_config import OTHER_KNOBS, SweepConfig, default_scenes, load_config  # noqa: E402
-from gv.runtime.tradeoff import Sweep  # noqa: E402
+from gv.pipelines.cli_tradeoff import preset_table, write_outputs  # noqa: E402
+from gv.pipelines.sweep_config import OTHER_KNOBS, SweepConfig, default_scenes, load_config  # noqa: E402
+from gv.pipelines.tradeoff import Sweep  # noqa: E402
 
 FULL = SweepConfig(
     width=64,

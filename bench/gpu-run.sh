@@ -11,7 +11,7 @@ source "$here/bench/gpu-env.sh"
 out=${OUT:-$here/gpu-results}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
-python3 -m gv.runtime.cli devices
+python3 -m gv.pipelines.cli_render devices
 GV_TEST_FILES=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_hypertexture.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_empty_runs.py tests/test_refinement.py tests/test_instances.py"}
 # the GL texture slots need the GL loaders of .gl/ (bench/fetch-gpu-wheels.sh), carried with .wheels/
 skip="not default_is_pocl"

@@ -42,6 +42,6 @@ done
 [ -n "${GV_REPORT:-}" ] && timeout 120 python3 "$here/bench/kernel_report.py" --device nvidia --report-only \
     --out "$out" 2>&1 | tee "$out/kernel-report.txt"
 if [ -n "${GV_SWEEP:-}" ]; then
-    timeout "${GV_SWEEP_S:-240}" python3 -m gv.runtime.cli tradeoff "$here/$GV_SWEEP" --device nvidia \
+    timeout "${GV_SWEEP_S:-240}" python3 -m gv.pipelines.cli_render tradeoff "$here/$GV_SWEEP" --device nvidia \
         --out "$out/sweep" 2>&1 | grep -v " grid " | tee "$out/sweep.txt"
 fi

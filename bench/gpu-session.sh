@@ -25,7 +25,7 @@ step() {  # step SECONDS NAME COMMAND...
 }
 {
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$res/gpu.txt"
-python3 -m gv.runtime.cli devices
+python3 -m gv.pipelines.cli_render devices
 tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_zero_blocks.py tests/test_compact.py tests/test_empty_runs.py tests/test_refinement.py tests/test_instances.py tests/test_io_slots.py tests/test_io_slots_depth.py tests/test_render_input.py tests/test_io_timing.py tests/test_subsample.py"}
 # shellcheck disable=SC2086
 step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -p no:cacheprovider \
@@ -57,7 +57,7 @@ step 100 presets python3 bench_presets.py --device nvidia --sizes 64x64,512x512,
 # zero-block jumps (off on GPUs since 2026-12-14, when they were tried at every step length)
 step 150 presets_zero python3 bench_presets.py --device nvidia --sizes 512x512,1920x1080 --zero-blocks off,on \
     --json "$res/presets_zero.json"
-step 240 filters python3 -m gv.runtime.cli tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"
+step 240 filters python3 -m gv.pipelines.cli_render tradeoff tradeoff_filters.toml --device nvidia --out "$res/filters"
 step 30 upload python3 bench_upload.py --device nvidia --json "$res/upload.json"
 # the grid that picks the presets, without the bake/filter/cache variants (a shorter call;
 # 360 points since subsampling joined it: give it a call of its own)

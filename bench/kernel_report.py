@@ -38,6 +38,7 @@ from bench_tradeoff import FULL  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.cl.programs import _options, kernel_source  # noqa: E402
+from gv.pipelines.sweep_config import default_scenes  # noqa: E402
 from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
@@ -45,7 +46,6 @@ from gv.runtime.renderer import RENDER_KERNELS, Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
 from gv.runtime.specialize import frame_defines  # noqa: E402
 from gv.runtime.subsample import fill_defines  # noqa: E402
-from gv.runtime.sweep_config import default_scenes  # noqa: E402
 
 CAPS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 1 << 16)
 

@@ -32,12 +32,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/: the sweep's 
 from bench_tradeoff import FULL  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
+from gv.pipelines.sweep_config import default_scenes  # noqa: E402
 from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.renderer import FrameResult, Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
-from gv.runtime.sweep_config import default_scenes  # noqa: E402
 
 MAX_PROBE = 1 << 14  # steps of the longest ray sought at most
 

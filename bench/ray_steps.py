@@ -30,12 +30,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/: the sweep's 
 from bench_tradeoff import FULL  # noqa: E402
 
 from gv.cl.device import get_context  # noqa: E402
+from gv.pipelines.sweep_config import default_scenes  # noqa: E402
 from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
-from gv.runtime.sweep_config import default_scenes  # noqa: E402
 
 CAPS = (1, 2, 3, 4, 5, 6, 7, 8, 10, 12, 14, 16, 18, 20, 24, 28, 32, 36, 40, 48, 56, 64, 80, 96, 128, 192, 256, 1 << 16)
 

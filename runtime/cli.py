@@ -3,7 +3,8 @@
     gv-render FILE.gvo -o out.exr [options]      (shorthand for `gv-render render FILE.gvo ...`)
     gv-render devices                             list OpenCL devices
 
-A first argument that is not a command name is taken as the file of the ``render`` command.
+The ``render`` and ``devices`` commands; the command line itself, which adds the trade-off
+sweep and scene files of the user layer, is gv.pipelines.cli_render.
 Cameras: ``--camera orbit:DIST,AZIMUTH,ELEVATION`` (degrees, around the volume's centre) or
 ``--camera EX,EY,EZ:TX,TY,TZ`` (eye and target, model units); ``--fov`` or ``--ortho HEIGHT``.
 """
@@ -13,19 +14,15 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Sequence
 
 from gv.cl.device import choose_device, get_context, list_devices
-from gv.cli_common import make_parser, run
 from gv.errors import EXIT_OK, GvInputError
 from gv.runtime.camera import Camera
-from gv.runtime.cli_tradeoff import add_tradeoff_parser
 from gv.runtime.presets import PRESETS, PresetAction
 from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
 from gv.runtime.settings import FILTERS, LEVEL_FILTERS, SUBSAMPLE_PASSES, SUBSAMPLES, RenderSettings
 from gv.runtime.view_report import view_report, view_rows
 
-COMMANDS = ("render", "devices", "tradeoff", "scene")
 # a brick that fails to read is drawn as missing: a job refuses to write such an image
 BAD_BRICKS_HINT = "; nothing written (--allow-bad-bricks writes the image with such bricks drawn as missing)"
 
@@ -268,25 +265,6 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     p.set_defaults(func=run_render)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser, parent = make_parser("gv-render", "Cone-trace .gvo brick octrees on an OpenCL device.")
-    sub = parser.add_subparsers(title="commands", metavar="COMMAND")
-    add_render_parser(sub, parent)
-    add_tradeoff_parser(sub, parent)
-    from gv.pipelines.cli_scene import add_parser as add_scene_parser  # the user layer, built on the runtime
-
-    add_scene_parser(sub, parent)
+def add_devices_parser(sub, parent: argparse.ArgumentParser) -> None:
     p = sub.add_parser("devices", parents=[parent], help="list OpenCL devices (* = the one gv would use)")
     p.set_defaults(func=run_list_devices)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    args = list(sys.argv[1:] if argv is None else argv)
-    if args and not args[0].startswith("-") and args[0] not in COMMANDS:
-        args.insert(0, "scene" if args[0].lower().endswith(".toml") else "render")
-    return run("gv-render", build_parser(), args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,7 +1,7 @@
 """Named render presets: ``gv-render --preset fast|balanced|accurate``.
 
 Chosen by measurement, not by guess: ``bench/bench_tradeoff.py`` (the sweep of
-runtime/tradeoff.py) on PoCL, 2-core AMD EPYC, 2026-12-14: torus and nebula hypertextures
+pipelines/tradeoff.py) on PoCL, 2-core AMD EPYC, 2026-12-14: torus and nebula hypertextures
 baked at depth 6 with 8^3 bricks, three 64x64 views each, a grid of 180 (step factor, LOD
 bias, opacity cutoff, level filter) with the software filter, error against the analytic
 reference. Each preset is the fastest configuration of the grid whose worst PSNR over both
@@ -65,7 +65,7 @@ a work group and a level's cells a kind at a time (kernels/render_fill.cl: 0.75 
 3840x2160), 2.56 / 3.06x at 1920x1080 and 5.23 / 6.34x at 3840x2160 (H200, 2026-12-24).
 
 At large frames a pixel is finer than the bakes' finest voxel, and every preset errs far less
-than its target: against the analytic references at sampled pixels (runtime/reference_sample.py,
+than its target: against the analytic references at sampled pixels (pipelines/reference_sample.py,
 H200) the fast preset measures 45.3-46.7 dB from 1920x1080 to 3840x2160 and the accurate one
 54.8-56.6 dB; on PoCL at 512x512, 41.6 / 43.8 dB and 52.5 / 54.0 dB, fast 11.8-12.5x quicker.
 Swept at 1920x1080 and 3840x2160 on the GPU (bench/tradeoff_gpu_1080.toml, _4k.toml), the

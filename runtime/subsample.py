@@ -8,7 +8,7 @@ silhouette, an occluder's edge or a depth jump is traced), and so do the inputs 
 (colour and depth behind the volume); every other pixel is listed and traced
 (kernels/render_fill.cl). Smooth regions cost a ray in s^2; edges and detail cost what they
 cost without subsampling. The speed and the error this
-buys are measured by the trade-off sweep (runtime/tradeoff.py), like every other knob.
+buys are measured by the trade-off sweep (pipelines/tradeoff.py), like every other knob.
 
 On a GPU each pass lasts at least as long as its longest ray while it has too few rays to fill
 the device, so there a frame of few pixels costs about its passes, not its rays, and the extra

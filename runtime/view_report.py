@@ -1,7 +1,7 @@
 """What one view made the runtime load: bytes read against the file, bricks resident against
 the file's, and the resident bricks per level (a distant view holds only coarse ones).
 
-Read by ``gv-render``'s stats table and by the trade-off sweep (runtime/tradeoff.py)."""
+Read by ``gv-render``'s stats table and by the trade-off sweep (pipelines/tradeoff.py)."""
 
 from __future__ import annotations
 

@@ -84,7 +84,9 @@ def test_no_platform_says_what_to_install() -> None:
 
 def test_cli_reports_missing_platform_with_exit_1(tmp_path) -> None:
     env = _without_platforms()
-    out = subprocess.run([sys.executable, "-m", "gv.runtime.cli", "devices"], env=env, capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "gv.pipelines.cli_render", "devices"], env=env, capture_output=True, text=True
+    )
     assert out.returncode == 1
     assert out.stderr.count("\n") == 1 and "no OpenCL platform found" in out.stderr
 

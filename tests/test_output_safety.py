@@ -14,9 +14,9 @@ import pytest
 
 from gv.errors import GvError, GvInputError
 from gv.pipelines import Pipeline, orbit
+from gv.pipelines.cli_tradeoff import write_outputs
 from gv.pipelines.io_slots import Slot
 from gv.pipelines.storage import ExrFile
-from gv.runtime.cli_tradeoff import write_outputs
 from gv.runtime.image_io import read_image, write_image
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
@@ -85,14 +85,14 @@ def test_image_into_a_missing_folder_says_so(tmp_path: Path) -> None:
 )
 def test_render_refuses_an_unwritable_output_before_the_device(sphere, tmp_path, output, message) -> None:
     (tmp_path / "taken.png").mkdir()
-    res = run_cli("gv.runtime.cli", str(sphere), "-o", output, *NO_DEVICE, cwd=tmp_path)
+    res = run_cli("gv.pipelines.cli_render", str(sphere), "-o", output, *NO_DEVICE, cwd=tmp_path)
     one_line_exit_2(res, f"-o {output}", message)
 
 
 @pytest.mark.parametrize("count", ["0", "-3"])
 def test_render_refuses_max_frames_below_one(sphere, tmp_path, count) -> None:
     out = tmp_path / "x.png"
-    res = run_cli("gv.runtime.cli", str(sphere), "-o", str(out), "--max-frames", count, *NO_DEVICE)
+    res = run_cli("gv.pipelines.cli_render", str(sphere), "-o", str(out), "--max-frames", count, *NO_DEVICE)
     one_line_exit_2(res, f"--max-frames {count}: must be at least 1")
     assert not out.exists()
 
@@ -158,7 +158,7 @@ def test_tradeoff_refuses_an_output_folder_in_the_way_before_the_sweep(tmp_path:
     cfg = tmp_path / "sweep.toml"
     cfg.write_text("[sweep]\nwidth = 8\nheight = 8\n[scenes.torus]\nmax_depth = 2\n")
     (tmp_path / "taken").write_text("a file")
-    res = run_cli("gv.runtime.cli", "tradeoff", str(cfg), "--out", str(tmp_path / "taken" / "out"), *NO_DEVICE)
+    res = run_cli("gv.pipelines.cli_render", "tradeoff", str(cfg), "--out", str(tmp_path / "taken" / "out"), *NO_DEVICE)
     one_line_exit_2(res, "taken is not a folder")
 
 
@@ -192,6 +192,6 @@ def test_scene_refuses_unwritable_outputs_before_rendering(sphere, tmp_path, ove
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "s.exr").write_bytes(b"an earlier render")
     before = files(tmp_path)
-    res = run_cli("gv.runtime.cli", str(tmp_path / "scene.toml"), "-D", override, *NO_DEVICE)
+    res = run_cli("gv.pipelines.cli_render", str(tmp_path / "scene.toml"), "-D", override, *NO_DEVICE)
     one_line_exit_2(res, message)
     assert res.stdout == "" and files(tmp_path) == before

@@ -1,4 +1,4 @@
-"""The reference at a sample of pixels (runtime/reference_sample.py): the march of chosen
+"""The reference at a sample of pixels (pipelines/reference_sample.py): the march of chosen
 pixels is the whole march's at them, and the estimated errors of a frame are its exact
 errors when every covered pixel is sampled, lie within their interval when half are, and
 count pixels outside the cube exactly."""
@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
+from gv.pipelines.reference import image_errors, march, reference_hypertexture
+from gv.pipelines.reference_sample import ReferenceSample, covered_pixels, hypertexture_sample
+from gv.pipelines.sweep_config import default_scenes
 from gv.runtime.camera import orbit
-from gv.runtime.reference import image_errors, march, reference_hypertexture
-from gv.runtime.reference_sample import ReferenceSample, covered_pixels, hypertexture_sample
-from gv.runtime.sweep_config import default_scenes
 from gv.tools.noise import FractalParams
 
 W, H, DT = 24, 16, 0.01

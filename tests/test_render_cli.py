@@ -13,7 +13,7 @@ from gv.tools.sample import bake_sphere
 
 
 def gv_render(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.runtime.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_render", *args], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")

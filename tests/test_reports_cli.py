@@ -21,7 +21,7 @@ def gv_bake(*args: str) -> subprocess.CompletedProcess:
 
 
 def gv_render(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.runtime.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_render", *args], capture_output=True, text=True)
 
 
 def number(text: str) -> int:

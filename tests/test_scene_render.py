@@ -54,7 +54,7 @@ depth = "gl"
 
 
 def gv_render(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.runtime.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_render", *args], capture_output=True, text=True)
 
 
 @pytest.fixture

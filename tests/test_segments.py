@@ -31,10 +31,10 @@ import gv.runtime.segments as segments_module
 from gv.errors import GvInputError
 from gv.format.builder import OctreeBuilder
 from gv.format.channels import BrickLayout
+from gv.pipelines.cli_render import build_parser
+from gv.pipelines.reference import reference_gvo
 from gv.runtime.camera import Camera
-from gv.runtime.cli import build_parser
 from gv.runtime.instances import Instance
-from gv.runtime.reference import reference_gvo
 from gv.runtime.renderer import Renderer
 from gv.runtime.segments import ray_segments
 from gv.runtime.settings import RenderSettings

@@ -40,9 +40,9 @@ from test_render_scenes import DENSITY32, build_full_tree
 
 from gv.format.builder import OctreeBuilder
 from gv.format.channels import BrickLayout
+from gv.pipelines.reference import image_errors, reference_gvo, reference_hypertexture
 from gv.runtime import depth as depth_conv
 from gv.runtime.camera import Camera, orbit
-from gv.runtime.reference import image_errors, reference_gvo, reference_hypertexture
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 
@@ -252,7 +252,7 @@ def test_noise_far_out_on_the_lattice(ctx, tmp_path) -> None:
     """frequency 1.2e5: lattice coordinates reach 1e5 over the object and every octave is far
     finer than the finest voxel: the bake evaluates none and stores the bare shape."""
     from gv.format.reader import GvoFile
-    from gv.runtime.reference import dense_finest
+    from gv.pipelines.reference import dense_finest
     from gv.tools.hypertexture import bake, transfer
 
     p = torus(octaves=24, frequency=1.2e5)
@@ -377,7 +377,7 @@ def test_fully_opaque_object(ctx, tmp_path, sigma) -> None:
 @pytest.mark.parametrize("sigma", [1.0, 3.0])
 def test_camera_inside_a_terminal_node(ctx, tmp_path, sigma) -> None:
     """From inside a constant medium each ray's opacity is 1 - exp(-sigma L), L its way out."""
-    from gv.runtime.reference import box_chords
+    from gv.pipelines.reference import box_chords
 
     with OctreeBuilder(tmp_path / "o.gvo", BrickLayout(4, 1, (DENSITY32,)), origin=(0.0, 0.0, 0.0), size=1.0) as b:
         b.set_terminal(b.root, {"density": 1.0})

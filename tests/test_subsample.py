@@ -18,8 +18,8 @@ from test_render_scenes import build_full_tree
 
 from gv.cl.programs import build
 from gv.errors import GvInputError
+from gv.pipelines.cli_render import build_parser
 from gv.runtime.camera import Camera
-from gv.runtime.cli import build_parser
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.subsample import FILL_TILE, fill_levels_size, fitted_stride

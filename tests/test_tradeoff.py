@@ -19,15 +19,15 @@ import pytest
 from test_render_scenes import build_full_tree
 
 from gv.errors import GvInputError
+from gv.pipelines.cli_render import build_parser, main
+from gv.pipelines.cli_tradeoff import preset_table
+from gv.pipelines.reference import image_errors, march, pixel_average, reference_gvo, reference_hypertexture
+from gv.pipelines.sweep_config import FileScene, SweepConfig, default_scenes, knob_values, load_config
+from gv.pipelines.tradeoff import RENDER_KNOBS, Sweep, choose_presets, pareto_front
 from gv.runtime.camera import Camera, orbit
-from gv.runtime.cli import build_parser, main
-from gv.runtime.cli_tradeoff import preset_table
 from gv.runtime.presets import PRESETS
-from gv.runtime.reference import image_errors, march, pixel_average, reference_gvo, reference_hypertexture
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
-from gv.runtime.sweep_config import FileScene, SweepConfig, default_scenes, knob_values, load_config
-from gv.runtime.tradeoff import RENDER_KNOBS, Sweep, choose_presets, pareto_front
 
 RMSE_45DB = 10 ** (-45 / 20)
 

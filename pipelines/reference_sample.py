@@ -3,7 +3,7 @@
     sample = hypertexture_sample(params, camera, 3840, 2160, pixels=8192, density_scale=10.0, dt=0.002)
     errors = sample.errors(frame_rgba)   # psnr with its 95 % interval, rmse, max_error
 
-The analytic reference (runtime/reference.py) costs about a millisecond of CPU a pixel, and a
+The analytic reference (pipelines/reference.py) costs about a millisecond of CPU a pixel, and a
 3840 x 2160 frame has 8.3 million. A ray that misses the reference's cube sees nothing there
 (its reference pixel is exactly 0), so the error of those pixels is the rendered value itself,
 summed exactly from the frame. Of the pixels whose rays cross the cube, ``pixels`` are drawn
@@ -28,8 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gv.runtime.camera import Camera
-from gv.runtime.reference import (
+from gv.pipelines.reference import (
     ReferenceImage,
     box_chords,
     hypertexture_box,
@@ -38,6 +37,7 @@ from gv.runtime.reference import (
     reference_gvo,
     reference_hypertexture,
 )
+from gv.runtime.camera import Camera
 
 Z95 = 1.959964  # two-sided 95 % quantile of the normal distribution
 

@@ -1,4 +1,4 @@
-"""``gv-render tradeoff CONFIG.toml``: measure the speed/accuracy trade (runtime/tradeoff.py).
+"""``gv-render tradeoff CONFIG.toml``: measure the speed/accuracy trade (pipelines/tradeoff.py).
 
 Writes into ``--out`` (default: next to the config): ``tradeoff.csv`` (one row per measured
 configuration and view), ``tradeoff.json`` (the rows, the references' own convergence, the
@@ -33,8 +33,8 @@ def add_tradeoff_parser(sub, parent: argparse.ArgumentParser) -> None:
 
 def run_tradeoff(args: argparse.Namespace) -> int:
     from gv.cl.device import get_context
-    from gv.runtime.sweep_config import load_config
-    from gv.runtime.tradeoff import Sweep
+    from gv.pipelines.sweep_config import load_config
+    from gv.pipelines.tradeoff import Sweep
 
     cfg, scenes = load_config(args.config)
     out = Path(args.out) if args.out else Path(args.config).resolve().parent
@@ -84,8 +84,8 @@ def plot(result: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter
 
-    from gv.runtime.sweep_config import knob_values
-    from gv.runtime.tradeoff import pareto_front
+    from gv.pipelines.sweep_config import knob_values
+    from gv.pipelines.tradeoff import pareto_front
 
     scenes = list(dict.fromkeys(r["scene"] for r in result["rows"]))
     fig, axes = plt.subplots(1, len(scenes), figsize=(6 * len(scenes), 4.5), squeeze=False)

@@ -1,4 +1,4 @@
-"""What a trade-off sweep measures (runtime/tradeoff.py): the knobs, the scenes, the TOML file.
+"""What a trade-off sweep measures (pipelines/tradeoff.py): the knobs, the scenes, the TOML file.
 
 Configuration (TOML, ``[sweep]`` as SweepConfig below, one ``[scenes.NAME]`` table per scene in
 the schema of tools/hypertexture.py, or ``file = "asset.gvo"`` alone for a baked file, relative
@@ -78,8 +78,8 @@ class SweepConfig:
     early_termination: tuple[bool, ...] = (True, False)
     frames: int = 3
     reference_dt: float | None = None
-    pixel_samples: int = 1  # > 1: errors also against each pixel's mean over k x k rays (runtime/tradeoff.py)
-    reference_pixels: int = 0  # > 0: the reference at a sample of each view's pixels (runtime/reference_sample.py)
+    pixel_samples: int = 1  # > 1: errors also against each pixel's mean over k x k rays (pipelines/tradeoff.py)
+    reference_pixels: int = 0  # > 0: the reference at a sample of each view's pixels (pipelines/reference_sample.py)
     reference_dir: str = ""  # where sampled references are kept and reused ("": nowhere)
     accurate_db: float = 45.0
     balanced_db: float = 38.0
@@ -137,7 +137,7 @@ class SweepConfig:
 @dataclass(frozen=True)
 class FileScene:
     """A baked file as a sweep scene (``[scenes.NAME] file = "rock.gvo"``): judged against the
-    dense fine-step march of its finest level (runtime/reference.py reference_gvo). Its bake
+    dense fine-step march of its finest level (pipelines/reference.py reference_gvo). Its bake
     knobs are the file's own, so the brick, depth and early-termination variants skip it; its
     views orbit the centre of its cube, distances in half-edges of the cube."""
 

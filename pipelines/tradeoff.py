@@ -1,6 +1,6 @@
 """The speed/accuracy trade, measured: every knob against a reference, and presets drawn from it.
 
-Configuration: runtime/sweep_config.py (SweepConfig, the scenes, the TOML file).
+Configuration: pipelines/sweep_config.py (SweepConfig, the scenes, the TOML file).
 
 Method. Each scene is baked once per bake variant (brick, max depth, octave early termination).
 The grid is every (step factor, LOD bias, opacity cutoff, level filter) on the grid's bake, filter and
@@ -10,19 +10,19 @@ the same finest voxel size, its depth shifted), so each knob's effect is visible
 points of the trade. A measurement is one fresh renderer converged from cold
 (bytes streamed = bytes read from the file on the way), then ``frames`` warm frames: the frame
 time is the best device time of the render kernel. Error is against the analytic reference
-(runtime/reference.py, step ``reference_dt`` or a quarter of the finest voxel; for a scene
+(pipelines/reference.py, step ``reference_dt`` or a quarter of the finest voxel; for a scene
 that is a baked file, FileScene, the dense march of the file's finest level), whose own
 step-halving change is reported next to it: a measured error below that would be noise.
 
 With ``reference_pixels`` = n > 0 the reference is marched at n pixels of each view only,
 drawn among those whose rays cross the scene's cube, and each frame's errors are estimated
-from them (runtime/reference_sample.py: the pixels outside the cube exactly, the rest with a
+from them (pipelines/reference_sample.py: the pixels outside the cube exactly, the rest with a
 95 % interval, ``psnr_low``/``psnr_high``): sweeps of frames too large to march whole. A
 preset's target and the goals are then judged by the interval's lower end.
 
 The reference, like the renderer, traces one ray through each pixel's centre. With
 ``pixel_samples`` = k > 1 the sweep also marches k x k rays a pixel and averages them (the
-pixel's mean over its area, runtime/reference.py pixel_average), reports how far the centre
+pixel's mean over its area, pipelines/reference.py pixel_average), reports how far the centre
 ray's image is from that mean (``centre_vs_pixel_psnr``: the aliasing of any one-ray image),
 and adds each row's errors against the mean (``pixel_psnr``, ``pixel_rmse``,
 ``pixel_max_error``). Presets are still chosen against the centre ray; the mean tells what
@@ -46,17 +46,17 @@ from typing import Any
 
 import numpy as np
 
-from gv.runtime.camera import Camera, orbit
-from gv.runtime.reference import (
+from gv.pipelines.reference import (
     ReferenceImage,
     image_errors,
     pixel_average,
     reference_gvo,
     reference_hypertexture,
 )
-from gv.runtime.reference_sample import ReferenceSample, file_sample, hypertexture_sample
+from gv.pipelines.reference_sample import ReferenceSample, file_sample, hypertexture_sample
+from gv.pipelines.sweep_config import BAKE_KNOBS, OTHER_KNOBS, RENDER_KNOBS, FileScene, SweepConfig, knob_values
+from gv.runtime.camera import Camera, orbit
 from gv.runtime.settings import RenderSettings
-from gv.runtime.sweep_config import BAKE_KNOBS, OTHER_KNOBS, RENDER_KNOBS, FileScene, SweepConfig, knob_values
 from gv.runtime.view_report import view_report
 
 
@@ -159,7 +159,7 @@ class Sweep:
         return self._refs[key]
 
     def _sample_reference(self, scene: str, cam: Camera) -> ReferenceSample:
-        """The reference at ``reference_pixels`` pixels of the view (runtime/reference_sample.py),
+        """The reference at ``reference_pixels`` pixels of the view (pipelines/reference_sample.py),
         of the same field and at the same step as _march_reference's."""
         cfg, p = self.cfg, self.scenes[scene]
         kw = {"pixels": cfg.reference_pixels, "density_scale": cfg.density_scale, "dt": cfg.reference_dt}
