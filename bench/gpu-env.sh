@@ -13,14 +13,19 @@ if [ -d "$here/.gl" ] && [ ! -f /tmp/gv-gl-unpacked ]; then
     for f in "$here"/.gl/*.deb; do dpkg -x "$f" /; done
     ldconfig && touch /tmp/gv-gl-unpacked
 fi
+# the GL texture slots' tests run where the loaders are (tests/conftest.py's --gpu-selection)
+[ -f /tmp/gv-gl-unpacked ] && export GV_GL_LOADERS=1
 nvidia_egl=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json
 [ -f "$nvidia_egl" ] && export __EGL_VENDOR_LIBRARY_FILENAMES=$nvidia_egl
 if [ ! -d /tmp/gvpy/pyopencl ]; then
     python3 -m pip install -q --no-index --no-deps --target /tmp/gvpy "$here"/.wheels/*.whl
 fi
 # gv's sub-packages are top-level folders of the repo: mirror the installed layout.
-rm -rf /tmp/gvsrc && mkdir -p /tmp/gvsrc && cp -r "$here/gv" /tmp/gvsrc/gv
-for d in tools runtime kernels pipelines; do ln -s "$here/$d" "/tmp/gvsrc/gv/$d"; done
+gv_mirror() {  # gv_mirror CHECKOUT DEST: the package of a checkout, importable from DEST
+    rm -rf "$2" && mkdir -p "$2" && cp -r "$1/gv" "$2/gv"
+    for d in tools runtime kernels pipelines; do ln -s "$1/$d" "$2/gv/$d"; done
+}
+gv_mirror "$here" /tmp/gvsrc
 export PYTHONPATH=/tmp/gvsrc:/tmp/gvpy${PYTHONPATH:+:$PYTHONPATH}
 export GV_DEVICE=${GV_DEVICE:-nvidia}
 # python -m puts the working directory first on sys.path, where the bare gv/ folder would

@@ -12,12 +12,9 @@ out=${OUT:-$here/gpu-results}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
 python3 -m gv.pipelines.cli_render devices
-GV_TEST_FILES=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_hypertexture.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_empty_runs.py tests/test_refinement.py tests/test_instances.py"}
-# the GL texture slots need the GL loaders of .gl/ (bench/fetch-gpu-wheels.sh), carried with .wheels/
-skip="not default_is_pocl"
-[ -d "$here/.gl" ] || skip="$skip and not gl_texture"
+# the tests of tests/conftest.py's GPU_FILES (GV_TEST_FILES: only these files of them)
 # shellcheck disable=SC2086
-timeout 300 python3 -m pytest -q -p no:cacheprovider -k "$skip" $GV_TEST_FILES 2>&1 | tail -25 | tee "$out/tests.txt"
+timeout 300 python3 -m pytest -q -p no:cacheprovider --gpu-selection ${GV_TEST_FILES:-} 2>&1 | tail -25 | tee "$out/tests.txt"
 only=()
 [ $# -gt 0 ] && only=(--only "$@")
 eval "more=(${GV_BENCH_ARGS:-})"

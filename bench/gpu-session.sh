@@ -26,10 +26,9 @@ step() {  # step SECONDS NAME COMMAND...
 {
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$res/gpu.txt"
 python3 -m gv.pipelines.cli_render devices
-tests=${GV_TEST_FILES:-"tests/test_device.py tests/test_depth.py tests/test_noise.py tests/test_render_known.py tests/test_render_reference.py tests/test_render_cache.py tests/test_zero_blocks.py tests/test_compact.py tests/test_empty_runs.py tests/test_refinement.py tests/test_instances.py tests/test_io_slots.py tests/test_io_slots_depth.py tests/test_render_input.py tests/test_io_timing.py tests/test_subsample.py"}
+# the tests of tests/conftest.py's GPU_FILES (GV_TEST_FILES: only these files of them)
 # shellcheck disable=SC2086
-step "${GV_TESTS_S:-100}" tests python3 -m pytest -q -p no:cacheprovider \
-    -k "not gl_texture and not default_is_pocl and not cli_reports_missing and not no_platform" $tests
+step "${GV_TESTS_S:-150}" tests python3 -m pytest -q -p no:cacheprovider --gpu-selection ${GV_TEST_FILES:-}
 cd "$here/bench" || exit 1
 step 40 render python3 bench_render.py --device nvidia --frames 20 --json "$res/render.json"
 # work-group shapes of the render kernel (the renderer's default is 8x8)

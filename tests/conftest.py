@@ -3,6 +3,7 @@ of the run: fast tests first."""
 
 from __future__ import annotations
 
+import os
 from fnmatch import fnmatch
 
 import pytest
@@ -36,7 +37,51 @@ def run_rank(file_name: str, slow: bool) -> int:
     return RUN_ORDER.index("*")
 
 
+# What the GPU machine runs (`pytest --gpu-selection`, from every bench/gpu-*.sh): the files
+# whose tests need an OpenCL device and nothing that machine lacks (OpenVDB, Embree, mesh
+# libraries), less the tests that check the CPU machine's own set-up. GL texture slots need
+# the GL loaders that bench/gpu-env.sh unpacks (it sets GV_GL_LOADERS then).
+GPU_FILES = [
+    "test_device.py",
+    "test_depth.py",
+    "test_noise.py",
+    "test_hypertexture.py",
+    "test_render_known.py",
+    "test_render_reference.py",
+    "test_render_cache.py",
+    "test_zero_blocks.py",
+    "test_compact.py",
+    "test_empty_runs.py",
+    "test_refinement.py",
+    "test_instances.py",
+    "test_io_slots.py",
+    "test_io_slots_depth.py",
+    "test_render_input.py",
+    "test_io_timing.py",
+    "test_subsample.py",
+    "test_gpu_build.py",
+    "test_specialize.py",
+    "test_segments.py",
+    "test_out_of_core.py",
+]
+GPU_DESELECT = ["default_is_pocl", "cli_reports_missing", "no_platform"]
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--gpu-selection", action="store_true", help="only the tests the GPU machine runs (GPU_FILES)")
+
+
+def gpu_selected(item: pytest.Item) -> bool:
+    deselect = GPU_DESELECT + ([] if os.environ.get("GV_GL_LOADERS") else ["gl_texture"])
+    return item.path.name in GPU_FILES and not any(word in item.name for word in deselect)
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--gpu-selection"):
+        dropped = [item for item in items if not gpu_selected(item)]
+        if dropped:
+            config.hook.pytest_deselected(items=dropped)
+            items[:] = [item for item in items if gpu_selected(item)]
     # A stable sort: tests of one rank keep their collection order.
     items.sort(key=lambda item: run_rank(item.path.name, item.get_closest_marker("slow") is not None))
 
