@@ -3,10 +3,8 @@
 A smooth field is baked over three levels of 4³ bricks (every level point-sampled from the
 same field). The reference marches the finest lattice densely in NumPy. Tolerances, stated:
 - finest level forced (lod_bias tiny): 2e-3 in opacity, the quadrature error of the step;
-- free level of detail: 0.03, the difference between a coarse lattice and the finest;
-- "no lines": the error on pixels whose rays run along brick faces is no worse than 1.5×
-  (plus 1e-4) the error of rays well inside bricks, the signature of the border bugs peers
-  have shipped.
+- free level of detail: 0.03, the difference between a coarse lattice and the finest.
+Seams at brick faces, the border bugs peers have shipped, are tests/test_brick_seams.py's.
 """
 
 from __future__ import annotations
@@ -57,24 +55,6 @@ def test_finest_level_matches_dense_reference(ctx, blob_file, fine_grid, filter,
     err = np.abs(res.rgba[..., 3] - ref)
     assert ref.max() > 0.5, "the scene must be substantially opaque somewhere"
     assert err.max() < 2e-3
-
-
-@pytest.mark.parametrize("filter", ["hw", "sw"])
-def test_no_lines_at_brick_borders(ctx, blob_file, fine_grid, filter) -> None:
-    # 64 pixels over the cube: columns 0, 16, 32, 48 (centres at (c + ½)/64) hug brick faces;
-    # shift by half a pixel so those columns' rays run exactly in the planes x = k/4
-    cam = Camera((0.5 + 0.5 / 64, 0.5 + 0.5 / 64, 3.0), (0.5 + 0.5 / 64, 0.5 + 0.5 / 64, 0.0), ortho_height=1.0)
-    s = RenderSettings(density_scale=SIGMA, opacity_cutoff=1.0, lod_bias=1e-3, step_factor=0.25)
-    with Renderer(ctx, blob_file, filter=filter) as r:
-        res = r.render_until_converged(cam, 64, 64, s)
-    ref = reference_march(cam, 64, 64, fine_grid, SIGMA, dt=1.0 / 16 / 16)
-    err = np.abs(res.rgba[..., 3] - ref)
-    cols = np.arange(64)
-    on_face = np.isin(cols, [16, 32, 48])
-    interior = np.isin(cols % 16, range(4, 13))  # rays at least one voxel from any brick face
-    # brick faces cross both image axes: check columns and rows
-    for axis_err in (err.max(axis=0), err.max(axis=1)):
-        assert axis_err[on_face].max() <= 1.5 * axis_err[interior].max() + 1e-4
 
 
 def test_free_lod_stays_close_to_reference(ctx, blob_file, fine_grid) -> None:
