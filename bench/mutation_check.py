@@ -139,9 +139,12 @@ def copy_tree(dest: Path) -> None:
             target = dest / name
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / name, target)
-    # the installed layout: gv's sub-packages are the top-level folders
+    # the installed layout, by links into the copy (so that a mutation anywhere is seen):
+    # gv's sub-packages are the top-level folders
     package = dest / ".pkg" / "gv"
-    shutil.copytree(dest / "gv", package)
+    package.mkdir(parents=True)
+    for entry in (dest / "gv").iterdir():
+        (package / entry.name).symlink_to(entry)
     for folder in PACKAGE_FOLDERS:
         (package / folder).symlink_to(dest / folder)
 
