@@ -18,6 +18,9 @@ FORBIDDEN = {
     "tools": ("gv.runtime", "gv.pipelines"),
     "runtime": ("gv.tools", "gv.pipelines"),
 }
+# The one module of gv/ that sits on top of everything: gv.testing, the pytest plugin (its
+# fixture renders through gv.pipelines); it lives in gv/ so that its entry point is `gv.testing`.
+EXCEPTIONS = {"gv/testing.py"}
 
 
 def imported_modules(path: Path) -> list[tuple[int, str]]:
@@ -37,6 +40,8 @@ def imported_modules(path: Path) -> list[tuple[int, str]]:
 def violations(folder: str) -> list[str]:
     bad = []
     for path in sorted((ROOT / folder).rglob("*.py")):
+        if path.relative_to(ROOT).as_posix() in EXCEPTIONS:
+            continue
         for line, module in imported_modules(path):
             for banned in FORBIDDEN[folder]:
                 if module == banned or module.startswith(banned + "."):

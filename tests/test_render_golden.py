@@ -1,4 +1,6 @@
-"""Golden images: renders compared with references in tests/golden/ by OpenImageIO's compare.
+"""Golden images: renders compared with references in tests/golden/ through gv's own pytest
+plugin (gv.testing's ``gv_image`` fixture, which compares with ``gv-render compare``, built on
+OpenImageIO's ImageBufAlgo.compare).
 
 Thresholds, as OpenImageIO's own test suite states them: a pixel fails if a channel differs
 by more than 0.004; the test fails if more than 2% of the pixels fail or any channel differs
@@ -6,7 +8,8 @@ by more than 0.012 (hard fail). References are 8-bit sRGB PNGs (straight alpha, 
 gv.runtime.image_io writes them), compared premultiplied: the colour of a pixel whose alpha
 rounds to 0 is not seen, and a density of 1e-7 more or less at a silhouette flips it between
 black and the full colour. Regenerate them with ``GV_REGEN_GOLDEN=1 pytest
-tests/test_render_golden.py``; a failure writes image / reference / difference PNGs under
+tests/test_render_golden.py`` (or the plugin's ``--gv-regen``); a failure writes image /
+reference / difference PNGs under
 ``test-output/golden/<name>/``. The suite runs these after the known-answer renders
 (tests/conftest.py).
 """
@@ -23,16 +26,19 @@ import numpy as np
 import pytest
 from test_render_scenes import build_full_tree
 
+from gv.pipelines.compare import FAILURE, PASS, compare_files
 from gv.runtime.camera import Camera, orbit
 from gv.runtime.image_io import read_image, to_png_pixels, write_image
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
+from gv.testing import DEFAULT_THRESHOLDS, check_image
 from gv.tools.sample import bake_sphere
 
 GOLDEN = Path(__file__).parent / "golden"
 OUTPUT = Path(__file__).parent.parent / "test-output" / "golden"
 FAIL, FAIL_PERCENT, HARD_FAIL = 0.004, 2.0, 0.012
 REGEN_VARIABLE = "GV_REGEN_GOLDEN"
+THRESHOLDS = DEFAULT_THRESHOLDS  # the plugin's default is this figure
 
 
 def regenerating() -> bool:
@@ -57,72 +63,75 @@ def scene(name: str, tmp: Path):
 CASES = [("sphere_hw", "hw"), ("sphere_sw", "sw"), ("wavy_hw", "hw")]
 
 
-def compare(image: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    """(percent of failing pixels, max channel error) of premultiplied RGBA, in units of 1/255."""
-
-    def premultiplied(pixels: np.ndarray) -> np.ndarray:
-        p = pixels.astype(np.float64) / 255.0
-        return np.concatenate([p[..., :3] * p[..., 3:], p[..., 3:]], axis=-1)
-
-    err = np.abs(premultiplied(image) - premultiplied(reference))
-    per_pixel = err.max(axis=-1)
-    return 100.0 * float(np.mean(per_pixel > FAIL)), float(err.max())
-
-
 def check_golden(name: str, rgba: np.ndarray, golden_dir: Path = GOLDEN, output_dir: Path = OUTPUT) -> None:
-    """Compare a render (premultiplied linear float RGBA) with ``golden_dir/<name>.png``.
+    """Compare a render (premultiplied linear float RGBA) with ``golden_dir/<name>.png``
+    (gv.testing.check_image, what the ``gv_image`` fixture does).
 
-    On failure, writes image.png, reference.png and difference.png (the error ×20) under
-    ``output_dir/<name>/`` and fails the test. With ``GV_REGEN_GOLDEN=1`` the render is
-    written as the reference first.
+    On failure, writes image.png, reference.png and difference.png under ``output_dir/<name>/``
+    and fails the test. With ``GV_REGEN_GOLDEN=1`` the render is written as the reference.
     """
-    image = to_png_pixels(rgba)
-    golden = golden_dir / f"{name}.png"
-    if regenerating():
-        golden_dir.mkdir(parents=True, exist_ok=True)
-        write_image(golden, rgba)
-    assert golden.is_file(), f"missing {golden}: run with {REGEN_VARIABLE}=1"
-    ref_pixels, names = read_image(golden)
-    reference = np.rint(ref_pixels * 255).astype(np.uint8)
-    assert names == ["R", "G", "B", "A"] and reference.shape == image.shape
-    percent, max_err = compare(image, reference)
-    if percent > FAIL_PERCENT or max_err > HARD_FAIL:
-        out = output_dir / name
-        out.mkdir(parents=True, exist_ok=True)
-        write_image(out / "image.png", rgba)
-        (out / "reference.png").write_bytes(golden.read_bytes())
-        diff = np.abs(image.astype(np.float32) - reference.astype(np.float32)) / 255.0
-        amplified = np.clip(diff * 20.0, 0.0, 1.0)
-        amplified[..., 3] = 1.0
-        write_image(out / "difference.png", amplified)
-        pytest.fail(f"{name}: {percent:.2f}% pixels over {FAIL}, max error {max_err:.4f} (see {out})")
+    hint = f"with {REGEN_VARIABLE}=1"
+    check_image(
+        rgba,
+        golden_dir / f"{name}.png",
+        output_dir / name,
+        name=name,
+        thresholds=THRESHOLDS,
+        regen=regenerating(),
+        regen_hint=hint,
+    )
 
 
 @pytest.mark.parametrize("name,filter", CASES)
-def test_golden_image(ctx, tmp_path, name, filter) -> None:
+def test_golden_image(ctx, tmp_path, name, filter, gv_image) -> None:
     path, cam, settings = scene(name, tmp_path)
     with Renderer(ctx, path, filter=filter) as r:
         res = r.render_until_converged(cam, 64, 64, settings)
     assert res.stats.converged
-    check_golden(name, res.rgba)
+    gv_image.regen = gv_image.regen or regenerating()
+    gv_image.output = OUTPUT
+    gv_image.check(res.rgba, name=name, references=GOLDEN, thresholds=THRESHOLDS)
 
 
-def test_compare_detects_a_change() -> None:
-    """The comparison itself: a one-level change passes, a visible one fails."""
+def test_the_thresholds_are_those_stated() -> None:
+    assert (THRESHOLDS.fail, THRESHOLDS.fail_percent, THRESHOLDS.hard_fail) == (FAIL, FAIL_PERCENT, HARD_FAIL)
+
+
+def write_straight(path: Path, pixels: np.ndarray) -> Path:
+    """8-bit straight-alpha RGBA as a PNG holds it, written as is."""
+    import OpenImageIO as oiio
+
+    spec = oiio.ImageSpec(pixels.shape[1], pixels.shape[0], 4, "uint8")
+    spec.attribute("oiio:UnassociatedAlpha", 1)
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec) and out.write_image(np.ascontiguousarray(pixels)) and out.close()
+    return path
+
+
+def test_compare_detects_a_change(tmp_path) -> None:
+    """The comparison itself: a one-level change passes, a visible one fails, a colour under
+    alpha 0 is not seen."""
     base = np.full((10, 10, 4), 100, dtype=np.uint8)
     base[..., 3] = 255
+    ref = write_straight(tmp_path / "base.png", base)
+
+    def figures(pixels: np.ndarray, reference: Path = ref) -> tuple[int, float, float]:
+        result = compare_files(write_straight(tmp_path / "img.png", pixels), reference, THRESHOLDS)
+        colour = result.group("colour").figures
+        return result.status, 100.0 * colour.failed / result.pixels, colour.max_error
+
     bumped = base.copy()
     bumped[..., :3] += 1
-    assert compare(bumped, base) == (0.0, pytest.approx(1 / 255))
+    assert figures(bumped) == (PASS, 0.0, pytest.approx(1 / 255))
     changed = base.copy()
     changed[:2, :2, :3] += 5  # 4% of the pixels off by 5/255
-    percent, max_err = compare(changed, base)
-    assert percent == pytest.approx(4.0) and max_err > FAIL
+    status, percent, max_err = figures(changed)
+    assert status == FAILURE and percent == pytest.approx(4.0) and max_err > FAIL
     unseen = base.copy()
     unseen[0, 0] = (255, 0, 0, 0)  # a colour under alpha 0
     clear = base.copy()
     clear[0, 0] = 0
-    assert compare(unseen, clear) == (0.0, 0.0)
+    assert figures(unseen, write_straight(tmp_path / "clear.png", clear)) == (PASS, 0.0, 0.0)
 
 
 def probe_frame() -> np.ndarray:
@@ -160,7 +169,7 @@ def test_a_failing_render_writes_image_reference_and_difference(tmp_path, monkey
 
 def test_a_missing_reference_fails_and_names_the_switch(tmp_path, monkeypatch) -> None:
     monkeypatch.delenv(REGEN_VARIABLE, raising=False)
-    with pytest.raises(AssertionError, match=f"missing .*probe.png: run with {REGEN_VARIABLE}=1"):
+    with pytest.raises(pytest.fail.Exception, match=f"missing .*probe.png: run with {REGEN_VARIABLE}=1"):
         check_golden("probe", probe_frame(), tmp_path / "golden", tmp_path / "output")
     assert not (tmp_path / "output").exists()
 
