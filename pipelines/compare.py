@@ -32,7 +32,8 @@ What is compared, beyond idiff:
 - **Figures**: mean, RMS and max error and PSNR, over the compared channels and per channel,
   all from ``ImageBufAlgo.compare``; ``--diff D.exr|png`` writes |A − B| of the colour
   channels, opaque, scaled for viewing (``--diff-scale``; default: the largest difference
-  maps to 1).
+  maps to 1). ``--html DIR`` writes a page with the image, the reference, their difference,
+  the figures and a slider between image and reference (gv.pipelines.compare_report).
 
 From Python::
 
@@ -433,6 +434,7 @@ def add_compare_parser(sub, parent: argparse.ArgumentParser) -> None:
     p.add_argument("--diff", default=None, metavar="D.exr", help="write |A-B| of the colour, scaled for viewing")
     p.add_argument("--diff-scale", type=_threshold, default=None, help="scale of --diff (default: max difference → 1)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON instead of the report")
+    p.add_argument("--html", default=None, metavar="DIR", help="write DIR/index.html: the images, a wipe, the figures")
     p.set_defaults(func=run_compare)
 
 
@@ -457,6 +459,11 @@ def run_compare(args: argparse.Namespace) -> int:
         diff, used = difference(a, b, [n for g in result.groups for n in g.figures.channels], args.diff_scale)
         write_buffer(diff, args.diff, f"--diff {args.diff}")
         result.notes.append(f"difference ×{used:.6g} written to {args.diff}")
+    if args.html is not None:
+        from gv.pipelines.compare_report import write_report
+
+        page = write_report(args.html, [(Path(args.a).name, args.a, args.b, result)])
+        result.notes.append(f"report written to {page}")
     if args.json:
         print(json.dumps(result.to_dict(), indent=2))
     elif not args.quiet:

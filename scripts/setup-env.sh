@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Idempotent set-up of everything gv needs on a fresh Debian/Ubuntu machine:
-# Debian packages (PoCL, OpenVDB's Python binding, Mesa EGL), then a virtual environment made
-# from Debian's interpreter with system site packages (so `pyopenvdb` is visible), then
-# the pinned setuptools and gv itself in editable mode with pinned versions, built by that
-# setuptools (no build isolation). Re-running it does nothing new.
+# Debian packages (PoCL, OpenVDB's Python binding, Mesa EGL, Chromium: the HTML report's
+# browser test drives it through Playwright, whose own browser downloads are not used), then a
+# virtual environment made from Debian's interpreter with system site packages (so `pyopenvdb`
+# is visible), then the pinned setuptools and gv itself in editable mode with pinned versions,
+# built by that setuptools (no build isolation). Re-running it does nothing new.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 VENV=${GV_VENV:-.venv}
-APT_PACKAGES=(python3-venv pocl-opencl-icd python3-openvdb libopenvdb-tools libegl1 libegl-mesa0 libgl1-mesa-dri)
+APT_PACKAGES=(python3-venv pocl-opencl-icd python3-openvdb libopenvdb-tools libegl1 libegl-mesa0 libgl1-mesa-dri chromium)
 
 missing=()
 for pkg in "${APT_PACKAGES[@]}"; do

@@ -88,13 +88,16 @@ def test_a_users_test_regenerates_passes_and_fails_with_its_files(pytester, sphe
     pytester.runpytest_inprocess("--gv-regen").assert_outcomes(passed=1)
     assert reference.is_file()
     written = reference.read_bytes()
-    pytester.runpytest_inprocess().assert_outcomes(passed=1)
+    pytester.runpytest_inprocess("--gv-report", "passed").assert_outcomes(passed=1)
     assert reference.read_bytes() == written  # compared, not rewritten
+    page = (pytester.path / "passed" / "index.html").read_text()
+    assert page.count('<section class="case"') == 1 and "test_sphere" in page and 'class="PASS"' in page
     assert not (pytester.path / "test-output").exists()
 
     paint_square(reference)
-    result = pytester.runpytest_inprocess()
+    result = pytester.runpytest_inprocess("--gv-report", "failed")
     result.assert_outcomes(failed=1)
+    assert 'class="FAILURE"' in (pytester.path / "failed" / "index.html").read_text()
     out = pytester.path / "test-output" / "gv" / "test_sphere"
     result.stdout.fnmatch_lines([f"*test_sphere: 5.21% pixels over 0.004*difference in {out}*"])
     assert sorted(p.name for p in out.iterdir()) == ["difference.png", "image.png", "reference.png"]
