@@ -4,7 +4,6 @@ files and message, the scene path; and the determinism the plugin's docstring pr
 
 from __future__ import annotations
 
-import os
 from importlib.metadata import entry_points
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import pytest
 
 from gv.pipelines import Pipeline, RenderSettings, orbit
 from gv.runtime.image_io import read_image
-from gv.testing import DEFAULT_THRESHOLDS, check_image
+from gv.testing import DEFAULT_THRESHOLDS, EXACT, check_image
 from gv.tools.sample import bake_sphere
 
 pytest_plugins = ["pytester"]
@@ -129,6 +128,13 @@ def test_a_scene_file(pytester, sphere, monkeypatch) -> None:
     ]
 
 
+def test_the_sample_tests_folder_passes_on_its_references(pytester) -> None:
+    folder = Path(__file__).resolve().parent.parent / "samples" / "regression_tests"
+    assert (folder / "references" / "test_torus.png").is_file()
+    result = pytester.runpytest_inprocess(str(folder), "-p", "no:cacheprovider", "--gv-output", str(pytester.path))
+    result.assert_outcomes(passed=1)
+
+
 def probe() -> np.ndarray:
     y, x = np.mgrid[0:12, 0:16].astype(np.float32)
     rgba = np.ones((12, 16, 4), np.float32)
@@ -152,18 +158,18 @@ def test_check_image_names_the_switch_and_keeps_nothing_on_a_pass(tmp_path) -> N
     assert DEFAULT_THRESHOLDS.hard_fail == 0.012
 
 
-def render_twice(path: Path, tmp: Path, ctx) -> list[bytes]:
-    files = []
-    for run in range(2):
-        with Pipeline(path, device=ctx) as gv:  # a fresh cache and renderer each time
-            image = gv.render(orbit(3.0, 30, 20), 40, 32, settings=RenderSettings(density_scale=20.0))
-        files.append(image.save(tmp / f"run{run}.exr").read_bytes())
-        files.append(image.rgba.tobytes() + image.depth.tobytes())
-    return files
-
-
 def test_the_same_file_settings_and_device_give_the_same_bytes(tmp_path, sphere, ctx) -> None:
-    first_file, first_pixels, second_file, second_pixels = render_twice(sphere, tmp_path, ctx)
-    assert first_pixels == second_pixels
-    assert first_file == second_file
-    assert os.path.getsize(tmp_path / "run0.exr") > 0
+    images = []
+    for _ in range(2):
+        with Pipeline(sphere, device=ctx) as gv:  # a fresh cache and renderer each time
+            images.append(gv.render(orbit(3.0, 30, 20), 40, 32, settings=RenderSettings(density_scale=20.0)))
+    first, second = images
+    assert first.rgba.tobytes() == second.rgba.tobytes() and first.depth.tobytes() == second.depth.tobytes()
+    assert first.save(tmp_path / "a.exr").read_bytes() == second.save(tmp_path / "b.exr").read_bytes()
+    ref, out = tmp_path / "ref.exr", tmp_path / "out"
+    check_image(first.rgba, ref, out, name="run", depth=first.depth, regen=True)
+    assert check_image(second.rgba, ref, out, name="run", depth=second.depth, thresholds=EXACT).status == 0
+    nudged = second.rgba.copy()
+    nudged[16, 20, 1] += 1e-6
+    with pytest.raises(pytest.fail.Exception, match="run: 0.08% pixels over 0"):
+        check_image(nudged, ref, out, name="run", depth=second.depth, thresholds=EXACT)
