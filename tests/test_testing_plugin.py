@@ -165,7 +165,10 @@ def test_the_same_file_settings_and_device_give_the_same_bytes(tmp_path, sphere,
             images.append(gv.render(orbit(3.0, 30, 20), 40, 32, settings=RenderSettings(density_scale=20.0)))
     first, second = images
     assert first.rgba.tobytes() == second.rgba.tobytes() and first.depth.tobytes() == second.depth.tobytes()
-    assert first.save(tmp_path / "a.exr").read_bytes() == second.save(tmp_path / "b.exr").read_bytes()
+    assert first.save(tmp_path / "a.png").read_bytes() == second.save(tmp_path / "b.png").read_bytes()
+    # an EXR's header holds the time it was written (capDate): its pixels are what must agree
+    a, b = read_image(first.save(tmp_path / "a.exr"))[0], read_image(second.save(tmp_path / "b.exr"))[0]
+    assert a.tobytes() == b.tobytes()
     ref, out = tmp_path / "ref.exr", tmp_path / "out"
     check_image(first.rgba, ref, out, name="run", depth=first.depth, regen=True)
     assert check_image(second.rgba, ref, out, name="run", depth=second.depth, thresholds=EXACT).status == 0
