@@ -209,7 +209,8 @@ class ImageCheck:
         )
 
     def render_gvo(self, path, camera, width: int, height: int, settings=None, *, filter: str = "auto", **kwargs):
-        """A converged render of a ``.gvo`` file (gv.pipelines.Pipeline) on the session's device."""
+        """A converged render of a ``.gvo`` file (gv.pipelines.Pipeline) on the session's device;
+        a render that does not converge (the cache too small for the view) fails the test."""
         from gv.cl.device import get_context
         from gv.pipelines import Pipeline
 

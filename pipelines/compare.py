@@ -25,7 +25,8 @@ What is compared, beyond idiff:
   bits, so on semi-transparent 8-bit pixels its figures can differ from these by half a
   level (0.002). A colour under alpha 0 is not seen.
 - **Depth** channels (``Z``, ``Zback``, ``depth``, ``*.Z``) are judged with their own
-  thresholds, ``--depth-fail`` / ``--depth-warn`` (default: the colour ones) and the same
+  thresholds, ``--depth-fail`` / ``--depth-warn`` (default: the colour ones; ``--depth-warn``
+  follows ``--depth-fail`` where only that is given) and the same
   percentages, no hard limit; a pixel hit in one image and missed (+inf) in the other fails.
   (``ImageBufAlgo.compare`` does not count an infinite difference as a failing pixel: idiff
   then fails on its max error alone, whatever the percentages.)
@@ -233,13 +234,17 @@ def check_comparable(a, b, a_path: str, b_path: str, channels: list[str] | None)
             f"different sizes: {a_path} is {sa.width}x{sa.height}, {b_path} is {sb.width}x{sb.height}", DIFFERENT_SIZE
         )
     if (sa.x, sa.y) != (sb.x, sb.y):
-        raise CompareError(f"different data windows: {a_path} starts at {sa.x},{sa.y}, {b_path} at {sb.x},{sb.y}", 3)
+        raise CompareError(
+            f"different data windows: {a_path} starts at {sa.x},{sa.y}, {b_path} at {sb.x},{sb.y}", DIFFERENT_SIZE
+        )
     na, nb = _names(a), _names(b)
     if channels:
         for path, names in ((a_path, na), (b_path, nb)):
             missing = [c for c in channels if c not in names]
             if missing:
-                raise CompareError(f"{path} has no channel {','.join(missing)} (it has {','.join(names)})", 3)
+                raise CompareError(
+                    f"{path} has no channel {','.join(missing)} (it has {','.join(names)})", DIFFERENT_SIZE
+                )
         return list(channels)
     if sorted(na) != sorted(nb):
         raise CompareError(
