@@ -29,7 +29,7 @@ old_py() {  # the old code's interpreter set-up, for one command
 }
 {
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-step "${GV_TESTS_S:-150}" tests python3 -m pytest -q -p no:cacheprovider --gpu-selection -x
+step "${GV_TESTS_S:-150}" tests python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection -x
 cd "$here/bench" || exit 1
 if [ -d /tmp/gvold ]; then
     step 90 bake_old old_py "$old/bench/bench_bake.py" --device nvidia --resolution 512

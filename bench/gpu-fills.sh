@@ -11,7 +11,7 @@ refs=${GV_REFS:-$here/.refs}
 mkdir -p "$out" "$refs"
 source "$here/bench/gpu-env.sh"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
-timeout 90 python3 -m pytest -q -p no:cacheprovider --gpu-selection "$here/tests/test_subsample.py" 2>&1 | tail -2
+timeout 90 python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection "$here/tests/test_subsample.py" 2>&1 | tail -2
 sizes=${GV_SIZES:-1920x1080,3840x2160}
 subsample() {  # bench_subsample.py of the checkout $1, label $2, extra options after
     local root=$1 label=$2

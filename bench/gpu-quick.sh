@@ -7,7 +7,7 @@ source "$here/bench/gpu-env.sh"
 out=${OUT:-$here/gpu-results}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
-timeout 40 python3 -m pytest -q -p no:cacheprovider --gpu-selection tests/test_device.py 2>&1 | tail -3
+timeout 40 python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection tests/test_device.py 2>&1 | tail -3
 cd "$here/bench" || exit 1
 timeout 100 python3 bench_render.py --device nvidia --sizes 512x512,1920x1080 --frames 10 --json "$out/render.json" 2>&1 | tail -30
 timeout 40 python3 bench_noise.py --device nvidia --size 128 --repeat 2 --json "$out/noise.json" 2>&1 | tail -25

@@ -14,7 +14,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 python3 -m gv.pipelines.cli_render devices
 # the tests of tests/conftest.py's GPU_FILES (GV_TEST_FILES: only these files of them)
 # shellcheck disable=SC2086
-timeout 300 python3 -m pytest -q -p no:cacheprovider --gpu-selection ${GV_TEST_FILES:-} 2>&1 | tail -25 | tee "$out/tests.txt"
+timeout 300 python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection ${GV_TEST_FILES:-} 2>&1 | tail -25 | tee "$out/tests.txt"
 only=()
 [ $# -gt 0 ] && only=(--only "$@")
 eval "more=(${GV_BENCH_ARGS:-})"

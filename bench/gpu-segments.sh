@@ -22,7 +22,7 @@ if [ -n "${GV_BASE:-}" ]; then
     source "$here/bench/gpu-env.sh"  # this checkout's gv again
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
-timeout "${GV_TESTS_S:-120}" python3 -m pytest -q -p no:cacheprovider --gpu-selection "$here/tests/test_segments.py" \
+timeout "${GV_TESTS_S:-120}" python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection "$here/tests/test_segments.py" \
     "$here/tests/test_subsample.py" "$here/tests/test_render_known.py" 2>&1 | tail -4 | tee "$out/tests.txt"
 timeout "${GV_PRESETS_S:-330}" python3 "$here/bench/bench_presets.py" --device nvidia --sizes "$sizes" \
     ${GV_SEGMENTS:+--ray-segments "$GV_SEGMENTS"} --frames 5 --reference-pixels 16384 --reference-dir "$refs" \

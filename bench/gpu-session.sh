@@ -28,7 +28,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 python3 -m gv.pipelines.cli_render devices
 # the tests of tests/conftest.py's GPU_FILES (GV_TEST_FILES: only these files of them)
 # shellcheck disable=SC2086
-step "${GV_TESTS_S:-150}" tests python3 -m pytest -q -p no:cacheprovider --gpu-selection ${GV_TEST_FILES:-}
+step "${GV_TESTS_S:-150}" tests python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection ${GV_TEST_FILES:-}
 cd "$here/bench" || exit 1
 step 40 render python3 bench_render.py --device nvidia --frames 20 --json "$res/render.json"
 # work-group shapes of the render kernel (the renderer's default is 8x8)

@@ -39,7 +39,8 @@ def run_rank(file_name: str, slow: bool) -> int:
 
 # What the GPU machine runs (`pytest --gpu-selection`, from every bench/gpu-*.sh): the files
 # whose tests need an OpenCL device and nothing that machine lacks (OpenVDB, Embree, mesh
-# libraries), less the tests that check the CPU machine's own set-up. GL texture slots need
+# libraries), less the tests that check the CPU machine's own set-up. gv is not installed
+# there, so its pytest plugin (gv.testing, for the golden images) is named with `-p gv.testing`. GL texture slots need
 # the GL loaders that bench/gpu-env.sh unpacks (it sets GV_GL_LOADERS then).
 GPU_FILES = [
     "test_device.py",
@@ -63,6 +64,7 @@ GPU_FILES = [
     "test_specialize.py",
     "test_segments.py",
     "test_out_of_core.py",
+    "test_render_golden.py",  # the tolerance between devices that gv.testing states
 ]
 GPU_DESELECT = ["default_is_pocl", "cli_reports_missing", "no_platform"]
 
