@@ -40,8 +40,9 @@ def run_rank(file_name: str, slow: bool) -> int:
 # What the GPU machine runs (`pytest --gpu-selection`, from every bench/gpu-*.sh): the files
 # whose tests need an OpenCL device and nothing that machine lacks (OpenVDB, Embree, mesh
 # libraries), less the tests that check the CPU machine's own set-up. gv is not installed
-# there, so its pytest plugin (gv.testing, for the golden images) is named with `-p gv.testing`. GL texture slots need
-# the GL loaders that bench/gpu-env.sh unpacks (it sets GV_GL_LOADERS then).
+# there, so its pytest plugin (gv.testing, for the golden images) is named with
+# `-p gv.testing`. GL texture slots need the GL loaders that bench/gpu-env.sh unpacks (it
+# sets GV_GL_LOADERS then).
 GPU_FILES = [
     "test_device.py",
     "test_depth.py",
