@@ -12,7 +12,8 @@ is built sparse and bottom-up: each coarser block is the 2× box filter of its 8
 and a block whose 8 children are the same constant is that constant. Then the tree is
 emitted top-down, a level at a time, through the builder: constant blocks become terminal
 (or empty for zero), the others bricks, whose border comes from the neighbouring blocks of
-the same level.
+the same level. A vec3 colour grid (``Cd`` or ``color``) comes along in the ``color``
+channel, on the same blocks (``gv.tools.vdb_colour``).
 """
 
 from __future__ import annotations
@@ -25,10 +26,10 @@ import numpy as np
 
 from gv.errors import GvInputError
 from gv.format.builder import CHILD_OFFSETS, BrickQueue, OctreeBuilder
-from gv.format.channels import DENSITY, BrickLayout
+from gv.format.channels import COLOR, DENSITY, BrickLayout
 from gv.format.layout import MAX_DEPTH
 from gv.tools.mesh_sdf import density_from_distance, read_block
-from gv.tools.vdb_io import VdbSource, read_source
+from gv.tools.vdb_io import VdbSource, read_colour, read_source
 from gv.version import __version__
 
 Key = tuple[int, int, int]
@@ -60,6 +61,7 @@ class SparsePyramid:
         self.const: list[dict[Key, float]] = [{} for _ in range(self.depth + 1)]
         self._probes: dict[tuple[int, Key], float] = {}
         self._accessor = src.grid.getConstAccessor()
+        self.colour = None  # the ColourPyramid baked alongside, if any
         self._build_finest()
         for level in range(self.depth - 1, -1, -1):
             self._build_coarser(level)
@@ -158,19 +160,26 @@ class SparsePyramid:
 
     def padded(self, level: int, key: Key) -> np.ndarray:
         """The block with its 1-voxel border from the 26 neighbours, (B+2)³ [z, y, x]."""
-        b = self.b
-        out = np.zeros((b + 2,) * 3, dtype=np.float32)
-        src_sl = {-1: slice(b - 1, b), 0: slice(0, b), 1: slice(0, 1)}
-        dst_sl = {-1: slice(0, 1), 0: slice(1, b + 1), 1: slice(b + 1, b + 2)}
-        for dz, dy, dx in itertools.product((-1, 0, 1), repeat=3):
-            nkey = (key[0] + dx, key[1] + dy, key[2] + dz)
-            arr = self.bricks[level].get(nkey)
-            dst = (dst_sl[dz], dst_sl[dy], dst_sl[dx])
-            if arr is None:
-                out[dst] = self.block_value(level, nkey)
-            else:
-                out[dst] = arr[src_sl[dz], src_sl[dy], src_sl[dx]]
-        return out
+
+        def block_of(k: Key):
+            arr = self.bricks[level].get(k)
+            return self.block_value(level, k) if arr is None else arr
+
+        return pad_block(key, self.b, block_of)
+
+
+def pad_block(key: Key, b: int, block_of) -> np.ndarray:
+    """(B+2)³[×C] [z, y, x(, c)]: ``block_of(key)`` and a 1-voxel border from its 26
+    neighbours; ``block_of`` gives a B³[×C] array or, for a constant block, its value."""
+    centre = np.asarray(block_of(key), dtype=np.float32)
+    out = np.zeros((b + 2,) * 3 + centre.shape[3:], dtype=np.float32)
+    src_sl = {-1: slice(b - 1, b), 0: slice(0, b), 1: slice(0, 1)}
+    dst_sl = {-1: slice(0, 1), 0: slice(1, b + 1), 1: slice(b + 1, b + 2)}
+    for dz, dy, dx in itertools.product((-1, 0, 1), repeat=3):
+        arr = centre if dz == dy == dx == 0 else np.asarray(block_of((key[0] + dx, key[1] + dy, key[2] + dz)))
+        dst = (dst_sl[dz], dst_sl[dy], dst_sl[dx])
+        out[dst] = arr[src_sl[dz], src_sl[dy], src_sl[dx]] if arr.ndim >= 3 else arr
+    return out
 
 
 def bake_vdb(
@@ -178,12 +187,21 @@ def bake_vdb(
     path_out: str | os.PathLike[str],
     *,
     grid: str | None = None,
+    colour_grid: str | None = None,
     brick_res: int = 8,
     codec: str = "zstd",
 ) -> tuple[Path, SparsePyramid]:
+    """Bake the float grid ``grid`` (default: see ``read_source``) and, where the file has
+    one, the vec3 colour grid ``colour_grid`` (default ``Cd``, else ``color``) into its
+    ``color`` channel; returns the output path and the density pyramid (``.colour`` set)."""
+    from gv.tools.vdb_colour import ColourPyramid  # builds on SparsePyramid, defined above
+
     src = read_source(path_in, grid)
-    layout = BrickLayout(brick_res, 1, (DENSITY,))
+    colour_src = read_colour(path_in, colour_grid)
+    layout = BrickLayout(brick_res, 1, (DENSITY, COLOR) if colour_src is not None else (DENSITY,))
     pyr = SparsePyramid(src, brick_res)
+    colour = ColourPyramid(colour_src, pyr) if colour_src is not None else None
+    pyr.colour = colour
     with OctreeBuilder(path_out, layout, origin=tuple(pyr.origin), size=pyr.size, codec=codec) as b:
         frontier = [b.root]
         for level in range(pyr.depth + 1):  # a level at a time, so that bricks are stored in batches
@@ -191,13 +209,19 @@ def bake_vdb(
             for node, ijk in zip(frontier, b.coords_many(frontier).tolist(), strict=True):
                 key = (ijk[0], ijk[1], ijk[2])
                 if key in pyr.bricks[level]:
-                    queue.add(node, {"density": pyr.padded(level, key)})
+                    voxels = {"density": pyr.padded(level, key)}
+                    if colour is not None:
+                        voxels["color"] = colour.padded(level, key)
+                    queue.add(node, voxels)
                     continue
                 value = pyr.block_value(level, key)
                 if value == 0.0:
                     b.set_empty(node)
                 else:
-                    b.set_terminal(node, {"density": value})
+                    values: dict[str, object] = {"density": value}
+                    if colour is not None:
+                        values["color"] = colour.mean(level, key)
+                    b.set_terminal(node, values)
             frontier = queue.finish()
         prov = {
             "tool": "gv-bake vdb",
@@ -205,6 +229,7 @@ def bake_vdb(
             "parameters": {
                 "input": Path(path_in).name,
                 "grid": src.name,
+                "colour_grid": colour_src.name if colour_src is not None else None,
                 "class": "level set" if src.level_set else "fog volume",
                 "voxel_size": src.voxel_size,
                 "index_origin": [int(c) for c in pyr.index0],

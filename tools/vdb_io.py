@@ -4,9 +4,10 @@ OpenVDB's conventions that the rest of gv relies on: voxel (i, j, k) of a grid w
 transform T has its centre at world position T(i, j, k); a level set (class ``level set``)
 stores signed distance in world units, negative inside, ±background outside its narrow
 band; a fog volume (class ``fog volume``) stores density, background 0. Houdini and Blender
-look for the names ``density`` and ``surface``.
+look for the names ``density`` and ``surface`` (else take the first float grid), and for
+colour in a vec3 grid ``Cd`` (Houdini) or ``color``.
 
-Only grids of float values are read. gv's octree is a cube of cubic voxels: a grid whose
+Float grids are baked, vec3 grids read as colour. gv's octree is a cube of cubic voxels: a grid whose
 linear transform is rotated, sheared or non-uniform is resampled first, trilinearly, onto an
 axis-aligned lattice whose voxel is the grid's smallest voxel edge, through a dense copy of
 its active bounding box (refused beyond MAX_RESAMPLE_VOXELS, with a message saying so).
@@ -24,7 +25,8 @@ import pyopenvdb as vdb
 from gv.atomic import atomic_output
 from gv.errors import GvInputError
 
-DEFAULT_GRIDS = ("density", "surface")  # tried in this order when no name is given
+DEFAULT_GRIDS = ("density", "surface")  # tried in this order when no name is given, then the first float grid
+COLOUR_GRIDS = ("Cd", "color")  # Houdini's name, then Blender's and gv's
 MAX_RESAMPLE_VOXELS = 256**3  # a dense float32 copy of 64 MiB on each side of the resampling
 
 
@@ -35,6 +37,7 @@ class VdbSource:
     level_set: bool
     voxel_size: float
     translation: np.ndarray  # world position of voxel (0, 0, 0)'s centre
+    fallback: bool = False  # taken as the first float grid, for want of density or surface
 
 
 def list_grids(path: str | os.PathLike[str]) -> list[tuple[str, str, str]]:
@@ -56,15 +59,18 @@ def _describe(grids: list[tuple[str, str, str]]) -> str:
 
 
 def read_source(path: str | os.PathLike[str], name: str | None = None) -> VdbSource:
-    """Open one float grid: ``name``, else ``density``, else ``surface``."""
+    """Open one float grid: ``name``, else ``density``, else ``surface``, else the first float
+    grid in the file (as Houdini and Blender do; ``fallback`` says so)."""
     grids = list_grids(path)
     names = [g[0] for g in grids]
+    fallback = False
     if name is None:
         name = next((n for n in DEFAULT_GRIDS if n in names), None)
         if name is None:
-            raise GvInputError(
-                f"{path}: no grid named {' or '.join(DEFAULT_GRIDS)}; pick one with --grid; {_describe(grids)}"
-            )
+            name = next((n for n, t, _ in grids if t == "float"), None)
+            fallback = True
+        if name is None:
+            raise GvInputError(f"{path}: no float grid to bake; {_describe(grids)}")
     elif name not in names:
         raise GvInputError(f"{path}: no grid named {name!r}; {_describe(grids)}")
     value_type = grids[names.index(name)][1]
@@ -77,7 +83,33 @@ def read_source(path: str | os.PathLike[str], name: str | None = None) -> VdbSou
     if not _is_axis_aligned(grid.transform):
         grid = resample_axis_aligned(grid, what)
     h, t = _uniform_transform(grid.transform, what)
-    return VdbSource(grid, name, grid.gridClass == vdb.GridClass.LEVEL_SET, h, t)
+    return VdbSource(grid, name, grid.gridClass == vdb.GridClass.LEVEL_SET, h, t, fallback)
+
+
+def read_colour(path: str | os.PathLike[str], name: str | None = None) -> vdb.Vec3SGrid | None:
+    """The vec3 colour grid: ``name``, else ``Cd``, else ``color``; None if the file has neither."""
+    grids = list_grids(path)
+    names = [g[0] for g in grids]
+    if name is None:
+        name = next((n for n in COLOUR_GRIDS if n in names), None)
+        if name is None:
+            return None
+    elif name not in names:
+        raise GvInputError(f"{path}: no colour grid named {name!r}; {_describe(grids)}")
+    value_type = grids[names.index(name)][1]
+    if value_type != "vec3s":
+        raise GvInputError(f"{path}: colour grid {name!r} holds {value_type} values, not vec3s")
+    grid = vdb.read(str(path), name)
+    if not grid.transform.isLinear:
+        raise GvInputError(f"{path}: colour grid {name!r} has a {grid.transform.typeName} transform, not linear")
+    return grid
+
+
+def index_of_world(transform: vdb.Transform):
+    """world (N, 3) → fractional index (N, 3) of a linear transform, vectorised."""
+    t, axes = _axes(transform)
+    inverse = np.linalg.inv(axes)
+    return lambda world: (np.asarray(world, dtype=np.float64) - t) @ inverse
 
 
 def _axes(transform: vdb.Transform) -> tuple[np.ndarray, np.ndarray]:
@@ -92,20 +124,21 @@ def _is_axis_aligned(transform: vdb.Transform) -> bool:
     return bool(np.isfinite(h) and h > 0 and np.allclose(axes, h * np.eye(3), rtol=1e-6, atol=0.0))
 
 
-def _trilinear(values: np.ndarray, ijk: np.ndarray, outside: float) -> np.ndarray:
-    """Trilinear samples of ``values`` [i, j, k] at fractional indices (N, 3); ``outside`` beyond."""
+def trilinear(values: np.ndarray, ijk: np.ndarray, outside) -> np.ndarray:
+    """Trilinear samples of ``values`` [i, j, k(, c)] at fractional indices (N, 3); ``outside`` beyond."""
     base = np.floor(ijk).astype(np.int64)
     w = ijk - base
-    n = np.array(values.shape)
-    out = np.zeros(len(ijk), dtype=np.float64)
+    n = np.array(values.shape[:3])
+    tail = values.shape[3:]  # components of a vector grid
+    out = np.zeros((len(ijk), *tail), dtype=np.float64)
     for corner in range(8):
         off = np.array([(corner >> a) & 1 for a in range(3)])
         idx = base + off
         inside = np.all((idx >= 0) & (idx < n), axis=1)
-        v = np.full(len(ijk), outside, dtype=np.float64)
+        v = np.zeros((len(ijk), *tail), dtype=np.float64) + outside
         v[inside] = values[idx[inside, 0], idx[inside, 1], idx[inside, 2]]
         weight = np.prod(np.where(off == 1, w, 1.0 - w), axis=1)
-        out += weight * v
+        out += weight.reshape(-1, *(1,) * len(tail)) * v
     return out
 
 
@@ -134,7 +167,7 @@ def resample_axis_aligned(grid: vdb.FloatGrid, what: str) -> vdb.FloatGrid:
     i, j, k = np.meshgrid(*(np.arange(m) for m in n), indexing="ij")
     centres = w_lo + (np.stack([i, j, k], axis=-1).reshape(-1, 3) + 0.5) * h
     ijk = np.linalg.solve(axes.T, (centres - t).T).T - lo
-    values = _trilinear(source, ijk, background).reshape(tuple(n)).astype(np.float32)
+    values = trilinear(source, ijk, background).reshape(tuple(n)).astype(np.float32)
     out = vdb.FloatGrid(background=background)
     out.name = grid.name
     out.gridClass = grid.gridClass
@@ -161,7 +194,7 @@ def linear_transform(voxel_size: float, translation: np.ndarray) -> vdb.Transfor
     return vdb.createLinearTransform(m)
 
 
-def write_grids_atomic(path: str | os.PathLike[str], grids: list[vdb.FloatGrid], metadata: dict) -> Path:
+def write_grids_atomic(path: str | os.PathLike[str], grids: list, metadata: dict) -> Path:
     """Write through a temporary file in the target's folder, renamed over it when complete."""
     with atomic_output(path) as tmp:
         vdb.write(str(tmp), grids=grids, metadata=metadata)
