@@ -16,6 +16,7 @@ SUBCOMMANDS = (
     "gv.tools.cli_hypertexture",  # hypertexture
     "gv.tools.cli_mesh",  # mesh, csg
     "gv.tools.cli_vdb",  # vdb, export-vdb
+    "gv.tools.cli_usd",  # export-usd
     "gv.tools.cli_batch",  # batch
 )
 

@@ -1,0 +1,187 @@
+"""USD export of a baked ``.gvo`` or of a whole scene file, for Houdini/Solaris, Blender and
+Omniverse.
+
+A volume is a ``UsdVol.Volume`` whose ``field:<name>`` relationships point at
+``UsdVol.OpenVDBAsset`` children whose ``fieldName`` is that same name (what Houdini and
+Blender match on): ``density``, ``Cd`` (colour, a vec3 grid) where the file has colour, and
+``surface`` (a level set) where the source is solid. The grids come from
+``gv.tools.vdb_export.export_level`` and sit in one ``.vdb`` beside the USD file, named
+after it, referenced by a relative path so that the pair can be moved together. The VDB's
+transform places the voxels in the object's model space (the ``.gvo``'s origin and size),
+so the Volume prim itself carries no transform; its ``extent`` is the octree's cube.
+
+For a scene TOML the volume files become the prototypes of one ``UsdGeom.PointInstancer``,
+one point per ``[[volume.instance]]`` (translate, rotate as a quaternion, uniform scale: the
+scene's T·R·S), and each ``[[mesh]]`` a ``UsdGeom.Mesh`` with its model matrix and colour.
+The stage is Y-up in metres, like the scene's camera. pxr (usd-core) is imported only here.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdVol, Vt
+
+from gv.atomic import atomic_output, check_output_path
+from gv.errors import GvInputError
+from gv.format.reader import GvoFile
+
+USD_SUFFIXES = (".usda", ".usdc", ".usd")
+SOLID_TOOLS = ("gv-bake mesh", "gv-bake csg")  # bakers of closed surfaces, whose level set is meaningful
+FIELD_TYPES = {"float": "float", "vec3s": "float3"}  # VDB value type → OpenVDBAsset fieldDataType
+FIELD_ROLES = {"Cd": "Color", "N": "Normal"}
+FIELD_CLASSES = {"level set": "levelSet", "fog volume": "fogVolume"}
+
+
+def is_solid(gvo: str | os.PathLike[str]) -> bool:
+    """Whether the bake holds a solid (a mesh, a CSG, an OpenVDB level set), not a fog."""
+    with GvoFile(gvo) as f:
+        prov = f.provenance
+    tool = prov.get("tool", "")
+    return tool in SOLID_TOOLS or (tool == "gv-bake vdb" and prov.get("parameters", {}).get("class") == "level set")
+
+
+def _bounds(gvo: Path) -> tuple[np.ndarray, np.ndarray]:
+    with GvoFile(gvo) as f:
+        lo = np.asarray(f.origin, dtype=np.float64)
+        return lo, lo + f.size
+
+
+def _vec3(v) -> Gf.Vec3f:
+    return Gf.Vec3f(*(float(c) for c in v))
+
+
+def define_volume(stage: Usd.Stage, path: str, gvo: Path, vdb_path: Path, usd_folder: Path, level: int | None) -> list:
+    """A Volume at ``path`` for ``gvo``, its grids written to ``vdb_path``; returns their names."""
+    import pyopenvdb as vdb
+
+    from gv.tools.vdb_export import export_level
+
+    summary = export_level(gvo, vdb_path, level, surface=is_solid(gvo))
+    volume = UsdVol.Volume.Define(stage, path)
+    lo, hi = _bounds(gvo)
+    volume.CreateExtentAttr(Vt.Vec3fArray([_vec3(lo), _vec3(hi)]))
+    relative = "./" + os.path.relpath(vdb_path, usd_folder).replace(os.sep, "/")
+    for meta in vdb.readAllGridMetadata(str(vdb_path)):
+        name = meta.name
+        asset = UsdVol.OpenVDBAsset.Define(stage, f"{path}/{Tf.MakeValidIdentifier(name)}")
+        asset.CreateFilePathAttr(Sdf.AssetPath(relative))
+        asset.CreateFieldNameAttr(name)
+        asset.CreateFieldDataTypeAttr(FIELD_TYPES[meta.valueTypeName])
+        if meta.gridClass in FIELD_CLASSES:
+            asset.CreateFieldClassAttr(FIELD_CLASSES[meta.gridClass])
+        if name in FIELD_ROLES:
+            asset.CreateVectorDataRoleHintAttr(FIELD_ROLES[name])
+        volume.CreateFieldRelationship(name, asset.GetPath())
+    return summary["grids"]
+
+
+def _new_stage(tmp: Path, root: str) -> tuple[Usd.Stage, str]:
+    stage = Usd.Stage.CreateNew(str(tmp))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    prim = UsdGeom.Xform.Define(stage, "/" + root).GetPrim()
+    stage.SetDefaultPrim(prim)
+    return stage, "/" + root
+
+
+def _check_target(path_out: str | os.PathLike[str]) -> Path:
+    out = check_output_path(path_out, "USD output")
+    if out.suffix.lower() not in USD_SUFFIXES:
+        raise GvInputError(f"{out}: a USD file ends in {', '.join(USD_SUFFIXES)}, not {out.suffix or 'nothing'}")
+    return out
+
+
+def export_gvo_usd(gvo: str | os.PathLike[str], path_out: str | os.PathLike[str], *, level: int | None = None) -> dict:
+    """``path_out`` (.usda/.usdc) holding one Volume, and ``<stem>.vdb`` beside it."""
+    out, gvo = _check_target(path_out), Path(gvo)
+    vdb_path = out.with_suffix(".vdb")
+    name = Tf.MakeValidIdentifier(gvo.stem)
+    with atomic_output(out) as tmp:
+        stage, root = _new_stage(tmp, name)
+        grids = define_volume(stage, f"{root}/{name}", gvo, vdb_path, out.parent, level)
+        stage.GetRootLayer().Save()
+    return {"output": str(out), "vdb": [str(vdb_path)], "grids": grids, "instances": 0, "meshes": 0}
+
+
+def _instance_pose(matrix: np.ndarray) -> tuple[Gf.Vec3f, Gf.Quatf, Gf.Vec3f]:
+    """(translation, rotation, scale) of a T·R·S matrix with a uniform scale."""
+    scale = float(np.cbrt(np.linalg.det(matrix[:3, :3])))
+    rotation = Gf.Matrix4d(1.0)
+    rotation.SetRotateOnly(Gf.Matrix3d(*(matrix[:3, :3] / scale).T.flatten().tolist()))  # USD: row vectors
+    q = rotation.ExtractRotationQuat()
+    return _vec3(matrix[:3, 3]), Gf.Quatf(q.GetReal(), Gf.Vec3f(q.GetImaginary())), Gf.Vec3f(scale, scale, scale)
+
+
+def _define_mesh(stage: Usd.Stage, path: str, mesh) -> None:
+    usd_mesh = UsdGeom.Mesh.Define(stage, path)
+    points = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(mesh.vertices, dtype=np.float32))
+    usd_mesh.CreatePointsAttr(points)
+    usd_mesh.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(mesh.faces)))
+    usd_mesh.CreateFaceVertexIndicesAttr(
+        Vt.IntArray.FromNumpy(np.ascontiguousarray(mesh.faces, dtype=np.int32).ravel())
+    )
+    usd_mesh.CreateExtentAttr(UsdGeom.PointBased.ComputeExtent(points))
+    usd_mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)  # triangles as they are, not a subdivision cage
+    colour = usd_mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant)
+    colour.Set(Vt.Vec3fArray([_vec3(mesh.color)]))
+    usd_mesh.AddTransformOp().Set(Gf.Matrix4d(np.asarray(mesh.model_matrix, dtype=np.float64).T.tolist()))
+
+
+def export_scene_usd(scene_file: str | os.PathLike[str], path_out: str | os.PathLike[str], *, level=None) -> dict:
+    """``path_out`` holding the scene's meshes and volume instances, one ``.vdb`` per volume file."""
+    from gv.pipelines.scene import load_scene
+    from gv.pipelines.scene_render import load_mesh
+
+    out = _check_target(path_out)
+    scene, base = load_scene(scene_file)
+    files = list(dict.fromkeys(str(base / v.file) for v in scene.volume))  # each file once, in order
+    for f in files:
+        if not Path(f).is_file():
+            raise GvInputError(f"{scene_file}: volume file {f} does not exist")
+    meshes = [load_mesh(m, base) for m in scene.mesh]  # before anything is written: bad meshes stop here
+    vdb_paths, grids = [], {}
+    with atomic_output(out) as tmp:
+        stage, root = _new_stage(tmp, Tf.MakeValidIdentifier(Path(scene_file).stem))
+        if files:
+            instancer = UsdGeom.PointInstancer.Define(stage, f"{root}/volumes")
+            UsdGeom.Scope.Define(stage, f"{instancer.GetPath()}/prototypes")  # drawn only through the instancer
+            targets = []
+            for i, f in enumerate(files):
+                name = Tf.MakeValidIdentifier(f"{Path(f).stem}_{i}")
+                vdb_path = out.with_name(f"{out.stem}_{name}.vdb")
+                grids[f] = define_volume(
+                    stage, f"{instancer.GetPath()}/prototypes/{name}", Path(f), vdb_path, out.parent, level
+                )
+                vdb_paths.append(str(vdb_path))
+                targets.append(f"{instancer.GetPath()}/prototypes/{name}")
+            instancer.CreatePrototypesRel().SetTargets([Sdf.Path(t) for t in targets])
+            poses, indices = [], []
+            for v in scene.volume:
+                for inst in v.instance:
+                    poses.append(_instance_pose(inst.transform.matrix()))
+                    indices.append(files.index(str(base / v.file)))
+            instancer.CreateProtoIndicesAttr(Vt.IntArray(indices))
+            instancer.CreatePositionsAttr(Vt.Vec3fArray([p[0] for p in poses]))
+            instancer.CreateOrientationsfAttr(Vt.QuatfArray([p[1] for p in poses]))
+            instancer.CreateScalesAttr(Vt.Vec3fArray([p[2] for p in poses]))
+            instancer.CreateExtentAttr(instancer.ComputeExtentAtTime(Usd.TimeCode.Default(), Usd.TimeCode.Default()))
+        if meshes:
+            UsdGeom.Xform.Define(stage, f"{root}/meshes")
+        for i, mesh in enumerate(meshes):
+            _define_mesh(stage, f"{root}/meshes/mesh_{i}", mesh)
+        stage.GetRootLayer().Save()
+    instances = sum(len(v.instance) for v in scene.volume)
+    return {"output": str(out), "vdb": vdb_paths, "grids": grids, "instances": instances, "meshes": len(meshes)}
+
+
+def export_usd(source: str | os.PathLike[str], path_out: str | os.PathLike[str], *, level: int | None = None) -> dict:
+    """A ``.gvo`` or a scene ``.toml`` to USD; returns a summary (outputs, grids, counts)."""
+    src = Path(source)
+    if not src.is_file():
+        raise GvInputError(f"{src}: no such file")
+    if src.suffix.lower() == ".toml":
+        return export_scene_usd(src, path_out, level=level)
+    return export_gvo_usd(src, path_out, level=level)
