@@ -109,6 +109,15 @@ def test_a_fog_gets_no_level_set(fog: Path, tmp_path: Path) -> None:
 
 
 SCENE = """
+[camera]
+position = [1.0, 2.0, 5.0]
+target = [0.0, 0.5, 0.0]
+fov = 35.0
+
+[render]
+width = 320
+height = 200
+
 [[mesh]]
 primitive = "cube"
 size = [4.0, 0.1, 4.0]
@@ -121,6 +130,7 @@ file = "{fog}"
 transform = {{ translate = [-1.0, 0.0, 0.5], rotate = [90.0, 0.0, 30.0], scale = 0.5 }}
 [[volume.instance]]
 transform = {{ translate = [1.0, 0.5, 0.0] }}
+color = [1.0, 0.5, 0.25]
 
 [[volume]]
 file = "{solid}"
@@ -157,6 +167,9 @@ def test_scene_becomes_instances_and_meshes(fog: Path, solid: Path, tmp_path: Pa
     assert len(matrices) == len(expected) == 3
     for m, e in zip(matrices, expected, strict=True):
         assert np.allclose(np.array(m).T, e, atol=1e-5)  # USD matrices act on row vectors
+    tint = UsdGeom.PrimvarsAPI(inst).GetPrimvar("displayColor")
+    assert tint.GetInterpolation() == UsdGeom.Tokens.vertex  # one per instance
+    assert np.allclose(tint.Get(), [(1, 1, 1), (1.0, 0.5, 0.25), (1, 1, 1)])
     meshes = [UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
     assert len(meshes) == 1
     tri = load_mesh(scene.mesh[0], base)
@@ -166,6 +179,16 @@ def test_scene_becomes_instances_and_meshes(fog: Path, solid: Path, tmp_path: Pa
     xf = np.array(meshes[0].ComputeLocalToWorldTransform(Usd.TimeCode.Default())).T
     assert np.allclose(xf, scene.mesh[0].transform.matrix())
     assert np.allclose(meshes[0].GetDisplayColorAttr().Get()[0], (0.6, 0.5, 0.4))
+    cameras = [UsdGeom.Camera(p) for p in stage.Traverse() if p.IsA(UsdGeom.Camera)]
+    assert len(cameras) == 1
+    cam = cameras[0].GetCamera(Usd.TimeCode.Default())
+    assert cam.GetFieldOfView(cam.FOVVertical) == pytest.approx(35.0, abs=1e-4)
+    assert cam.aspectRatio == pytest.approx(320 / 200)
+    world = np.array(cam.transform).T  # camera to world, column vectors
+    assert np.allclose(world[:3, 3], (1.0, 2.0, 5.0))
+    forward = -world[:3, 2]  # USD cameras look down their -Z
+    towards = np.array([0.0, 0.5, 0.0]) - (1.0, 2.0, 5.0)
+    assert np.allclose(forward, towards / np.linalg.norm(towards), atol=1e-6)
 
 
 def test_refusals_exit_2_and_write_nothing(fog: Path, tmp_path: Path) -> None:

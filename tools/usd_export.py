@@ -12,8 +12,10 @@ so the Volume prim itself carries no transform; its ``extent`` is the octree's c
 
 For a scene TOML the volume files become the prototypes of one ``UsdGeom.PointInstancer``,
 one point per ``[[volume.instance]]`` (translate, rotate as a quaternion, uniform scale: the
-scene's T·R·S), and each ``[[mesh]]`` a ``UsdGeom.Mesh`` with its model matrix and colour.
-The stage is Y-up in metres, like the scene's camera. pxr (usd-core) is imported only here.
+scene's T·R·S; an instance's ``color`` as its ``displayColor``), each ``[[mesh]]`` a
+``UsdGeom.Mesh`` with its model matrix and colour, and the camera a ``UsdGeom.Camera`` (the
+same vertical field of view and aspect). The stage is Y-up in metres, like the scene's camera.
+pxr (usd-core) is imported only here.
 """
 
 from __future__ import annotations
@@ -130,6 +132,24 @@ def _define_mesh(stage: Usd.Stage, path: str, mesh) -> None:
     usd_mesh.AddTransformOp().Set(Gf.Matrix4d(np.asarray(mesh.model_matrix, dtype=np.float64).T.tolist()))
 
 
+def _define_camera(stage: Usd.Stage, path: str, scene) -> None:
+    """The scene's camera: USD cameras look down their −Z with +Y up, from their transform."""
+    c, r = scene.camera, scene.render
+    camera = UsdGeom.Camera.Define(stage, path)
+    view = Gf.Matrix4d().SetLookAt(Gf.Vec3d(*c.position), Gf.Vec3d(*c.target), Gf.Vec3d(*c.up))
+    camera.AddTransformOp().Set(view.GetInverse())
+    if c.ortho_height is None:
+        camera.CreateProjectionAttr(UsdGeom.Tokens.perspective)
+        aperture = 24.0  # only the ratio to the focal length matters: tan(fov/2) = aperture/(2·focal)
+        camera.CreateFocalLengthAttr(float(aperture / (2.0 * np.tan(np.radians(c.fov) / 2))))
+    else:
+        camera.CreateProjectionAttr(UsdGeom.Tokens.orthographic)
+        aperture = 10.0 * float(c.ortho_height)  # USD apertures are in tenths of a scene unit
+    camera.CreateVerticalApertureAttr(aperture)
+    camera.CreateHorizontalApertureAttr(aperture * r.width / r.height)
+    camera.CreateClippingRangeAttr(Gf.Vec2f(float(r.near), float(min(r.far, 1e30))))
+
+
 def export_scene_usd(scene_file: str | os.PathLike[str], path_out: str | os.PathLike[str], *, level=None) -> dict:
     """``path_out`` holding the scene's meshes and volume instances, one ``.vdb`` per volume file."""
     from gv.pipelines.scene import load_scene
@@ -167,11 +187,18 @@ def export_scene_usd(scene_file: str | os.PathLike[str], path_out: str | os.Path
             instancer.CreatePositionsAttr(Vt.Vec3fArray([p[0] for p in poses]))
             instancer.CreateOrientationsfAttr(Vt.QuatfArray([p[1] for p in poses]))
             instancer.CreateScalesAttr(Vt.Vec3fArray([p[2] for p in poses]))
+            tints = [i.color for v in scene.volume for i in v.instance]
+            if any(t is not None for t in tints):  # the colour each instance multiplies its volume's by
+                tint = UsdGeom.PrimvarsAPI(instancer).CreatePrimvar(
+                    "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.vertex
+                )
+                tint.Set(Vt.Vec3fArray([_vec3(t if t is not None else (1.0, 1.0, 1.0)) for t in tints]))
             instancer.CreateExtentAttr(instancer.ComputeExtentAtTime(Usd.TimeCode.Default(), Usd.TimeCode.Default()))
         if meshes:
             UsdGeom.Xform.Define(stage, f"{root}/meshes")
         for i, mesh in enumerate(meshes):
             _define_mesh(stage, f"{root}/meshes/mesh_{i}", mesh)
+        _define_camera(stage, f"{root}/camera", scene)
         stage.GetRootLayer().Save()
     instances = sum(len(v.instance) for v in scene.volume)
     return {"output": str(out), "vdb": vdb_paths, "grids": grids, "instances": instances, "meshes": len(meshes)}
