@@ -198,3 +198,53 @@ def test_surface_of_a_thin_fog_is_refused(fog, tmp_path: Path) -> None:
     res = gv_bake("export-vdb", str(tmp_path / "thin.gvo"), "--surface", "-o", str(tmp_path / "x.vdb"))
     assert res.returncode == 2 and "no surface" in res.stderr
     assert not (tmp_path / "x.vdb").exists()
+
+
+def test_terminal_colour_is_exported(tmp_path: Path) -> None:
+    from gv.format.layout import TERMINAL
+    from gv.format.reader import GvoFile
+    from gv.tools.sample import COLOUR
+
+    assert gv_bake("sample", "-o", str(tmp_path / "s.gvo")).returncode == 0
+    with GvoFile(tmp_path / "s.gvo") as f:
+        assert int(np.sum(f.nodes["kind"] == TERMINAL)) > 0  # the dense core
+    assert gv_bake("export-vdb", str(tmp_path / "s.gvo"), "-o", str(tmp_path / "s.vdb")).returncode == 0
+    cd = vdb.read(str(tmp_path / "s.vdb"), "Cd")
+    centre = tuple(int(c) for c in np.floor(cd.transform.worldToIndex((0.0, 0.0, 0.0))))
+    acc = cd.getConstAccessor()
+    assert acc.isValueOn(centre)
+    assert np.allclose(acc.getValue(centre), COLOUR[:3], atol=U8_HALF)
+
+
+def test_stored_normals_are_exported(tmp_path: Path) -> None:
+    from gv.format.layout import BRICK, NONE
+    from gv.format.reader import GvoFile
+    from gv.pipelines import bake_hypertexture
+
+    gvo = tmp_path / "n.gvo"
+    bake_hypertexture(gvo, {"normals": True}, depth=1)
+    res = gv_bake("export-vdb", str(gvo), "--normals", "-o", str(tmp_path / "n.vdb"))
+    assert res.returncode == 0, res.stderr
+    normals = vdb.read(str(tmp_path / "n.vdb"), "N")
+    checked = 0
+    with GvoFile(gvo) as f:
+        b, border = f.layout.brick_res, f.layout.border
+        deepest, stack = [], [(0, np.zeros(3, dtype=int))]  # (node, block coordinates) of the deepest bricks
+        while stack:
+            i, c = stack.pop()
+            n = f.nodes[i]
+            if n["level"] == f.max_depth and n["kind"] == BRICK:
+                deepest.append((i, c))
+            elif n["level"] < f.max_depth and n["child"] != NONE:
+                stack.extend((int(n["child"]) + k, 2 * c + [k & 1, (k >> 1) & 1, k >> 2]) for k in range(8))
+        for node, coords in deepest[:6]:
+            voxels = f.read_brick(int(f.nodes["brick"][node]))["normal"]
+            stored = voxels[border:-border, border:-border, border:-border]
+            lo = coords * b
+            want = stored.transpose(2, 1, 0, 3)  # [x, y, z] like pyopenvdb's arrays
+            got = dense(normals, lo, (b, b, b), 3)
+            length = np.linalg.norm(want, axis=-1)
+            held = length > 0.5  # where the bake found a gradient
+            assert np.allclose(got[held], want[held] / length[held][:, None], atol=1e-5)
+            checked += int(held.sum())
+    assert checked >= 100

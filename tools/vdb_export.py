@@ -72,7 +72,7 @@ def _new_grid(kind, name: str, transform, grid_class=None, vector_type=None, bac
     return grid
 
 
-def level_set_from_density(density: vdb.FloatGrid, h: float, band: float = BAND) -> vdb.FloatGrid:
+def level_set_from_density(density: vdb.FloatGrid, band: float = BAND) -> vdb.FloatGrid:
     """The signed distance to the ½ isosurface of a fog grid, over ±band voxels."""
     points, triangles, quads = density.convertToPolygons(isovalue=0.5, adaptivity=0.0)
     if len(points) == 0:
@@ -125,15 +125,15 @@ def export_level(
             lo = tuple(int(c) for c in coords * span)
             if rec["kind"] == TERMINAL:
                 far = tuple(c + span - 1 for c in lo)
-                for name, grid in grids.items():
-                    value = rec["value"][slices["density" if name == "normal" and not has_normals else name]]
-                    if name == "density" and value[0] != 0.0:
-                        grid.fill(lo, far, float(value[0]), True)
-                    elif name == "color":
-                        grid.fill(lo, far, tuple(float(v) for v in value[:3]), True)
-                    # A constant has no gradient: a terminal node gets a normal only if stored.
-                    elif name == "normal" and has_normals:
-                        grid.fill(lo, far, tuple(float(v) for v in _normalised(value[:3])), True)
+                value = rec["value"]
+                density = float(value[slices["density"]][0])
+                if density != 0.0:
+                    grids["density"].fill(lo, far, density, True)
+                if "color" in grids:
+                    grids["color"].fill(lo, far, tuple(float(v) for v in value[slices["color"]][:3]), True)
+                if "normal" in grids and has_normals:  # a constant has no gradient: only a stored normal
+                    unit = _normalised(value[slices["normal"]][:3])
+                    grids["normal"].fill(lo, far, tuple(float(v) for v in unit), True)
             elif rec["kind"] == BRICK:
                 if d < level and rec["child"] != NONE:
                     first = int(rec["child"])
@@ -164,7 +164,7 @@ def export_level(
         origin, size = f.origin, f.size
     out = list(grids.values())
     if surface:
-        out.append(level_set_from_density(grids["density"], h, band))
+        out.append(level_set_from_density(grids["density"], band))
     meta = {"creator": f"gv-bake export-vdb {__version__}", "gv_level": level}
     write_grids_atomic(path_out, out, meta)
     return {
