@@ -248,3 +248,35 @@ def test_stored_normals_are_exported(tmp_path: Path) -> None:
             assert np.allclose(got[held], want[held] / length[held][:, None], atol=1e-5)
             checked += int(held.sum())
     assert checked >= 100
+
+
+def test_colour_on_another_lattice_is_interpolated(tmp_path: Path) -> None:
+    """A Cd grid with twice the voxel size and a shifted origin: trilinear interpolation of a
+    colour linear in position is exact, so each density voxel gets the colour of its centre."""
+    density, _ = coloured_fog()
+    density.name = "density"
+    xf = vdb.createLinearTransform([[0.1, 0, 0, 0], [0, 0.1, 0, 0], [0, 0, 0.1, 0], [0.27, -0.66, -0.03, 1]])
+    n = 24
+    i = np.arange(n, dtype=np.float64)
+    gx, gy, gz = np.meshgrid(i, i, i, indexing="ij")
+    world = [0.27 + 0.1 * gx, -0.66 + 0.1 * gy, -0.03 + 0.1 * gz]  # index (0,0,0) is at the translation
+
+    def linear(x, y, z):  # inside [0, 1] over the fog, which u8 would clamp
+        return np.stack([0.2 + 0.3 * x, 0.8 - 0.25 * y, 0.5 + 0.2 * (z - x)], axis=-1)
+
+    colour = vdb.Vec3SGrid()
+    colour.name, colour.transform = "Cd", xf
+    colour.copyFromArray(linear(*world).astype(np.float32), ijk=(0, 0, 0))
+    vdb.write(str(tmp_path / "in.vdb"), [density, colour])
+    assert gv_bake("vdb", str(tmp_path / "in.vdb"), "-o", str(tmp_path / "in.gvo")).returncode == 0
+    assert gv_bake("export-vdb", str(tmp_path / "in.gvo"), "-o", str(tmp_path / "out.vdb")).returncode == 0
+    back, dens = vdb.read(str(tmp_path / "out.vdb"), "Cd"), vdb.read(str(tmp_path / "out.vdb"), "density")
+    lo, hi = dens.evalActiveVoxelBoundingBox()
+    shape = np.asarray(hi) - lo + 1
+    got = dense(back, lo, shape, 3)
+    held = np.argwhere(dense(dens, lo, shape) > 0)
+    centres = np.array([back.transform.indexToWorld(tuple(int(c) for c in p + lo)) for p in held[::7]])
+    inside = np.all((centres > [0.27, -0.66, -0.03]) & (centres < [0.27 + 2.3, -0.66 + 2.3, -0.03 + 2.3]), axis=1)
+    assert inside.sum() > 500
+    want = linear(*centres[inside].T)
+    assert np.max(np.abs(got[tuple(held[::7][inside].T)] - want)) <= U8_HALF + 1e-5

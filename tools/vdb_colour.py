@@ -27,6 +27,7 @@ class ColourPyramid:
         self._background = np.asarray(grid.background, dtype=np.float64)
         self.blocks: list[dict[Key, np.ndarray]] = [{} for _ in range(pyr.depth + 1)]
         self._probes: dict[tuple[int, Key], np.ndarray] = {}
+        self._shift = self._lattice_shift()
         d, b = pyr.depth, self.b
         u = np.arange(b)
         z, y, x = np.meshgrid(u, u, u, indexing="ij")
@@ -44,10 +45,25 @@ class ColourPyramid:
                     big[z0 : z0 + b, y0 : y0 + b, x0 : x0 + b] = self.block(fine, child)
                 self.blocks[level][key] = big.reshape(b, 2, b, 2, b, 2, 3).mean(axis=(1, 3, 5))
 
+    def _lattice_shift(self) -> np.ndarray | None:
+        """The integer offset from density voxels to colour voxels where both grids share a
+        lattice (the usual case: then a block is copied, not interpolated), else None."""
+        src = self.pyr.src
+        corners = np.vstack([np.zeros(3), np.eye(3)])
+        idx = self._to_index(src.translation + src.voxel_size * corners)
+        shift = np.rint(idx[0])
+        if np.allclose(idx[1:] - idx[0], np.eye(3), atol=1e-6) and np.allclose(idx[0], shift, atol=1e-6):
+            return shift.astype(np.int64)
+        return None
+
     def _sample(self, ijk: np.ndarray) -> np.ndarray:
         """Colour at density-lattice voxels (N, 3), through a dense copy of the colour grid
         around them (one copyToArray instead of one accessor call per voxel)."""
         src = self.pyr.src
+        if self._shift is not None and len(ijk) == self.b**3:  # a whole block on a shared lattice
+            block = np.zeros((self.b,) * 3 + (3,), dtype=np.float32)  # [x, y, z, rgb]
+            self.grid.copyToArray(block, ijk=tuple(int(c) for c in ijk[0] + self._shift))
+            return np.ascontiguousarray(block.transpose(2, 1, 0, 3)).reshape(-1, 3)  # [z, y, x] order
         idx = self._to_index(src.translation + src.voxel_size * np.asarray(ijk, dtype=np.float64))
         lo = np.floor(idx.min(axis=0)).astype(np.int64)
         hi = np.floor(idx.max(axis=0)).astype(np.int64) + 1
