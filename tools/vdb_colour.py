@@ -28,6 +28,7 @@ class ColourPyramid:
         self.blocks: list[dict[Key, np.ndarray]] = [{} for _ in range(pyr.depth + 1)]
         self._probes: dict[tuple[int, Key], np.ndarray] = {}
         self._shift = self._lattice_shift()
+        self._accessor = grid.getConstAccessor()
         d, b = pyr.depth, self.b
         u = np.arange(b)
         z, y, x = np.meshgrid(u, u, u, indexing="ij")
@@ -64,6 +65,8 @@ class ColourPyramid:
             block = np.zeros((self.b,) * 3 + (3,), dtype=np.float32)  # [x, y, z, rgb]
             self.grid.copyToArray(block, ijk=tuple(int(c) for c in ijk[0] + self._shift))
             return np.ascontiguousarray(block.transpose(2, 1, 0, 3)).reshape(-1, 3)  # [z, y, x] order
+        if self._shift is not None and len(ijk) == 1:  # one probe on a shared lattice: one voxel
+            return np.asarray([self._accessor.getValue(tuple(int(c) for c in ijk[0] + self._shift))], np.float32)
         idx = self._to_index(src.translation + src.voxel_size * np.asarray(ijk, dtype=np.float64))
         lo = np.floor(idx.min(axis=0)).astype(np.int64)
         hi = np.floor(idx.max(axis=0)).astype(np.int64) + 1
