@@ -4,6 +4,7 @@
     gv-render FILE.gvo -o out.exr [options]      (shorthand for `gv-render render FILE.gvo ...`)
     gv-render SCENE.toml [options]               (shorthand for `gv-render scene SCENE.toml ...`)
     gv-render tradeoff CONFIG.toml --out DIR     the speed/accuracy sweep
+    gv-render export-usd SCENE.toml -o OUT.usda  the scene as USD (gv.pipelines.cli_usd)
     gv-render devices                            list OpenCL devices
 
 It lives here, above the runtime, because the sweep and the scenes bake and render: the
@@ -19,9 +20,10 @@ from collections.abc import Sequence
 from gv.cli_common import make_parser, run
 from gv.pipelines.cli_scene import add_parser as add_scene_parser
 from gv.pipelines.cli_tradeoff import add_tradeoff_parser
+from gv.pipelines.cli_usd import add_parser as add_usd_parser
 from gv.runtime.cli import add_devices_parser, add_render_parser
 
-COMMANDS = ("render", "devices", "tradeoff", "scene")
+COMMANDS = ("render", "devices", "tradeoff", "scene", "export-usd")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_render_parser(sub, parent)
     add_tradeoff_parser(sub, parent)
     add_scene_parser(sub, parent)
+    add_usd_parser(sub, parent)
     add_devices_parser(sub, parent)
     return parser
 

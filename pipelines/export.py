@@ -31,6 +31,12 @@ def export_usd(source: str | os.PathLike[str], path: str | os.PathLike[str], *, 
     """Write a ``.gvo`` or a scene ``.toml`` to the USD file ``path`` (.usda/.usdc) as
     ``gv-bake export-usd`` does, its grids in ``.vdb`` files beside it. Needs usd-core and
     pyopenvdb. Returns a summary (outputs, grids, instance and mesh counts)."""
-    from gv.tools.usd_export import export_usd as export
+    from pathlib import Path
 
-    return export(source, path, level=level)
+    if Path(source).suffix.lower() == ".toml":
+        from gv.pipelines.usd_scene import export_scene_usd
+
+        return export_scene_usd(source, path, level=level)
+    from gv.tools.usd_export import export_gvo_usd
+
+    return export_gvo_usd(source, path, level=level)

@@ -1,7 +1,7 @@
-"""gv-bake export-usd: the USD files are opened with pxr and read back (prims, field
-relationships, fieldName, the .vdb paths they resolve to, transforms), and validated with
-OpenUSD's validators (``UsdValidation``: what ``usdchecker`` runs since usd-core 25.x dropped
-``UsdUtils.ComplianceChecker``), for a .gvo and for a small scene."""
+"""gv-bake export-usd (a .gvo) and gv-render export-usd (a scene): the USD files are opened
+with pxr and read back (prims, field relationships, fieldName, the .vdb paths they resolve to,
+transforms), and validated with OpenUSD's validators (``UsdValidation``: what ``usdchecker``
+runs since usd-core dropped ``UsdUtils.ComplianceChecker``), for a .gvo and for a small scene."""
 
 from __future__ import annotations
 
@@ -21,6 +21,10 @@ from gv.pipelines.scene_render import load_mesh
 
 def gv_bake(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "gv.tools.cli", *args], capture_output=True, text=True)
+
+
+def gv_render(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_render", *args], capture_output=True, text=True)
 
 
 def validation_errors(stage: Usd.Stage) -> list[str]:
@@ -143,7 +147,9 @@ def test_scene_becomes_instances_and_meshes(fog: Path, solid: Path, tmp_path: Pa
     scene_file = tmp_path / "scene.toml"
     scene_file.write_text(SCENE.format(fog=fog, solid=solid))
     usd = tmp_path / "out.usda"
-    res = gv_bake("export-usd", str(scene_file), "-o", str(usd))
+    res = gv_bake("export-usd", str(scene_file), "-o", str(usd))  # scenes are the pipelines layer's
+    assert res.returncode == 2 and "gv-render export-usd" in res.stderr and not usd.exists()
+    res = gv_render("export-usd", str(scene_file), "-o", str(usd))
     assert res.returncode == 0, res.stderr
     stage = Usd.Stage.Open(str(usd))
     assert validation_errors(stage) == []
@@ -199,6 +205,6 @@ def test_refusals_exit_2_and_write_nothing(fog: Path, tmp_path: Path) -> None:
     res = gv_bake("export-usd", str(tmp_path / "missing.gvo"), "-o", str(tmp_path / "x.usda"))
     assert res.returncode == 2 and "no such file" in res.stderr
     (tmp_path / "bad.toml").write_text('[[volume]]\nfile = "absent.gvo"\n')
-    res = gv_bake("export-usd", str(tmp_path / "bad.toml"), "-o", str(tmp_path / "x.usda"))
+    res = gv_render("export-usd", str(tmp_path / "bad.toml"), "-o", str(tmp_path / "x.usda"))
     assert res.returncode == 2 and "absent.gvo" in res.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]

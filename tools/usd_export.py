@@ -10,17 +10,19 @@ after it, referenced by a relative path so that the pair can be moved together. 
 transform places the voxels in the object's model space (the ``.gvo``'s origin and size),
 so the Volume prim itself carries no transform; its ``extent`` is the octree's cube.
 
-For a scene TOML the volume files become the prototypes of one ``UsdGeom.PointInstancer``,
-one point per ``[[volume.instance]]`` (translate, rotate as a quaternion, uniform scale: the
-scene's T·R·S; an instance's ``color`` as its ``displayColor``), each ``[[mesh]]`` a
-``UsdGeom.Mesh`` with its model matrix and colour, and the camera a ``UsdGeom.Camera`` (the
-same vertical field of view and aspect). The stage is Y-up in metres, like the scene's camera.
-pxr (usd-core) is imported only here.
+For a scene (read from its file by ``gv.pipelines.usd_scene``, which hands it over as a
+``SceneForUsd``: this layer knows nothing of scene files) the volume files become the
+prototypes of one ``UsdGeom.PointInstancer``, one point per instance (translate, rotation as a
+quaternion, uniform scale: the scene's T·R·S; an instance's colour as its ``displayColor``),
+each mesh a ``UsdGeom.Mesh`` with its model matrix and colour, and the camera a
+``UsdGeom.Camera`` (the same vertical field of view and aspect). The stage is Y-up in metres,
+like the scene's camera. pxr (usd-core) is imported only here.
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -89,7 +91,7 @@ def _new_stage(tmp: Path, root: str) -> tuple[Usd.Stage, str]:
     return stage, "/" + root
 
 
-def _check_target(path_out: str | os.PathLike[str]) -> Path:
+def check_usd_target(path_out: str | os.PathLike[str]) -> Path:
     out = check_output_path(path_out, "USD output")
     if out.suffix.lower() not in USD_SUFFIXES:
         raise GvInputError(f"{out}: a USD file ends in {', '.join(USD_SUFFIXES)}, not {out.suffix or 'nothing'}")
@@ -98,7 +100,9 @@ def _check_target(path_out: str | os.PathLike[str]) -> Path:
 
 def export_gvo_usd(gvo: str | os.PathLike[str], path_out: str | os.PathLike[str], *, level: int | None = None) -> dict:
     """``path_out`` (.usda/.usdc) holding one Volume, and ``<stem>.vdb`` beside it."""
-    out, gvo = _check_target(path_out), Path(gvo)
+    out, gvo = check_usd_target(path_out), Path(gvo)
+    if not gvo.is_file():
+        raise GvInputError(f"{gvo}: no such file")
     vdb_path = out.with_suffix(".vdb")
     name = Tf.MakeValidIdentifier(gvo.stem)
     with atomic_output(out) as tmp:
@@ -132,83 +136,78 @@ def _define_mesh(stage: Usd.Stage, path: str, mesh) -> None:
     usd_mesh.AddTransformOp().Set(Gf.Matrix4d(np.asarray(mesh.model_matrix, dtype=np.float64).T.tolist()))
 
 
-def _define_camera(stage: Usd.Stage, path: str, scene) -> None:
-    """The scene's camera: USD cameras look down their −Z with +Y up, from their transform."""
-    c, r = scene.camera, scene.render
-    camera = UsdGeom.Camera.Define(stage, path)
+def _define_camera(stage: Usd.Stage, path: str, camera, width: int, height: int, near: float, far: float) -> None:
+    """A camera like gv's (position, target, up, vertical fov or ortho_height): USD cameras
+    look down their −Z with +Y up, from their transform."""
+    usd_camera = UsdGeom.Camera.Define(stage, path)
+    c = camera
     view = Gf.Matrix4d().SetLookAt(Gf.Vec3d(*c.position), Gf.Vec3d(*c.target), Gf.Vec3d(*c.up))
-    camera.AddTransformOp().Set(view.GetInverse())
+    usd_camera.AddTransformOp().Set(view.GetInverse())
     if c.ortho_height is None:
-        camera.CreateProjectionAttr(UsdGeom.Tokens.perspective)
+        usd_camera.CreateProjectionAttr(UsdGeom.Tokens.perspective)
         aperture = 24.0  # only the ratio to the focal length matters: tan(fov/2) = aperture/(2·focal)
-        camera.CreateFocalLengthAttr(float(aperture / (2.0 * np.tan(np.radians(c.fov) / 2))))
+        usd_camera.CreateFocalLengthAttr(float(aperture / (2.0 * np.tan(np.radians(c.fov) / 2))))
     else:
-        camera.CreateProjectionAttr(UsdGeom.Tokens.orthographic)
+        usd_camera.CreateProjectionAttr(UsdGeom.Tokens.orthographic)
         aperture = 10.0 * float(c.ortho_height)  # USD apertures are in tenths of a scene unit
-    camera.CreateVerticalApertureAttr(aperture)
-    camera.CreateHorizontalApertureAttr(aperture * r.width / r.height)
-    camera.CreateClippingRangeAttr(Gf.Vec2f(float(r.near), float(min(r.far, 1e30))))
+    usd_camera.CreateVerticalApertureAttr(aperture)
+    usd_camera.CreateHorizontalApertureAttr(aperture * width / height)
+    usd_camera.CreateClippingRangeAttr(Gf.Vec2f(float(near), float(min(far, 1e30))))
 
 
-def export_scene_usd(scene_file: str | os.PathLike[str], path_out: str | os.PathLike[str], *, level=None) -> dict:
-    """``path_out`` holding the scene's meshes and volume instances, one ``.vdb`` per volume file."""
-    from gv.pipelines.scene import load_scene
-    from gv.pipelines.scene_render import load_mesh
+@dataclass(frozen=True)
+class SceneForUsd:
+    """What a scene exports, in plain terms (gv.pipelines.usd_scene fills it from a scene file).
 
-    out = _check_target(path_out)
-    scene, base = load_scene(scene_file)
-    files = list(dict.fromkeys(str(base / v.file) for v in scene.volume))  # each file once, in order
-    for f in files:
-        if not Path(f).is_file():
-            raise GvInputError(f"{scene_file}: volume file {f} does not exist")
-    meshes = [load_mesh(m, base) for m in scene.mesh]  # before anything is written: bad meshes stop here
+    ``volumes``: (.gvo path, [(4×4 T·R·S model matrix, colour or None) per instance]);
+    ``meshes``: objects with ``vertices``, ``faces``, ``color``, ``model_matrix``;
+    ``camera``: an object with ``position``, ``target``, ``up``, ``fov``, ``ortho_height``."""
+
+    name: str
+    volumes: list[tuple[Path, list[tuple[np.ndarray, tuple | None]]]]
+    meshes: list
+    camera: object
+    width: int
+    height: int
+    near: float
+    far: float
+
+
+def write_scene_usd(scene: SceneForUsd, path_out: str | os.PathLike[str], *, level: int | None = None) -> dict:
+    """``path_out`` holding the meshes, the volume instances and the camera; one ``.vdb`` per volume file."""
+    out = check_usd_target(path_out)
     vdb_paths, grids = [], {}
     with atomic_output(out) as tmp:
-        stage, root = _new_stage(tmp, Tf.MakeValidIdentifier(Path(scene_file).stem))
-        if files:
+        stage, root = _new_stage(tmp, Tf.MakeValidIdentifier(scene.name))
+        if scene.volumes:
             instancer = UsdGeom.PointInstancer.Define(stage, f"{root}/volumes")
             UsdGeom.Scope.Define(stage, f"{instancer.GetPath()}/prototypes")  # drawn only through the instancer
             targets = []
-            for i, f in enumerate(files):
-                name = Tf.MakeValidIdentifier(f"{Path(f).stem}_{i}")
+            for i, (gvo, _) in enumerate(scene.volumes):
+                name = Tf.MakeValidIdentifier(f"{Path(gvo).stem}_{i}")
                 vdb_path = out.with_name(f"{out.stem}_{name}.vdb")
-                grids[f] = define_volume(
-                    stage, f"{instancer.GetPath()}/prototypes/{name}", Path(f), vdb_path, out.parent, level
-                )
+                target = f"{instancer.GetPath()}/prototypes/{name}"
+                grids[str(gvo)] = define_volume(stage, target, Path(gvo), vdb_path, out.parent, level)
                 vdb_paths.append(str(vdb_path))
-                targets.append(f"{instancer.GetPath()}/prototypes/{name}")
-            instancer.CreatePrototypesRel().SetTargets([Sdf.Path(t) for t in targets])
-            poses, indices = [], []
-            for v in scene.volume:
-                for inst in v.instance:
-                    poses.append(_instance_pose(inst.transform.matrix()))
-                    indices.append(files.index(str(base / v.file)))
-            instancer.CreateProtoIndicesAttr(Vt.IntArray(indices))
+                targets.append(Sdf.Path(target))
+            instancer.CreatePrototypesRel().SetTargets(targets)
+            instances = [(k, m, c) for k, (_, placed) in enumerate(scene.volumes) for m, c in placed]
+            poses = [_instance_pose(m) for _, m, _ in instances]
+            instancer.CreateProtoIndicesAttr(Vt.IntArray([k for k, _, _ in instances]))
             instancer.CreatePositionsAttr(Vt.Vec3fArray([p[0] for p in poses]))
             instancer.CreateOrientationsfAttr(Vt.QuatfArray([p[1] for p in poses]))
             instancer.CreateScalesAttr(Vt.Vec3fArray([p[2] for p in poses]))
-            tints = [i.color for v in scene.volume for i in v.instance]
-            if any(t is not None for t in tints):  # the colour each instance multiplies its volume's by
+            if any(c is not None for _, _, c in instances):  # the colour each instance multiplies its volume's by
                 tint = UsdGeom.PrimvarsAPI(instancer).CreatePrimvar(
                     "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.vertex
                 )
-                tint.Set(Vt.Vec3fArray([_vec3(t if t is not None else (1.0, 1.0, 1.0)) for t in tints]))
+                tint.Set(Vt.Vec3fArray([_vec3(c if c is not None else (1.0, 1.0, 1.0)) for _, _, c in instances]))
             instancer.CreateExtentAttr(instancer.ComputeExtentAtTime(Usd.TimeCode.Default(), Usd.TimeCode.Default()))
-        if meshes:
+        if scene.meshes:
             UsdGeom.Xform.Define(stage, f"{root}/meshes")
-        for i, mesh in enumerate(meshes):
+        for i, mesh in enumerate(scene.meshes):
             _define_mesh(stage, f"{root}/meshes/mesh_{i}", mesh)
-        _define_camera(stage, f"{root}/camera", scene)
+        _define_camera(stage, f"{root}/camera", scene.camera, scene.width, scene.height, scene.near, scene.far)
         stage.GetRootLayer().Save()
-    instances = sum(len(v.instance) for v in scene.volume)
-    return {"output": str(out), "vdb": vdb_paths, "grids": grids, "instances": instances, "meshes": len(meshes)}
-
-
-def export_usd(source: str | os.PathLike[str], path_out: str | os.PathLike[str], *, level: int | None = None) -> dict:
-    """A ``.gvo`` or a scene ``.toml`` to USD; returns a summary (outputs, grids, counts)."""
-    src = Path(source)
-    if not src.is_file():
-        raise GvInputError(f"{src}: no such file")
-    if src.suffix.lower() == ".toml":
-        return export_scene_usd(src, path_out, level=level)
-    return export_gvo_usd(src, path_out, level=level)
+    count = sum(len(placed) for _, placed in scene.volumes)
+    return {"output": str(out), "vdb": vdb_paths, "grids": grids, "instances": count, "meshes": len(scene.meshes)}
