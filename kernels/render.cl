@@ -9,7 +9,8 @@
  * Empty nodes are crossed in one step, with the empty cube ahead of them where the host found
  * one (GV_NODE_RUN), and terminal (constant) nodes in closed form; so are
  * the zero blocks of a brick (its cells two levels down where every sample is <= 0). Missing
- * bricks fall back to the deepest resident ancestor (else the node's mean) and are requested;
+ * bricks fall back to the deepest resident ancestor (else the node's mean) and request the
+ * missing bricks of their path, coarse first (gv_request_path);
  * every slot sampled gets this frame's timestamp, which drives the LRU replacement.
  */
 #include "gv_common.h"
@@ -188,9 +189,49 @@ inline gv_samp gv_const(gv_rnode n)
     return s;
 }
 
+/* Request counts saturate here: enough to rank requests, and past it most samples only read. */
+#define GV_REQUEST_CAP 65535u
+
+/* A miss at `node` (whose deepest resident ancestor is `best`, GV_NONE: none) requests every
+ * missing brick on the path from below `best` down to `node`, so one frame asks for the whole
+ * chain and the host serves it coarse to fine. The first of them, the one whose parent is
+ * resident (the frontier), counts the samples that wanted it (capped, see the host: min(count,
+ * GV_REQUEST_CAP) is the same whatever the order of the atomics); the rest are only flagged
+ * (one value, so plain writes). Bad bricks are skipped, never requested. */
+inline void gv_request_path(__global const gv_rnode *nodes, __global uint *requests, uint best, uint node, float3 u)
+{
+    uint level = GV_NODE_LEVEL(nodes[node]);
+    uint k = 0u, lk = 0u;
+    if (best != GV_NONE) {
+        gv_rnode b = nodes[best];
+        lk = GV_NODE_LEVEL(b) + 1u;
+        k = b.child + gv_child_index(u, lk - 1u);
+    }
+    bool frontier = true;
+    for (;; ++lk) {
+        uint at = lk < level ? k : node;
+        gv_rnode n = nodes[at];
+        if (GV_NODE_KIND(n) != GV_BRICK)
+            return;
+        if (n.slot == GV_NONE) {
+            uint r = requests[at];
+            if (frontier) {
+                if (r < GV_REQUEST_CAP)
+                    atomic_inc(requests + at);
+            } else if (r == 0u) {
+                requests[at] = 1u;
+            }
+            frontier = false;
+        }
+        if (at == node || n.child == GV_NONE)
+            return;
+        k = n.child + gv_child_index(u, lk);
+    }
+}
+
 /* The sample of `node` at u: its brick if resident, else the fallback (and a request). */
 inline gv_samp gv_node_sample(__global const gv_rnode *nodes, GV_POOL_PARAMS, uint node, uint best, float3 u,
-                              uint frame, __global uint *slot_time, __global uchar *requests, uint *hits,
+                              uint frame, __global uint *slot_time, __global uint *requests, uint *hits,
                               uint *misses, uint *used_slot)
 {
     gv_rnode n = nodes[node];
@@ -204,8 +245,7 @@ inline gv_samp gv_node_sample(__global const gv_rnode *nodes, GV_POOL_PARAMS, ui
         return gv_sample_brick(GV_POOL_ARGS, n.slot, gv_local(u, GV_NODE_LEVEL(n)));
     }
     ++*misses;
-    if (n.slot == GV_NONE)
-        requests[node] = (uchar)1;
+    gv_request_path(nodes, requests, best, node, u);
     if (best != GV_NONE) {
         gv_rnode b = nodes[best];
         slot_time[b.slot] = frame;
@@ -448,7 +488,7 @@ inline float gv_instance_entry(__constant gv_volume *V, __global const gv_instan
  * its entry) up to tlim. */
 inline void gv_march(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
                      GV_POOL_PARAMS, __global const gv_instance *I, float3 o, float3 d, float wa, float tlim,
-                     __global uint *slot_time, __global uchar *requests, __global float *trace, gv_ray_state *R)
+                     __global uint *slot_time, __global uint *requests, __global float *trace, gv_ray_state *R)
 {
     float3 uo, ud;
     float2 span = gv_instance_ray(V, I, o, d, &uo, &ud);
@@ -665,7 +705,7 @@ inline bool gv_box_useful(float2 span, float after, float before, float tlim)
 #define GV_SCENE_PARAMS                                                                                        \
     __constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes, GV_POOL_PARAMS,   \
         __global const gv_instance *instances, __global const gv_bvh_node *bvh, __global uint *slot_time,     \
-        __global uchar *requests, __global float *trace
+        __global uint *requests, __global float *trace
 #define GV_SCENE_ARGS P, V, nodes, GV_POOL_ARGS, instances, bvh, slot_time, requests, trace
 
 /* Trace the ray (o, d) through every instance it meets from world distance wa (-inf: its
@@ -971,21 +1011,26 @@ inline void gv_resolve_ray(__constant gv_render_params *P, __global const float 
 __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __global const gv_rnode *nodes,
                      GV_POOL_PARAMS, __global const gv_instance *instances, __global const gv_bvh_node *bvh,
                      __global const float *limit, __global const float4 *color_in, __global float4 *rgba,
-                     __global float *depth, __global uint *slot_time, __global uchar *requests,
+                     __global float *depth, __global uint *slot_time, __global uint *requests,
                      __global uint *counters, __global float *trace, __global const uint *pixel_list,
                      uint pixel_stride, uint from_list GV_SPLIT_PARAMS)
 {
     /* Hit/miss counters: GPUs sum them per work group first (one global atomic per group);
      * on CPUs (PoCL) a barrier costs more than the atomics it saves, twice the frame time. */
 #ifdef GV_LOCAL_COUNTERS
-    __local uint l_hits, l_misses, l_steps;
+    __local uint l_hits, l_misses, l_steps, l_traced, l_missed;
     if (get_local_id(0) == 0 && get_local_id(1) == 0) {
         l_hits = 0u;
         l_misses = 0u;
         l_steps = 0u;
+        l_traced = 0u;
+        l_missed = 0u;
     }
     barrier(CLK_LOCAL_MEM_FENCE);
 #endif
+    /* rays (or segments of split rays) traced, and those of them that fell back to a coarser
+     * level than they asked for somewhere (counters 4 and 5) */
+    uint traced = 0u, missed = 0u;
     gv_ray_state R;
     R.hits = 0u;
     R.misses = 0u;
@@ -1024,6 +1069,8 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
             gv_pixel_ray(GV_SCENE_ARGS, limit, color_in, rgba, depth, pixel, &R);
             if (R.tracing)
                 trace[0] = (float)R.n_trace;
+            traced = 1u;
+            missed = R.misses != 0u;
         }
     }
 #else
@@ -1035,14 +1082,21 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
         uint rays = gv_pass_rays(P, pixel_list, pixel_stride, from_list);
         uint split = clamp(items / max(rays, 1u), 1u, segments);
         if (split == 1u) {
-            for (uint r = item; !resolve && r < rays; r += items)
+            for (uint r = item; !resolve && r < rays; r += items) {
+                uint was = R.misses;
                 gv_pixel_ray(GV_SCENE_ARGS, limit, color_in, rgba, depth,
                              gv_ray_pixel(P, pixel_list, pixel_stride, from_list, r), &R);
+                ++traced;
+                missed += R.misses != was;
+            }
         } else if (!resolve) {
             uint r = item / split, k = item % split;
-            if (r < rays)
+            if (r < rays) {
                 gv_segment_ray(GV_SCENE_ARGS, limit, gv_ray_pixel(P, pixel_list, pixel_stride, from_list, r), k,
                                split, seg + item, &R);
+                traced = 1u;
+                missed = R.misses != 0u;
+            }
         } else if (item < rays) {
             gv_resolve_ray(P, limit, color_in, rgba, depth, seg + item * split,
                            gv_ray_pixel(P, pixel_list, pixel_stride, from_list, item), split);
@@ -1058,6 +1112,10 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
         atomic_add(&l_misses, misses);
     if (steps)
         atomic_add(&l_steps, steps);
+    if (traced)
+        atomic_add(&l_traced, traced);
+    if (missed)
+        atomic_add(&l_missed, missed);
     barrier(CLK_LOCAL_MEM_FENCE);
     if (get_local_id(0) == 0 && get_local_id(1) == 0) {
         if (l_hits)
@@ -1066,6 +1124,10 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
             atomic_add(&counters[1], l_misses);
         if (l_steps)
             gv_add_wide(counters + 2, l_steps);
+        if (l_traced)
+            atomic_add(&counters[4], l_traced);
+        if (l_missed)
+            atomic_add(&counters[5], l_missed);
     }
 #else
     if (hits)
@@ -1074,6 +1136,10 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
         atomic_add(&counters[1], misses);
     if (steps)
         gv_add_wide(counters + 2, steps);
+    if (traced)
+        atomic_add(&counters[4], traced);
+    if (missed)
+        atomic_add(&counters[5], missed);
 #endif
 }
 

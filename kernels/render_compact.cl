@@ -1,9 +1,10 @@
-/* Stream compaction of the per-node request flags into a list of node ids (OpenCL C 1.2).
+/* Stream compaction of the per-node request counts into a list of node ids and their counts
+ * (OpenCL C 1.2).
  *
  * OpenCL 1.2 has no work-group scan built-ins, so this is the classic three passes over
  * chunks of GV_WG * GV_ITEMS flags: count per work group, one work group scans the counts,
- * then each work group writes its ids in index order (a local Hillis-Steele scan per
- * sweep), so the output is deterministic. Flags are cleared as they are read.
+ * then each work group writes its ids (and their counts) in index order (a local Hillis-Steele scan per
+ * sweep), so the output is deterministic. Counts are cleared as they are read.
  */
 
 #ifndef GV_WG
@@ -25,7 +26,7 @@ inline void gv_local_inclusive_scan(__local uint *a, uint lid)
     }
 }
 
-__kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_count(__global const uchar *flags, uint n,
+__kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_count(__global const uint *flags, uint n,
                                                                                 __global uint *group_counts)
 {
     __local uint total;
@@ -72,11 +73,12 @@ __kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_scan(__
 
 /* Writes the ids of each work group's set flags from its offset on; a group whose chunk has
  * none (its offset equals the next one) leaves at once, every work item alike. */
-__kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_write(__global uchar *flags, uint n,
+__kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_write(__global uint *flags, uint n,
                                                                                 uint n_groups,
                                                                                 __global const uint *group_offsets,
                                                                                 __global const uint *total,
-                                                                                __global uint *out)
+                                                                                __global uint *out,
+                                                                                __global uint *out_counts)
 {
     __local uint scan[GV_WG];
     uint lid = get_local_id(0);
@@ -88,13 +90,15 @@ __kernel __attribute__((reqd_work_group_size(GV_WG, 1, 1))) void compact_write(_
         return;
     for (uint k = 0; k < GV_ITEMS; ++k) {
         uint i = base + k * GV_WG + lid;
-        uint f = (i < n && flags[i]) ? 1u : 0u;
+        uint count = i < n ? flags[i] : 0u;
+        uint f = count ? 1u : 0u;
         scan[lid] = f;
         barrier(CLK_LOCAL_MEM_FENCE);
         gv_local_inclusive_scan(scan, lid);
         if (f) {
             out[run + scan[lid] - 1u] = i;
-            flags[i] = (uchar)0;
+            out_counts[run + scan[lid] - 1u] = count;
+            flags[i] = 0u;
         }
         uint sweep = scan[GV_WG - 1];
         barrier(CLK_LOCAL_MEM_FENCE);

@@ -12,10 +12,13 @@ What lives on the device:
   from the brick's density as it is staged (where rays use them: CPUs by default);
 - one timestamp per slot (the last frame that sampled it) and one request flag per node.
 
-Replacement: after a frame, the requested nodes (compacted on the device, ascending node id
-= coarse levels first) go into free slots, then into the least recently used ones. A slot
-sampled in the frame just drawn is never evicted, so a pool smaller than one frame's working
-set settles (requests stay unmet, evictions stop) instead of thrashing.
+Replacement (runtime/replacement.py): before the first frame, the coarsest whole levels that
+fit in ``PRELOAD_SHARE`` of the pool (at most ``PRELOAD_BRICKS``; the coarsest level always)
+are uploaded, so that frame already draws the whole object. After a frame, the requested nodes
+(compacted on the device with their counts) are served coarse to fine into free slots, then
+into the least recently used ones that no resident brick falls back to. A slot sampled in the
+frame just drawn is never evicted, so a pool smaller than one frame's working set settles
+(requests stay unmet, uploads and evictions stop) at the finest image it can hold.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from gv.format.layout import BRICK, NONE, TERMINAL
 from gv.format.reader import GvoFile
 from gv.runtime.empty_runs import octant_runs, pack_runs
 from gv.runtime.producer import Producer
+from gv.runtime.replacement import Replacement, coarse_levels, parents_of, smallest_pool
 from gv.runtime.settings import FILTERS
 from gv.runtime.structs import RNODE_DTYPE, SLOT_BAD
 from gv.runtime.zero_blocks import zero_block_masks
@@ -47,6 +51,10 @@ _IMAGE_TYPES = {
     "f32": cl.channel_type.FLOAT,
 }
 UPLOAD_BATCH_BYTES = 16 << 20  # staging buffer: one host-to-device copy per batch
+PRELOAD_SHARE = 1 / 8  # of the pool, for the coarse levels uploaded before the first frame
+# at most: levels 0 and 1 of a full tree, a whole image at once; a distant view's frames then
+# ask for no finer level than they need, and read nothing more
+PRELOAD_BRICKS = 9
 
 
 _PROBE = """
@@ -222,21 +230,25 @@ class BrickCache:
             self.staged_size = texels * 4 + self.raw_size - layout.channel_bytes(self.density)
             self.color_offset += texels * (4 - self.density.ctype.dtype.itemsize)
         self.stride = -(-self.staged_size // 16) * 16
+        has_brick = gvo.nodes["brick"] != NONE
+        self.brick_levels = np.where(has_brick, gvo.nodes["level"].astype(np.int64), -1)
         self.capacity = self._capacity(cache_mb, cache_bricks)
         self.n_nodes = len(gvo.nodes)
         mf = cl.mem_flags
         context = ctx.context
         self.host_nodes = node_records(gvo, empty_runs)
         self.nodes = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=self.host_nodes)
-        zeros = np.zeros(self.n_nodes, np.uint8)
+        zeros = np.zeros(self.n_nodes, np.uint32)  # per node, the samples that asked for its brick
         self.requests = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros)
         zeros = np.zeros(self.capacity, np.uint32)
         self.slot_time = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros)
         zeros = np.zeros((self.capacity, 2), np.uint32)
         self.zero_masks = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros)
-        self.slot_owner = np.full(self.capacity, -1, dtype=np.int64)  # node held by each slot
-        self.slot_loaded = np.zeros(self.capacity, dtype=np.int64)  # frame each slot was filled
-        self.resident: dict[int, int] = {}  # node -> slot
+        levels = gvo.nodes["level"].astype(np.int64)
+        self.replacement = Replacement(self.capacity, levels, parents_of(gvo.nodes))
+        self.slot_owner = self.replacement.slot_owner  # node held by each slot
+        self.resident = self.replacement.resident  # node -> slot
+        self.preloaded = False
         image_writes = "cl_khr_3d_image_writes" in ctx.device.extensions
         if upload == "auto":
             self.scatter = filter == "sw" or (image_writes and ctx.info.kind == "gpu")
@@ -282,8 +294,16 @@ class BrickCache:
             cap = int(cache_mb * (1 << 20) // self.brick_device_bytes())
         else:
             raise GvInputError("give a cache size in MB or in bricks")
-        if cap < 1:
-            raise GvInputError(f"a cache of {cache_mb} MB holds no brick of {self.brick_device_bytes()} bytes")
+        need, level = smallest_pool(self.brick_levels)
+        if cap < max(need, 1):
+            need = max(need, 1)
+            mb = math.ceil(need * self.brick_device_bytes() / (1 << 20) * 1000) / 1000
+            given = f"--cache-bricks {cache_bricks}" if cache_bricks is not None else f"--cache-mb {cache_mb:g}"
+            coarsest = f"the {need} brick(s) of level {level}, its coarsest" if level >= 0 else "one brick"
+            raise GvInputError(
+                f"{given} holds {max(cap, 0)} bricks of {self.brick_device_bytes()} bytes; the smallest pool that "
+                f"draws {self.gvo.path} holds {coarsest}: --cache-bricks {need} or --cache-mb {mb:g}"
+            )
         # never more slots than bricks in the file (one spare avoids a zero-sized pool)
         cap = min(cap, max(1, len(self.gvo.bricks)))
         limit = self.ctx.device.max_mem_alloc_size // self.brick_device_bytes()
@@ -355,49 +375,78 @@ class BrickCache:
         return (self.pool,) if self.filter == "sw" else (self.density_image, self.color_image)
 
     # -- replacement ----------------------------------------------------------------------------
-    def _victims(self, k: int, frame: int) -> np.ndarray:
-        """Up to k slots to fill: free ones first, then least recently used, never one used in ``frame``."""
+    def slot_times(self) -> np.ndarray:
+        """The last frame that sampled each slot (0: never), from the device."""
         times = np.zeros(self.capacity, dtype=np.uint32)
         self.timer.record("read_slot_times", cl.enqueue_copy(self.ctx.queue, times, self.slot_time))
-        last = np.maximum(times.astype(np.int64), self.slot_loaded)
-        free = self.slot_owner < 0
-        key = np.where(free, -1, last)
-        candidates = np.flatnonzero(free | (last < frame))
-        order = candidates[np.lexsort((candidates, key[candidates]))]
-        return order[:k]
+        return times
+
+    def working_set(self, frame: int) -> np.ndarray:
+        """The brick nodes sampled in ``frame`` and all their ancestors (those the tree keeps
+        for them): the pool a view needs, read after its frames have converged."""
+        times = self.slot_times()
+        nodes = set(int(n) for n in self.slot_owner[(times == frame) & (self.slot_owner >= 0)])
+        parent = self.replacement.parent
+        for n in list(nodes):
+            p = int(parent[n])
+            while p >= 0 and p not in nodes:
+                nodes.add(p)
+                p = int(parent[p])
+        return np.array(sorted(nodes), dtype=np.int64)
+
+    def preload(self, frame: int, producer: Producer) -> tuple[int, int, int]:
+        """Upload the coarse levels (once, before the first frame): (uploads, bytes read, bad bricks)."""
+        if self.preloaded:
+            return 0, 0, 0
+        self.preloaded = True
+        budget = min(PRELOAD_BRICKS, int(self.capacity * PRELOAD_SHARE))
+        nodes = coarse_levels(self.brick_levels, budget)
+        nodes = nodes[: self.capacity]
+        uploads, _, bytes_read, bad = self._serve(nodes, np.arange(len(nodes)), frame, producer)
+        return uploads, bytes_read, bad
 
     def update(
-        self, requested: np.ndarray, frame: int, producer: Producer, max_uploads: int | None
+        self,
+        requested: np.ndarray,
+        counts: np.ndarray,
+        frame: int,
+        producer: Producer,
+        max_uploads: int | None = None,
+        max_upload_bytes: int | None = None,
     ) -> tuple[int, int, int, int]:
-        """Serve a frame's requests: (uploads, evictions, bytes read, newly bad bricks)."""
+        """Serve a frame's requests (node ids and the samples that asked for each), coarse to
+        fine, within the per-frame budgets: (uploads, evictions, bytes read, newly bad bricks)."""
         if not len(requested):
             return 0, 0, 0, 0
-        want = [int(n) for n in requested if int(n) not in self.resident]
+        order = self.replacement.serve_order(requested, counts)
+        want = order[[int(n) not in self.resident for n in order]]
         if max_uploads is not None:
             want = want[:max_uploads]
-        slots = self._victims(len(want), frame)
-        want = want[: len(slots)]
+        if max_upload_bytes is not None:  # at least one brick a frame, or nothing would refine
+            want = want[: max(1, max_upload_bytes // self.raw_size)]
+        slots = self.replacement.victims(len(want), frame, self.slot_times())
+        return self._serve(want[: len(slots)], slots, frame, producer)
+
+    def _serve(self, want: np.ndarray, slots: np.ndarray, frame: int, producer: Producer) -> tuple[int, int, int, int]:
         batch = producer.read(np.asarray(want, dtype=np.int64))
-        slots = slots[: len(batch.nodes)]
+        # a bad brick takes no slot: the slots go to the bricks read, in order
+        slots = np.asarray(slots)[: len(batch.nodes)]
         changed_nodes: list[int] = []
         changed_slots: list[int] = []
         evictions = 0
         for node, slot in zip(batch.nodes, slots, strict=True):
-            owner = int(self.slot_owner[slot])
+            owner = self.replacement.place(node, int(slot), frame)
             if owner >= 0:
-                del self.resident[owner]
                 changed_nodes.append(owner)
                 changed_slots.append(NONE)
                 evictions += 1
-            self.slot_owner[slot] = node
-            self.slot_loaded[slot] = frame
-            self.resident[node] = int(slot)
             changed_nodes.append(node)
             changed_slots.append(int(slot))
         for node in batch.bad:
             changed_nodes.append(node)
             changed_slots.append(SLOT_BAD)
-        self._upload(batch.raw, slots)
+        if len(batch.nodes):
+            self._upload(batch.raw, slots)
         self._set_slots(changed_nodes, changed_slots)
         return len(batch.nodes), evictions, batch.bytes_read, len(batch.bad)
 

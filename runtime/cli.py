@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 from gv.cl.device import choose_device, get_context, list_devices
 from gv.cli_common import make_parser, run
-from gv.errors import EXIT_OK, GvInputError
+from gv.errors import EXIT_FAILURE, EXIT_OK, GvInputError
 from gv.runtime.camera import Camera
 from gv.runtime.cli_tradeoff import add_tradeoff_parser
 from gv.runtime.presets import PRESETS, PresetAction
@@ -84,6 +84,25 @@ def settings_from(args: argparse.Namespace) -> RenderSettings:
         ray_segments=args.ray_segments,
         max_level=args.max_level,
         max_uploads=args.max_uploads,
+        max_upload_bytes=None if args.max_upload_mb is None else _upload_bytes(args.max_upload_mb),
+    )
+
+
+def _upload_bytes(mb: float) -> int:
+    if not (math.isfinite(mb) and mb > 0):
+        raise GvInputError(f"--max-upload-mb {mb}: must be a positive number")
+    return max(1, int(mb * (1 << 20)))
+
+
+def detail_warning(last: FrameStats, capacity: int, pool_mb: float) -> str | None:
+    """The one line said when the pool settled short of the detail asked, else None."""
+    if last.converged or not last.settled:
+        return None
+    complete = f"level {last.complete_level}" if last.complete_level >= 0 else "no level"
+    return (
+        f"gv-render: warning: the pool ({capacity:,} bricks, {pool_mb:.1f} MB) is too small for this view at "
+        f"full detail: {complete} of 0..{last.wanted_level} complete, {100 * last.rays_at_level:.1f}% of rays "
+        f"at the level they asked for, {last.requests:,} bricks missing (a larger --cache-mb sharpens it)"
     )
 
 
@@ -99,9 +118,18 @@ def stats_table(history: list[FrameStats], view: dict | None = None) -> str:
             k[0] += n
             k[1] += sec
     last = history[-1]
+    if last.converged:
+        converged = "yes"
+    elif last.settled:
+        converged = f"to the pool's finest ({last.requests} requests unmet: the pool is full)"
+    else:
+        converged = f"no ({last.requests} requests unmet)"
+    complete = f"{last.complete_level} of 0..{last.wanted_level}" if last.complete_level >= 0 else "none"
     rows = [
         ("frames", f"{len(history)}"),
-        ("converged", "yes" if last.converged else f"no ({last.requests} requests unmet)"),
+        ("converged", converged),
+        ("deepest complete level", complete),
+        ("rays at their level", f"{100 * last.rays_at_level:.2f}%"),
         ("requests", f"{total.requests}"),
         ("uploads", f"{total.uploads}"),
         ("evictions", f"{total.evictions}"),
@@ -182,6 +210,11 @@ def run_render(args: argparse.Namespace) -> int:
             write_image(args.output, result.rgba, result.depth)
         if not args.quiet:
             print(stats_table(history, view))
+        warning = detail_warning(history[-1], r.cache.capacity, r.cache.capacity * r.cache.brick_device_bytes() / 2**20)
+    if warning is not None:  # said under -q too: the image is coarser than asked
+        print(warning, file=sys.stderr)
+        if args.strict_detail:
+            return EXIT_FAILURE
     return EXIT_OK
 
 
@@ -248,6 +281,14 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--max-level", type=int, default=None, help="deepest level used")
     p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")
+    p.add_argument(
+        "--max-upload-mb", type=float, default=None, help="brick MB uploaded per frame at most (one brick at least)"
+    )
+    p.add_argument(
+        "--strict-detail",
+        action="store_true",
+        help="exit 1 (image written) when the pool was too small for full detail; default: warn, exit 0",
+    )
     p.add_argument(
         "--filter",
         choices=FILTERS,

@@ -1,4 +1,4 @@
-"""Device stream compaction of request flags into node ids (``kernels/render_compact.cl``).
+"""Device stream compaction of request counts into node ids (``kernels/render_compact.cl``).
 
 pyopencl's own ``copy_if`` needs the Mako template engine at run time; these three small
 kernels do the same on OpenCL 1.2 and keep the output in index order (deterministic).
@@ -20,7 +20,8 @@ MAX_GROUPS = 1 << 20  # the scan pass is one work group looping over the counts
 
 
 class Compactor:
-    """Compacts a ``uchar`` flag buffer of ``n`` entries into ascending indices, clearing the flags."""
+    """Compacts a ``uint`` count buffer of ``n`` entries into the ascending indices of the nonzero
+    ones and their counts, clearing the counts."""
 
     def __init__(self, ctx: GvContext, n: int, timer: KernelTimer) -> None:
         self.ctx, self.n, self.timer = ctx, n, timer
@@ -35,9 +36,10 @@ class Compactor:
         self._group_counts = cl.Buffer(ctx.context, mf.READ_WRITE, 4 * self.groups)
         self._total = cl.Buffer(ctx.context, mf.READ_WRITE, 4)
         self.out = cl.Buffer(ctx.context, mf.READ_WRITE, 4 * max(n, 1))
+        self.out_counts = cl.Buffer(ctx.context, mf.READ_WRITE, 4 * max(n, 1))
 
-    def run(self, flags: cl.Buffer) -> np.ndarray:
-        """The indices whose flag is set, ascending (and the flags are zero afterwards)."""
+    def run(self, flags: cl.Buffer) -> tuple[np.ndarray, np.ndarray]:
+        """The indices whose count is nonzero, ascending, and their counts (which are zero afterwards)."""
         n = np.uint32(self.n)
         g = (self.groups * WG,)
         self.timer.launch("compact_count", self._count, g, (WG,), flags, n, self._group_counts)
@@ -48,11 +50,13 @@ class Compactor:
         # with no flag leave at once, so a frame that asked for nothing costs little more
         self.timer.launch(
             "compact_write", self._write, g, (WG,), flags, n, np.uint32(self.groups), self._group_counts,
-            self._total, self.out,
+            self._total, self.out, self.out_counts,
         )  # fmt: skip
         total = np.zeros(1, dtype=np.uint32)
         self.timer.record("read_request_count", cl.enqueue_copy(self.ctx.queue, total, self._total))
         ids = np.zeros(int(total[0]), dtype=np.uint32)
+        counts = np.zeros(int(total[0]), dtype=np.uint32)
         if len(ids):
             self.timer.record("read_requests", cl.enqueue_copy(self.ctx.queue, ids, self.out))
-        return ids
+            self.timer.record("read_request_counts", cl.enqueue_copy(self.ctx.queue, counts, self.out_counts))
+        return ids, counts

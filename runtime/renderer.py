@@ -45,8 +45,9 @@ MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
 LOCAL = (8, 8)  # work-group shape of the render kernel: a warp is 8 x 4 pixels (bench/RESULTS.md)
 
 
-# the render kernel's frame counters (uint32): brick hits, misses, march steps (low, high word)
-COUNTERS = 4
+# the render kernel's frame counters (uint32): brick hits, misses, march steps (low, high word),
+# rays (or segments of split rays) traced, and those of them that fell back to coarser bricks
+COUNTERS = 6
 # a frame's kernels that draw it: the rays of its first pass, those of the pixels a subsampled
 # frame listed, the fill passes that listed them, and the compositing of split rays
 RENDER_KERNELS = ("render", "render_list", "render_fill", "render_resolve")
@@ -64,6 +65,10 @@ class FrameStats:
     bytes_read: int = 0  # stored bytes read from the file
     bytes_uploaded: int = 0  # raw brick bytes sent to the device
     rays: int = 0  # pixels traced (all of them, unless the frame was subsampled)
+    rays_short: int = 0  # rays (segments of split rays) that sampled a coarser level than they asked for
+    ray_units: int = 0  # rays (segments of split rays) traced: rays_short's whole
+    complete_level: int = -1  # deepest level whose bricks the frame's rays found all resident
+    wanted_level: int = 0  # deepest level the frame could ask for (the file's, or max_level)
     subsample: int = 1  # the stride the frame was drawn with (see RenderSettings.subsample_fit)
     steps: int = 0  # march iterations of all rays: their work, which timing noise does not blur
     wall_s: float = 0.0
@@ -80,8 +85,20 @@ class FrameStats:
         return sum(self.kernels.get(name, (0, 0.0))[1] for name in RENDER_KERNELS)
 
     @property
+    def rays_at_level(self) -> float:
+        """Share of the rays that got every brick at the level they asked for."""
+        return 1.0 - self.rays_short / self.ray_units if self.ray_units else 1.0
+
+    @property
     def converged(self) -> bool:
+        """Nothing asked for is missing: the image is at full detail."""
         return self.requests == 0
+
+    @property
+    def settled(self) -> bool:
+        """The pool took nothing more: the image is the finest the pool holds for this view
+        (at full detail where also ``converged``)."""
+        return self.converged or (self.uploads == 0 and self.evictions == 0 and self.bad_bricks == 0)
 
     def line(self) -> str:
         ms = self.render_s * 1e3
@@ -299,6 +316,8 @@ class Renderer:
         start = time.perf_counter()
         self.frame += 1
         self.timer.reset()
+        # the coarse levels before the first frame: it then draws the whole object
+        preloaded = self.cache.preload(self.frame, self.producer)
         self._buffers(width, height)
         q = self.ctx.queue
         debug = NONE if pixel is None else pixel[1] * width + pixel[0]
@@ -358,7 +377,7 @@ class Renderer:
                 debug,
                 single_pass=single,
             )
-        requested = self.compactor.run(cache.requests)
+        requested, counts = self.compactor.run(cache.requests)
         shape = (height, width) if download else (0, 0)
         rgba = np.zeros((*shape, 4), dtype=np.float32)
         depth = np.zeros(shape, dtype=np.float32)
@@ -373,7 +392,15 @@ class Renderer:
             cl.enqueue_copy(q, raw, self._trace)
             n = int(raw[0])
             trace = raw[1 : 1 + n * TRACE_FIELDS].copy().view(TRACE_DTYPE)
-        uploads, evictions, bytes_read, bad = cache.update(requested, self.frame, self.producer, settings.max_uploads)
+        uploads, evictions, bytes_read, bad = cache.update(
+            requested, counts, self.frame, self.producer, settings.max_uploads, settings.max_upload_bytes
+        )
+        uploads += preloaded[0]
+        bytes_read += preloaded[1]
+        bad += preloaded[2]
+        wanted = int(params["lod_max"])
+        levels = self.gvo.nodes["level"][requested] if len(requested) else np.zeros(0, np.int64)
+        complete = min(wanted, int(levels.min()) - 1) if len(levels) else wanted
         q.finish()
         rays = width * height if frame_stride == 1 else self._subsampler().rays()
         stats = FrameStats(
@@ -385,6 +412,10 @@ class Renderer:
             hits=int(counters[0]),
             misses=int(counters[1]),
             steps=int(counters[2]) + (int(counters[3]) << 32),
+            ray_units=int(counters[4]),
+            rays_short=int(counters[5]),
+            complete_level=complete,
+            wanted_level=wanted,
             bytes_read=bytes_read,
             bytes_uploaded=uploads * cache.raw_size,
             rays=rays,
@@ -426,8 +457,10 @@ class Renderer:
     ) -> FrameResult:
         """Render until a frame requests nothing, the cache can take nothing more, or ``max_frames``.
 
-        The result's ``stats.converged`` says which: False with requests left means the pool is
-        too small for this view at full detail (the image is then stable at a coarser level).
+        The result's ``stats.converged`` says which: False with requests left and
+        ``stats.settled`` means the pool is too small for this view at full detail: the image is
+        then the finest the pool holds (each ray at the finest level resident on its path;
+        ``stats.complete_level`` the deepest level complete).
         """
         if max_frames < 1:  # refused before a frame: rendering one anyway would hide the mistake
             raise GvInputError(f"max_frames {max_frames}: must be at least 1")
@@ -440,8 +473,7 @@ class Renderer:
             if progress is not None:
                 progress(result.stats)
             s = result.stats
-            stalled = s.uploads == 0 and s.bad_bricks == 0
-            if s.converged or stalled or len(history) >= max_frames:
+            if s.settled or len(history) >= max_frames:
                 result.history = history
                 return result
 

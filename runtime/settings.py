@@ -19,6 +19,7 @@
 | max_level | deepest level used (None: the file's deepest) |
 | max_steps | bound on the steps of one ray |
 | max_uploads | bricks uploaded per frame at most (None: as many as there are free slots) |
+| max_upload_bytes | brick bytes uploaded per frame at most, one brick at least (None: no bound) |
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ class RenderSettings:
     max_level: int | None = None
     max_steps: int = 1 << 16
     max_uploads: int | None = None
+    max_upload_bytes: int | None = None
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, why: str) -> None:
@@ -81,6 +83,7 @@ class RenderSettings:
         check("max_steps", 1 <= self.max_steps <= 1 << 24, "must be in 1..2^24")
         check("max_level", self.max_level is None or 0 <= self.max_level <= 16, "must be in 0..16")
         check("max_uploads", self.max_uploads is None or self.max_uploads >= 1, "must be >= 1")
+        check("max_upload_bytes", self.max_upload_bytes is None or self.max_upload_bytes >= 1, "must be >= 1")
         if self.light is not None:
             n = math.sqrt(sum(float(c) ** 2 for c in self.light))
             check("light", finite(n) and n > 0, "must be a non-zero finite direction")
