@@ -424,7 +424,7 @@ class BrickCache:
             want = want[:max_uploads]
         if max_upload_bytes is not None:  # at least one brick a frame, or nothing would refine
             want = want[: max(1, max_upload_bytes // self.raw_size)]
-        slots = self.replacement.victims(len(want), frame, self.slot_times())
+        slots = self.replacement.victims(len(want), frame, self.slot_times(), want)
         return self._serve(want[: len(slots)], slots, frame, producer)
 
     def _serve(self, want: np.ndarray, slots: np.ndarray, frame: int, producer: Producer) -> tuple[int, int, int, int]:

@@ -200,6 +200,9 @@ class Renderer:
         self._fill: Subsampler | None = None
         self._segments: RaySegments | None = None
         self._compute_units = int(self.ctx.device.max_compute_units)  # for subsample_fit
+        # the last frame's requests: the nodes whose bricks it missed and the samples that
+        # asked for each (those of the frontier, whose parent was resident; 1 for the rest)
+        self.last_requests: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.uint32), np.zeros(0, np.uint32))
 
     def _subsampler(self) -> Subsampler:
         if self._fill is None:  # built on the first subsampled frame
@@ -378,6 +381,7 @@ class Renderer:
                 single_pass=single,
             )
         requested, counts = self.compactor.run(cache.requests)
+        self.last_requests = (requested, counts)
         shape = (height, width) if download else (0, 0)
         rgba = np.zeros((*shape, 4), dtype=np.float32)
         depth = np.zeros(shape, dtype=np.float32)

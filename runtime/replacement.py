@@ -8,7 +8,7 @@ every missing brick of its path at once. So that this fallback is always there:
   (the frontier bricks, whose parent is resident, carry that count), then by node id;
 - a slot is given up only if its brick was not sampled in the frame just drawn (a pool smaller
   than a frame's working set then settles instead of thrashing) and no child of it is resident
-  (the coarse bricks finer ones fall back to go last);
+  or about to be (the coarse bricks finer ones fall back to go last);
 - among those, free slots first, then the least recently used, the deepest level first among
   equals, then the lowest slot.
 """
@@ -77,12 +77,16 @@ class Replacement:
         counts = np.minimum(np.asarray(counts, dtype=np.int64), REQUEST_CAP)
         return nodes[np.lexsort((nodes, -counts, self.level[nodes]))]
 
-    def victims(self, k: int, frame: int, slot_time: np.ndarray) -> np.ndarray:
-        """Up to k slots to fill, in order; ``slot_time`` holds the last frame each slot was sampled."""
+    def victims(self, k: int, frame: int, slot_time: np.ndarray, serving: np.ndarray | None = None) -> np.ndarray:
+        """Up to k slots to fill, in order; ``slot_time`` holds the last frame each slot was
+        sampled; the parents of the nodes ``serving`` (about to be placed) are kept too."""
         last = np.maximum(slot_time.astype(np.int64), self.slot_loaded)
         free = self.slot_owner < 0
         owner = np.where(free, 0, self.slot_owner)
         leaf = self.resident_children[owner] == 0
+        if serving is not None and len(serving):
+            parents = self.parent[np.asarray(serving, dtype=np.int64)]
+            leaf &= ~np.isin(owner, parents[parents >= 0])
         candidates = np.flatnonzero(free | ((last < frame) & leaf))
         key = np.where(free, -1, last)[candidates]
         depth = np.where(free, 0, self.level[owner])[candidates]
