@@ -1028,8 +1028,8 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
     }
     barrier(CLK_LOCAL_MEM_FENCE);
 #endif
-    /* rays (or segments of split rays) traced, and those of them that fell back to a coarser
-     * level than they asked for somewhere (counters 4 and 5) */
+    /* rays (or segments of split rays) that sampled bricks, and those of them that fell back to
+     * a coarser level than they asked for somewhere (counters 4 and 5) */
     uint traced = 0u, missed = 0u;
     gv_ray_state R;
     R.hits = 0u;
@@ -1069,7 +1069,7 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
             gv_pixel_ray(GV_SCENE_ARGS, limit, color_in, rgba, depth, pixel, &R);
             if (R.tracing)
                 trace[0] = (float)R.n_trace;
-            traced = 1u;
+            traced = R.hits + R.misses != 0u;
             missed = R.misses != 0u;
         }
     }
@@ -1083,10 +1083,10 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
         uint split = clamp(items / max(rays, 1u), 1u, segments);
         if (split == 1u) {
             for (uint r = item; !resolve && r < rays; r += items) {
-                uint was = R.misses;
+                uint was = R.misses, lookups = R.hits + R.misses;
                 gv_pixel_ray(GV_SCENE_ARGS, limit, color_in, rgba, depth,
                              gv_ray_pixel(P, pixel_list, pixel_stride, from_list, r), &R);
-                ++traced;
+                traced += R.hits + R.misses != lookups;
                 missed += R.misses != was;
             }
         } else if (!resolve) {
@@ -1094,7 +1094,7 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
             if (r < rays) {
                 gv_segment_ray(GV_SCENE_ARGS, limit, gv_ray_pixel(P, pixel_list, pixel_stride, from_list, r), k,
                                split, seg + item, &R);
-                traced = 1u;
+                traced = R.hits + R.misses != 0u;
                 missed = R.misses != 0u;
             }
         } else if (item < rays) {

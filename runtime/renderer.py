@@ -66,7 +66,7 @@ class FrameStats:
     bytes_uploaded: int = 0  # raw brick bytes sent to the device
     rays: int = 0  # pixels traced (all of them, unless the frame was subsampled)
     rays_short: int = 0  # rays (segments of split rays) that sampled a coarser level than they asked for
-    ray_units: int = 0  # rays (segments of split rays) traced: rays_short's whole
+    ray_units: int = 0  # rays (segments of split rays) that looked up bricks: rays_short's whole
     complete_level: int = -1  # deepest level whose bricks the frame's rays found all resident
     wanted_level: int = 0  # deepest level the frame could ask for (the file's, or max_level)
     subsample: int = 1  # the stride the frame was drawn with (see RenderSettings.subsample_fit)
@@ -86,7 +86,7 @@ class FrameStats:
 
     @property
     def rays_at_level(self) -> float:
-        """Share of the rays that got every brick at the level they asked for."""
+        """Share of the rays that looked up bricks and got every one at the level they asked for."""
         return 1.0 - self.rays_short / self.ray_units if self.ray_units else 1.0
 
     @property
