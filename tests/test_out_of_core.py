@@ -11,7 +11,7 @@ import pyopencl as cl
 import pytest
 
 from gv.format.layout import NONE
-from gv.runtime.camera import orbit
+from gv.runtime.camera import Camera, orbit
 from gv.runtime.image_io import read_image
 from gv.runtime.renderer import Renderer
 from gv.runtime.replacement import REQUEST_CAP
@@ -277,3 +277,37 @@ def test_upload_budgets_bound_every_frame_and_reach_the_same_image(ctx, torus, r
         assert all(s.uploads <= most + (9 if s.frame == 1 else 0) for s in res.history)
         assert res.stats.converged and len(res.history) > 3
         assert np.array_equal(res.rgba, full.rgba)
+
+
+# a flight's stops: far outside, outside, close by, in the shell of the tube, and back out
+STOPS = [
+    orbit(8.0, 30.0, 40.0),
+    orbit(3.2, 20.0, 35.0),
+    orbit(1.4, 60.0, 10.0),
+    Camera((0.87, 0.0, 0.0), (0.6, 0.3, 0.0), up=(0.0, 0.0, 1.0), fov=60.0),
+    orbit(5.0, 200.0, 50.0),
+]
+
+
+def test_one_small_pool_serves_every_stop_of_a_flight(ctx, torus) -> None:
+    """A pool of 5 % of the file's bricks: at each camera stop the image settles within 8 frames,
+    whole, as close to full detail as the deepest max-level render that fits, then stays put."""
+    w = 32
+    with Renderer(ctx, torus, cache_bricks=250) as r:
+        assert r.cache.capacity < 0.06 * len(r.gvo.bricks)
+        for cam in STOPS:
+            res = r.render_until_converged(cam, w, w, SETTINGS, max_frames=8)
+            assert res.stats.settled, [(s.uploads, s.evictions) for s in res.history]
+            again = r.render(cam, w, w, SETTINGS)
+            assert again.stats.uploads == 0 and again.stats.evictions == 0
+            refs = {}
+            for level in [*range(DEPTH), None]:
+                with Renderer(ctx, torus) as big:
+                    settings = RenderSettings(**{**SETTINGS.__dict__, "max_level": level})
+                    ref = big.render_until_converged(cam, w, w, settings)
+                    refs[level] = (ref.rgba, len(big.cache.working_set(big.frame)))
+            full = refs[None][0]
+            levels = {lv: (psnr(img, full), n, img) for lv, (img, n) in refs.items() if lv is not None}
+            fits = max(lv for lv, (_, n, _) in levels.items() if n <= r.cache.capacity)
+            assert whole(res.rgba, full, levels, fits)
+            assert psnr(res.rgba, full) >= levels[fits][0] - 0.5, (cam, psnr(res.rgba, full), fits, levels)
