@@ -52,6 +52,12 @@ class Image:
         """True when the last frame asked for no brick: the image is final at this view."""
         return self.stats.converged
 
+    @property
+    def settled(self) -> bool:
+        """True when the pool took nothing more: the image is the finest the pool holds for this
+        view (full detail where also ``converged``; else ``stats.complete_level`` says how deep)."""
+        return self.stats.settled
+
 
 class Pipeline:
     """Cache + producer + renderer for one ``.gvo`` file on one OpenCL device.
@@ -156,9 +162,10 @@ class Pipeline:
     ) -> Image:
         """Render ``width`` × ``height`` pixels.
 
-        By default frames are rendered until the image stops asking for bricks (converged)
-        or ``max_frames``; ``frames=N`` renders exactly N frames (a streaming preview: each
-        frame is complete, coarser where bricks have not arrived yet).
+        By default frames are rendered until the image stops asking for bricks (converged),
+        the pool can take no more (settled: the finest image it holds) or ``max_frames``;
+        ``frames=N`` renders exactly N frames (a streaming preview: each frame is complete,
+        coarser where bricks have not arrived yet).
         """
         # refused before the slots are read: a count below one used to render one frame anyway
         if frames is not None and frames < 1:

@@ -10,7 +10,7 @@ What lives on the device:
   the kernel filters itself (exact weights; no image support needed);
 - per slot, the zero-block mask of its brick (runtime/zero_blocks.py), computed on the host
   from the brick's density as it is staged (where rays use them: CPUs by default);
-- one timestamp per slot (the last frame that sampled it) and one request flag per node.
+- one timestamp per slot (the last frame that sampled it) and one request count per node.
 
 Replacement (runtime/replacement.py): before the first frame, the coarsest whole levels that
 fit in ``PRELOAD_SHARE`` of the pool (at most ``PRELOAD_BRICKS``; the coarsest level always)
@@ -419,7 +419,7 @@ class BrickCache:
         if not len(requested):
             return 0, 0, 0, 0
         order = self.replacement.serve_order(requested, counts)
-        want = order[[int(n) not in self.resident for n in order]]
+        want = order[~self.replacement.is_resident[order]]
         if max_uploads is not None:
             want = want[:max_uploads]
         if max_upload_bytes is not None:  # at least one brick a frame, or nothing would refine

@@ -69,6 +69,7 @@ class Replacement:
         self.slot_owner = np.full(capacity, -1, dtype=np.int64)  # node held by each slot
         self.slot_loaded = np.zeros(capacity, dtype=np.int64)  # frame each slot was filled
         self.resident: dict[int, int] = {}  # node -> slot
+        self.is_resident = np.zeros(len(parent), dtype=bool)
         self.resident_children = np.zeros(len(parent), dtype=np.int32)
 
     def serve_order(self, nodes: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -98,11 +99,13 @@ class Replacement:
         owner = int(self.slot_owner[slot])
         if owner >= 0:
             del self.resident[owner]
+            self.is_resident[owner] = False
             if self.parent[owner] >= 0:
                 self.resident_children[self.parent[owner]] -= 1
         self.slot_owner[slot] = node
         self.slot_loaded[slot] = frame
         self.resident[node] = slot
+        self.is_resident[node] = True
         if self.parent[node] >= 0:
             self.resident_children[self.parent[node]] += 1
         return owner
