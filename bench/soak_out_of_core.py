@@ -1,7 +1,7 @@
 """Soak: thousands of frames in one process, the camera flying from far away into the volume and
 back, through a pool of a tenth of the file's bricks.
 
-    python bench/soak_out_of_core.py [--device pocl|nvidia|P:D] [--frames 10000] [--size 32x32]
+    python bench/soak_out_of_core.py [--device pocl|nvidia|P:D] [--frames 10000] [--size 64x64]
                                      [--depth 5] [--file X.gvo] [--pool-share 0.1] [--json OUT]
 
 Each frame moves the camera a step along a loop (orbit distance 8 -> 1.1 -> 8, turning round
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default=None)
     ap.add_argument("--frames", type=int, default=10000)
-    ap.add_argument("--size", default="32x32", help="WxH (or one side)")
+    ap.add_argument("--size", default="64x64", help="WxH (or one side)")
     ap.add_argument("--depth", type=int, default=5, help="torus bake (ignored with --file)")
     ap.add_argument("--file", default=None, help="a .gvo file instead of the bake")
     ap.add_argument("--pool-share", type=float, default=0.1, help="pool size, a share of the file's bricks")
