@@ -57,7 +57,7 @@ except ImportError:
 
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.camera import Camera  # noqa: E402
-from gv.runtime.instances import Instance  # noqa: E402
+from gv.runtime.instances import Instance, InstanceArray  # noqa: E402
 from gv.runtime.presets import PRESETS, preset  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
 from gv.runtime.settings import RenderSettings  # noqa: E402
@@ -76,10 +76,17 @@ def model_matrix(rotation: np.ndarray, scale: float, translation) -> np.ndarray:
 
 def rotation(axis, angle: float) -> np.ndarray:
     """Rodrigues: the rotation by ``angle`` radians about ``axis``."""
-    k = np.asarray(axis, dtype=np.float64)
-    k = k / np.linalg.norm(k)
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
+    return rotations(np.asarray(axis, dtype=np.float64)[None], np.array([angle]))[0]
+
+
+def rotations(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rodrigues for (N, 3) axes and (N,) angles: (N, 3, 3)."""
+    k = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    kx = np.zeros((len(k), 3, 3))
+    kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    kx[:, 1, 0], kx[:, 2, 0], kx[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    sin, cos = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    return np.eye(3) + sin * kx + (1 - cos) * kx @ kx
 
 
 def framing_camera(centre, radius: float) -> Camera:
@@ -89,7 +96,7 @@ def framing_camera(centre, radius: float) -> Camera:
     return Camera(tuple(pos), tuple(centre), (0.0, 1.0, 0.0), FOV)
 
 
-def scene(count: int, centre: np.ndarray, half: float, seed: int = 1) -> tuple[list[Instance], Camera]:
+def scene(count: int, centre: np.ndarray, half: float, seed: int = 1) -> tuple[list[Instance] | InstanceArray, Camera]:
     """The instances of one case and the camera looking at them (object root cube: centre ± half)."""
     rng = np.random.default_rng(seed)
     shading = ("lit", "emissive")
@@ -105,15 +112,19 @@ def scene(count: int, centre: np.ndarray, half: float, seed: int = 1) -> tuple[l
             t = np.array([x, y, z]) - r @ centre
             inst.append(Instance(model_matrix(r, 1.0, t), color=PALETTE[k % 4], shading=shading[k % 2]))
         return inst, framing_camera((0.0, 0.0, 0.0), math.sqrt(3) * half + math.sqrt(3) * spacing)
-    side = math.ceil(math.sqrt(count))  # the forest: side x side trees on y = 0
+    side = math.ceil(math.sqrt(count))  # the forest: side x side trees on y = 0, as arrays
     spacing = 3.0 * half
-    inst = []
-    for k in range(count):
-        i, j = divmod(k, side)
-        s = rng.uniform(0.7, 1.3)
-        r = rotation((0, 1, 0), rng.uniform(0, 2 * math.pi)) @ rotation(rng.normal(size=3), rng.uniform(0, 0.2))
-        ground = np.array([(i + rng.uniform(-0.3, 0.3)) * spacing, s * half, (j + rng.uniform(-0.3, 0.3)) * spacing])
-        inst.append(Instance(model_matrix(r, s, ground - s * r @ centre), color=PALETTE[k % 4], shading=shading[k % 2]))
+    i, j = np.divmod(np.arange(count), side)
+    s = rng.uniform(0.7, 1.3, count)
+    spin = rotations(np.tile([0.0, 1.0, 0.0], (count, 1)), rng.uniform(0, 2 * math.pi, count))
+    r = spin @ rotations(rng.normal(size=(count, 3)), rng.uniform(0, 0.2, count))
+    jitter = rng.uniform(-0.3, 0.3, (count, 2))
+    ground = np.stack([(i + jitter[:, 0]) * spacing, s * half, (j + jitter[:, 1]) * spacing], axis=1)
+    matrices = np.tile(np.eye(4), (count, 1, 1))
+    matrices[:, :3, :3] = r * s[:, None, None]
+    matrices[:, :3, 3] = ground - s[:, None] * (r @ centre)
+    k = np.arange(count)
+    inst = InstanceArray.from_matrices(matrices, color=np.asarray(PALETTE)[k % 4], shading=[shading[x] for x in k % 2])
     extent = (side - 1) * spacing
     eye = (-0.08 * extent, 0.12 * extent + 4 * half, -0.08 * extent)
     target = (0.45 * extent, 0.0, 0.45 * extent)
