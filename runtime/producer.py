@@ -44,7 +44,8 @@ class Producer:
             try:
                 raw = self.gvo.raw_brick(brick)
             except GvoFormatError as exc:
-                log.warning("gv-render: brick %d (node %d) is unreadable, rendered as missing: %s", brick, node, exc)
+                say = log.debug if self.bad_nodes else log.warning  # one line; the count comes at the end
+                say("gv-render: brick %d (node %d) is unreadable, rendered as missing: %s", brick, node, exc)
                 self.bad_nodes.add(node)
                 self.first_error = self.first_error or exc
                 batch.bad.append(node)

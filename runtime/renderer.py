@@ -28,7 +28,7 @@ from gv.cl.volume import VOLUME_DTYPE, volume_record
 from gv.errors import GvInputError, GvoFormatError
 from gv.format.layout import NONE
 from gv.format.occupancy import occupied_bounds
-from gv.format.reader import GvoFile
+from gv.format.verify import open_checked
 from gv.runtime.cache import BrickCache
 from gv.runtime.camera import Camera
 from gv.runtime.compact import Compactor
@@ -142,7 +142,7 @@ class Renderer:
         if len(shape) != 2 or min(shape) < 1:
             raise GvInputError(f"local size {local_size}: two work-group sides of at least 1 pixel")
         self.ctx = ctx or get_context()
-        self.gvo = GvoFile(path)
+        self.gvo = open_checked(path)  # the tree's structure too, not only its ranges
         self.timer = KernelTimer(self.ctx.queue)
         try:
             self.cache = BrickCache(

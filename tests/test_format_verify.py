@@ -33,8 +33,10 @@ def good(tmp_path_factory) -> Path:
     return path
 
 
-def gv_bake_verify(path: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.tools.cli", "verify", str(path)], capture_output=True, text=True)
+def gv_bake_verify(path: Path, *options: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "gv.tools.cli", "verify", *options, str(path)], capture_output=True, text=True
+    )
 
 
 # damage(the undamaged file, nodes, bricks, header) edits the writable copies of the tables
@@ -82,7 +84,7 @@ def orphans(f, nodes, bricks, header) -> list[str]:
     parent = first((nodes["child"] != NONE) & (nodes["level"] == deepest - 1))
     child = int(nodes["child"][parent])
     nodes["child"][parent] = NONE
-    return [f"nodes[{child + k}] has 0 parents (expected exactly 1)" for k in range(5)]  # five listed per check
+    return [f"nodes[{child + k}] has 0 parents (expected exactly 1)" for k in range(8)]
 
 
 def shifted_tile(f, nodes, bricks, header) -> list[str]:
@@ -116,9 +118,13 @@ def overlapping_bricks(f, nodes, bricks, header) -> list[str]:
     fits = [i for i in range(j) if within(f, i, nodes["min"][node], nodes["max"][node])]
     assert fits, "no brick fits within the last brick's node bounds"
     i = fits[0]
+    freed = int(bricks["offset"][j]) + int(np.flatnonzero(np.frombuffer(f.stored_brick(j), np.uint8))[0])
     for name in ("offset", "stored_size", "crc", "codec"):
         bricks[name][j] = bricks[name][i]
-    return [f"bricks[{i}] and bricks[{j}] overlap in the data section"]
+    return [
+        f"bricks[{i}] and bricks[{j}] overlap in the data section",
+        f"byte {freed} in the data section, outside every brick is not zero",  # the bytes it left
+    ]
 
 
 def max_depth_too_deep(f, nodes, bricks, header) -> list[str]:
@@ -161,7 +167,11 @@ def test_verify_names_the_damage(good: Path, tmp_path: Path, damage) -> None:
     out = gv_bake_verify(path)
     assert out.returncode == EXIT_BAD_INPUT
     assert out.stdout == ""
-    assert out.stderr.splitlines() == [f"{path}: {problem}" for problem in expected]
+    more = f" (and {len(expected) - 1} more problem{'s' if len(expected) > 2 else ''}); -v lists them all"
+    assert out.stderr.splitlines() == [f"{path}: {expected[0]}" + (more if len(expected) > 1 else "")]
+    listed = gv_bake_verify(path, "-v")
+    assert listed.returncode == EXIT_BAD_INPUT
+    assert listed.stderr.splitlines() == [f"{path}: {problem}" for problem in expected]
 
 
 def test_undamaged_file_verifies_clean(good: Path, tmp_path: Path) -> None:

@@ -86,6 +86,11 @@ def run_verify(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"{args.file}: ok ({report.bricks_checked} bricks checked)")
         return EXIT_OK
-    for problem in report.problems:
-        print(f"{args.file}: {problem}", file=sys.stderr)
+    if args.verbose:
+        for problem in report.problems:
+            print(f"{args.file}: {problem}", file=sys.stderr)
+        if report.count > len(report.problems):
+            print(f"{args.file}: ... and {report.count - len(report.problems)} more not listed", file=sys.stderr)
+    else:
+        print(f"{args.file}: {report.summary()}" + ("; -v lists them all" if report.count > 1 else ""), file=sys.stderr)
     return EXIT_BAD_INPUT

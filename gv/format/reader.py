@@ -48,6 +48,11 @@ from gv.format.layout import (
 )
 
 MAX_PROVENANCE_BYTES = 16 << 20
+MAX_PROVENANCE_DEPTH = 64  # JSON nesting: deeper would overflow recursive readers (json, printing)
+# A zstd frame may ask for a window this large at most: above every raw brick size (34³ voxels of
+# 32 float32 components is 5 MiB), far below what a hostile frame could otherwise claim.
+MAX_ZSTD_WINDOW = 8 << 20
+F32_MAX = float(np.finfo(np.float32).max)
 
 
 def _field_offset(name: str) -> int:
@@ -103,7 +108,7 @@ class GvoFile:
         except BaseException:
             self.close()
             raise
-        self._decompressor = zstandard.ZstdDecompressor()
+        self._decompressor = zstandard.ZstdDecompressor(max_window_size=MAX_ZSTD_WINDOW)
         self._bad_bricks: set[int] = set()
 
     # -- errors -------------------------------------------------------------------------
@@ -198,6 +203,13 @@ class GvoFile:
             self._fail("origin", _field_offset("origin"), f"non-finite origin {origin.tolist()}")
         if not (np.isfinite(size) and size > 0):
             self._fail("size", _field_offset("size"), f"root size {size} must be finite and positive")
+        # The runtime works in float32: the whole cube must be representable there, with a size
+        # that does not round to zero.
+        corners = np.abs(np.concatenate([origin, origin + size]))
+        if not np.all(corners <= F32_MAX):
+            self._fail("origin", _field_offset("origin"), f"bounds {origin.tolist()} + {size} overflow float32")
+        if np.float32(size) <= 0 or not np.isfinite(np.float32(size)):
+            self._fail("size", _field_offset("size"), f"root size {size} is not a positive float32")
         self.origin = tuple(float(x) for x in origin)
         self.size = size
         self.node_dtype = node_record_dtype(self.layout.components)
@@ -275,11 +287,21 @@ class GvoFile:
         self._node_table_offset = node_off
         self._brick_table_offset = brick_off
         self._data_range = (data_off, data_off + data_size)
-        try:
-            self.provenance = json.loads(bytes(mm[prov_off : prov_off + prov_size]) or b"{}")
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            self._fail("provenance", prov_off, f"not valid JSON: {exc}")
+        self.provenance = self._parse_provenance(bytes(mm[prov_off : prov_off + prov_size]), prov_off)
         self._check_records()
+
+    def _parse_provenance(self, data: bytes, offset: int) -> dict:
+        try:
+            value = json.loads(data or b"{}")
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            self._fail("provenance", offset, f"not valid JSON: {exc}")
+        except RecursionError:  # the C parser's own guard, before the stack is at risk
+            self._fail("provenance", offset, f"JSON nested more than {MAX_PROVENANCE_DEPTH} deep")
+        if (depth := json_depth(value)) > MAX_PROVENANCE_DEPTH:
+            self._fail("provenance", offset, f"JSON nested {depth} deep, more than {MAX_PROVENANCE_DEPTH}")
+        if not isinstance(value, dict):
+            self._fail("provenance", offset, f"a JSON {type(value).__name__}, not an object")
+        return value
 
     def _node_fail(self, index: int, field: str, message: str) -> None:
         offset = self._node_table_offset + index * self.node_dtype.itemsize + field_offset(self.node_dtype, field)
@@ -369,6 +391,11 @@ class GvoFile:
         off = int(rec["offset"])
         return memoryview(self._mmap)[off : off + int(rec["stored_size"])]
 
+    def file_bytes(self) -> np.ndarray:
+        """The whole file as a read-only uint8 view of the mapping."""
+        assert self._mmap is not None
+        return np.frombuffer(self._mmap, dtype=np.uint8)
+
     def raw_brick(self, index: int) -> bytes:
         """Checksum-verified, decompressed bytes of one brick (raises GvoFormatError if bad)."""
         stored = self.stored_brick(index)
@@ -381,14 +408,31 @@ class GvoFile:
             )
         if int(rec["codec"]) == CODEC_NONE:
             return bytes(stored)
-        raw_size = int(rec["raw_size"])
+        return self._decode_zstd(index, stored, int(rec["raw_size"]))
+
+    def _decode_zstd(self, index: int, stored: memoryview, raw_size: int) -> bytes:
+        """One zstd frame decoded into at most ``raw_size`` + 1 bytes, whatever the frame claims:
+        the size in its header is checked first, and the stream decoder stops at the cap."""
         try:
-            raw = self._decompressor.decompress(stored, max_output_size=raw_size)
+            declared = zstandard.frame_content_size(stored)
+        except zstandard.ZstdError as exc:
+            self._brick_fail(index, "codec", f"not a zstd frame: {exc}")
+        if declared not in (raw_size, -1):  # -1: the frame does not say
+            self._brick_fail(index, "raw_size", f"the zstd frame declares {declared} bytes, expected {raw_size}")
+        parts: list[bytes] = []
+        got = 0
+        try:
+            with self._decompressor.stream_reader(stored, read_across_frames=False) as reader:
+                while got <= raw_size and (part := reader.read(raw_size + 1 - got)):
+                    parts.append(part)
+                    got += len(part)
         except zstandard.ZstdError as exc:
             self._brick_fail(index, "codec", f"zstd data does not decode: {exc}")
-        if len(raw) != raw_size:
-            self._brick_fail(index, "raw_size", f"decoded {len(raw)} bytes, expected {raw_size}")
-        return raw
+        if got > raw_size:
+            self._brick_fail(index, "raw_size", f"decodes to more than {raw_size} bytes")
+        if got != raw_size:
+            self._brick_fail(index, "raw_size", f"decoded {got} bytes, expected {raw_size}")
+        return parts[0] if len(parts) == 1 else b"".join(parts)
 
     def read_brick(self, index: int) -> dict[str, np.ndarray]:
         """One brick as {channel: float32 array (S, S, S, components)} indexed [z, y, x, c]."""
@@ -440,6 +484,18 @@ class GvoFile:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def json_depth(value: object) -> int:
+    """How deeply a parsed JSON value nests (a scalar: 0), found without recursion."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        children = item.values() if isinstance(item, dict) else item if isinstance(item, list) else None
+        if children is not None:
+            deepest = max(deepest, depth)
+            stack.extend((child, depth + 1) for child in children)
+    return deepest
 
 
 def open_gvo(path: str | os.PathLike[str]) -> GvoFile:
