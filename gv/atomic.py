@@ -5,13 +5,20 @@
 caller's block has finished writing it, so a failure at any point leaves the target as it
 was and no temporary file behind. In nested blocks every target is replaced only once the
 innermost block has finished: a failure while writing leaves all of them unchanged.
+A process killed while writing leaves its temporary file: the next write of the same target
+removes those older than STALE_TEMP_SECONDS (``remove_stale_temps``).
+``refuse_inputs_as_outputs`` and ``check_inside`` refuse, before any work, an output that
+would replace an input of the same run or land outside the folder it is allowed to write.
 """
 
 from __future__ import annotations
 
 import os
+import re
+import stat
 import tempfile
-from collections.abc import Iterator
+import time
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -36,6 +43,78 @@ def check_output_path(path: str | os.PathLike[str], what: str, *, make_folders: 
     return target
 
 
+STALE_TEMP_SECONDS = 3600.0  # a live writer appends far more often than this
+_TEMP_RANDOM = "[a-z0-9_]{8}"  # what tempfile.mkstemp puts between prefix and suffix
+
+
+def temp_name_pattern(target: Path) -> re.Pattern[str]:
+    """The names of the temporary files gv writes beside ``target``: ``.NAME.XXXXXXXX.tmp``
+    (gv/format/writer.py) or ``.NAME.XXXXXXXX`` + the target's suffix (``atomic_output``)."""
+    suffixes = {".tmp", target.suffix} - {""}
+    ends = "|".join(re.escape(s) for s in sorted(suffixes))
+    return re.compile(rf"\.{re.escape(target.name)}\.{_TEMP_RANDOM}(?:{ends})")
+
+
+def remove_stale_temps(path: str | os.PathLike[str], max_age: float = STALE_TEMP_SECONDS) -> list[Path]:
+    """Remove the temporary files that writes of ``path`` left when killed: only regular files
+    named as gv names them for this target, untouched for ``max_age`` seconds. Returns them."""
+    target = Path(path)
+    pattern = temp_name_pattern(target)
+    removed: list[Path] = []
+    now = time.time()
+    try:
+        entries = list(os.scandir(target.parent if str(target.parent) else "."))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not pattern.fullmatch(entry.name):
+            continue
+        try:
+            st = entry.stat(follow_symlinks=False)
+            if stat.S_ISREG(st.st_mode) and now - st.st_mtime > max_age:
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+        except OSError:
+            continue  # gone already, or not ours to remove
+    return removed
+
+
+def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """Whether two paths name one file: the same resolved path, or (both existing) one inode."""
+    pa, pb = Path(a), Path(b)
+    if pa.resolve() == pb.resolve():
+        return True
+    try:
+        return os.path.samefile(pa, pb)
+    except OSError:
+        return False
+
+
+def refuse_inputs_as_outputs(
+    outputs: Iterable[tuple[str, str | os.PathLike[str] | None]], inputs: Iterable[str | os.PathLike[str] | None]
+) -> None:
+    """A GvInputError if an output (``(what, path)`` pairs) is an input of the same run, or two
+    outputs are one file: to call before any work, so that no input is lost. None (an
+    optional output or input not given) is skipped."""
+    outs = [(what, out) for what, out in outputs if out is not None]
+    ins = [Path(p) for p in inputs if p is not None]
+    for i, (what, out) in enumerate(outs):
+        for source in ins:
+            if same_file(out, source):
+                raise GvInputError(f"{what}: {out} is an input of this run; it would be overwritten")
+        for other, earlier in outs[:i]:
+            if same_file(out, earlier):
+                raise GvInputError(f"{what}: {out} is also {other}; give each output its own path")
+
+
+def check_inside(path: str | os.PathLike[str], root: str | os.PathLike[str], what: str, hint: str = "") -> Path:
+    """``path`` if it resolves inside the folder ``root``, else a GvInputError naming ``what``."""
+    resolved, folder = Path(path).resolve(), Path(root).resolve()
+    if not resolved.is_relative_to(folder):
+        raise GvInputError(f"{what}: {path} is outside {folder}{hint}")
+    return Path(path)
+
+
 @contextmanager
 def atomic_output(path: str | os.PathLike[str]) -> Iterator[Path]:
     """A temporary file beside ``path`` to write, renamed over ``path`` when the block ends
@@ -45,6 +124,7 @@ def atomic_output(path: str | os.PathLike[str]) -> Iterator[Path]:
     folder = target.parent
     if not folder.is_dir():
         raise GvInputError(f"output folder {folder} does not exist")
+    remove_stale_temps(target)
     try:
         fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=folder)
     except OSError as exc:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gv.atomic import check_inside, refuse_inputs_as_outputs
 from gv.cl.device import GvContext, get_context
 from gv.errors import GvInputError
 from gv.pipelines.scene import MeshSpec, Scene
@@ -64,12 +65,27 @@ def output_depth(scene: Scene, camera: Camera, ray_distance: np.ndarray) -> np.n
     return depthconv.from_eye(eye, convention, near=scene.render.near, far=scene.render.far).astype(np.float32)
 
 
-def output_images(scene: Scene, base: Path) -> list[tuple[Path, bool]]:
+def scene_inputs(scene: Scene, base: Path) -> list[Path]:
+    """The files a scene reads: its volumes and mesh files."""
+    return [base / v.file for v in scene.volume] + [base / m.file for m in scene.mesh if m.file is not None]
+
+
+def output_images(
+    scene: Scene, base: Path, root: Path | None = None, inputs: tuple[Path, ...] = ()
+) -> list[tuple[Path, bool]]:
     """(path, with depth) of the output image, then of the PNG if any; refused before any
-    rendering if they cannot be written. Each is written atomically, missing folders made."""
+    rendering if they cannot be written, lie outside ``root`` (default: ``base``, the scene's
+    folder: a scene file may come from someone else), are one file, or are an input (the
+    scene's files, ``inputs``). Each is written atomically, missing folders made."""
     wanted = [("output.image", scene.output.image, True)]
     if scene.output.png:
         wanted.append(("output.png", scene.output.png, False))
+    hint = " (gv-render scene --output-root allows another folder)"
+    for key, value, _ in wanted:
+        check_inside(base / value, base if root is None else root, f"'{key}' {value}", hint)
+    refuse_inputs_as_outputs(
+        [(f"'{key}' {value}", base / value) for key, value, _ in wanted], [*scene_inputs(scene, base), *inputs]
+    )
     return [
         (
             check_image_output(base / value, f"'{key}' {value}", make_folders=True),
@@ -85,10 +101,13 @@ def render_scene(
     *,
     device: str | GvContext | None = None,
     progress: Callable[[str], None] | None = None,
+    output_root: Path | None = None,
+    scene_file: Path | None = None,
 ) -> dict:
-    """Render and write the outputs; returns a summary (outputs, frames, seconds)."""
+    """Render and write the outputs; returns a summary (outputs, frames, seconds). Outputs go
+    only under ``output_root`` (default: ``base``); ``scene_file`` is never overwritten."""
     t0 = time.perf_counter()
-    images = output_images(scene, base)
+    images = output_images(scene, base, output_root, (scene_file,) if scene_file else ())
     ctx = device if isinstance(device, GvContext) else get_context(device)
     camera = scene_camera(scene)
     w, h = scene.render.width, scene.render.height

@@ -15,6 +15,7 @@ import math
 import sys
 from collections.abc import Sequence
 
+from gv.atomic import refuse_inputs_as_outputs
 from gv.cl.device import choose_device, get_context, list_devices
 from gv.cli_common import make_parser, run
 from gv.errors import EXIT_OK, GvInputError
@@ -139,6 +140,7 @@ def run_render(args: argparse.Namespace) -> int:
 
     if args.output is not None:  # before the render: a missing folder must not cost one
         check_image_output(args.output, f"-o {args.output}")
+        refuse_inputs_as_outputs([(f"-o {args.output}", args.output)], [args.file])  # gv/atomic.py
     if args.frames is not None and args.frames < 1:
         raise GvInputError(f"--frames {args.frames}: must be at least 1")
     if args.max_frames < 1:

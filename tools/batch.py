@@ -37,7 +37,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from gv.atomic import check_output_path, write_text
+from gv.atomic import check_output_path, refuse_inputs_as_outputs, write_text
 from gv.errors import GvInputError, GvoFormatError
 from gv.format.reader import GvoFile
 from gv.params import error_at, read_toml
@@ -94,8 +94,9 @@ class AssetResult:
     error: str | None = None
 
 
-def load_manifest(path: str | os.PathLike[str]) -> Manifest:
-    """Parse and check a manifest; errors name the file, the key and its line."""
+def load_manifest(path: str | os.PathLike[str], output_root: str | os.PathLike[str] | None = None) -> Manifest:
+    """Parse and check a manifest; errors name the file, the key and its line. A manifest may
+    come from someone else: its outputs go only under ``output_root`` (default: its own folder)."""
     path = Path(path)
     data, text = read_toml(path, "manifest")
 
@@ -113,6 +114,9 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
     jobs = batch.get("jobs", 1)
     if not isinstance(output, str) or not output:
         fail("batch.output", "must be a folder name")
+    root = Path(output_root) if output_root is not None else path.parent
+    if isinstance(output, str) and output and not (path.parent / output).resolve().is_relative_to(root.resolve()):
+        fail("batch.output", f"{output!r} is outside {root.resolve()} (gv-bake batch --output-root allows another)")
     if not isinstance(jobs, int) or isinstance(jobs, bool) or not 1 <= jobs <= 256:
         fail("batch.jobs", "must be an integer in 1..256")
     raw_assets = data.get("asset", [])
@@ -295,9 +299,16 @@ def run_batch(
     return [results[a.name] for a in manifest.assets]
 
 
-def check_summary(path: Path) -> Path:
+def check_summary(path: Path, manifest: Manifest | None = None) -> Path:
     """``path``, or a GvInputError if the summary could not be written there (its folder is
-    missing, or it is a folder): to call before baking, so that a typo costs no bake."""
+    missing, or it is a folder) or is an input of the batch (the manifest, an asset's files):
+    to call before baking, so that a typo costs no bake."""
+    if manifest is not None:
+        base = manifest.path.parent
+        inputs = [manifest.path, *(base / a.input for a in manifest.assets if a.input)]
+        options = [base / str(v) for a in manifest.assets for _, v in a.options if isinstance(v, str)]
+        inputs += [p for p in options if p.is_file()]
+        refuse_inputs_as_outputs([(f"--summary {path}", path)], inputs)
     return check_output_path(path, "--summary", make_folders=False)
 
 

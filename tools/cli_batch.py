@@ -23,6 +23,11 @@ def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser)
     p.add_argument("manifest", help="manifest .toml")
     p.add_argument("--jobs", type=int, default=None, help="parallel bakes (default: the manifest's batch.jobs)")
     p.add_argument("--summary", default=None, help=f"JSON summary path (default: OUTPUT/{SUMMARY_NAME})")
+    p.add_argument(
+        "--output-root",
+        default=None,
+        help="folder the manifest's batch.output must lie in (default: the manifest's own folder)",
+    )
     p.set_defaults(func=run)
 
 
@@ -41,12 +46,12 @@ def _printer(quiet: bool):
 
 
 def run(args: argparse.Namespace) -> int:
-    manifest = load_manifest(args.manifest)
+    manifest = load_manifest(args.manifest, output_root=args.output_root)
     if args.jobs is not None and args.jobs < 1:
         raise GvInputError(f"--jobs must be at least 1, not {args.jobs}")
     summary = Path(args.summary) if args.summary else manifest.output / SUMMARY_NAME
     if args.summary:  # the default folder is made by the batch itself
-        check_summary(summary)  # before any bake: a bad path wastes no work
+        check_summary(summary, manifest)  # before any bake: a bad path wastes no work
     results = run_batch(manifest, jobs=args.jobs, device=args.device, progress=_printer(args.quiet))
     write_summary(results, summary)
     failed = [r for r in results if r.status == "failed"]

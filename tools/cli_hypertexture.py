@@ -12,7 +12,7 @@ import argparse
 import json
 import sys
 
-from gv.atomic import check_output_path, write_text
+from gv.atomic import check_output_path, refuse_inputs_as_outputs, write_text
 from gv.cli_common import HelpFormatter
 from gv.errors import EXIT_OK, GvInputError
 from gv.params import from_dict, load_toml, to_dict
@@ -154,6 +154,7 @@ def run_hypertexture(args: argparse.Namespace) -> int:
     # both outputs are checked before the bake: a missing folder must not cost one
     out = check_output_path(args.output, f"-o {args.output}")
     report_path = check_output_path(args.json, f"--json {args.json}") if args.json else None
+    refuse_inputs_as_outputs([("-o", out), ("--json", report_path)], [args.config])
     summary = bake(get_context(args.device), params, out, depth=depth, codec=args.codec, progress=_Progress(args.quiet))
     # what the bake skipped against a dense bake of the same depth, from its own counts
     report = summary.as_dict() | {"against_dense": bake_report(summary, params)}

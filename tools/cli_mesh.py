@@ -11,6 +11,7 @@ import resource
 import time
 from pathlib import Path
 
+from gv.atomic import refuse_inputs_as_outputs
 from gv.cli_common import HelpFormatter
 from gv.errors import EXIT_OK, GvInputError
 from gv.tools import csg_recipe  # light: the recipe's documentation is the command's help
@@ -146,6 +147,8 @@ def run_mesh(args: argparse.Namespace) -> int:
     from gv.tools.mesh_repair import repair
 
     t0 = time.perf_counter()
+    inputs = [args.input, *([args.hypertexture] if args.hypertexture else [])]
+    refuse_inputs_as_outputs([(f"-o {args.output}", args.output)], inputs)
     mesh = load_mesh(args.input)
     fixed = repair(mesh.vertices, mesh.faces, merge_tolerance=args.merge_tolerance, max_hole=args.max_hole)
     _say(args, f"{args.input}: {len(mesh.vertices)} vertices, {len(mesh.faces)} faces, colour: {mesh.colour_kind}")
@@ -187,6 +190,8 @@ def run_csg(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     recipe = csg_recipe.load_recipe(args.recipe)
+    meshes = [s.path for s in recipe.solids.values() if isinstance(s, csg_recipe.MeshSolid)]
+    refuse_inputs_as_outputs([(f"-o {args.output}", args.output)], [args.recipe, *meshes])
     colours: dict[int, tuple] = {}
     solid, log = build(recipe, merge_tolerance=args.merge_tolerance, max_hole=args.max_hole, colours=colours)
     vertices, faces = manifold_arrays(solid)

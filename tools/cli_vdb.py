@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from gv.atomic import refuse_inputs_as_outputs
 from gv.cli_common import HelpFormatter
 from gv.errors import EXIT_OK
 
@@ -46,6 +47,7 @@ def run_vdb(args: argparse.Namespace) -> int:
     from gv.tools.vdb_bake import bake_vdb
 
     t0 = time.perf_counter()
+    refuse_inputs_as_outputs([(f"-o {args.output}", args.output)], [args.input])
     path, pyr = bake_vdb(args.input, args.output, grid=args.grid, brick_res=args.brick_res, codec=args.codec)
     if not args.quiet:
         kind = "level set" if pyr.src.level_set else "fog volume"
@@ -62,6 +64,7 @@ def run_export(args: argparse.Namespace) -> int:
     from gv.tools.vdb_export import export_level
 
     t0 = time.perf_counter()
+    refuse_inputs_as_outputs([(f"-o {args.output}", args.output)], [args.input])
     s = export_level(args.input, args.output, args.level, surface=args.surface)
     if not args.quiet:
         print(

@@ -20,7 +20,7 @@ from types import TracebackType
 import numpy as np
 import zstandard
 
-from gv.atomic import fsync_dir, umask
+from gv.atomic import fsync_dir, remove_stale_temps, umask
 from gv.errors import GvError, GvInputError
 from gv.format.channels import BrickLayout
 from gv.format.layout import (
@@ -76,6 +76,7 @@ class GvoWriter:
         folder = self.path.parent if str(self.path.parent) else Path(".")
         if not folder.is_dir():
             raise GvInputError(f"output folder {folder} does not exist")
+        remove_stale_temps(self.path)  # those a killed bake of this target left
         fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=folder)
         self._tmp_path = Path(tmp)
         os.chmod(self._tmp_path, 0o666 & ~umask())  # mkstemp's 0600 would survive the rename
