@@ -62,6 +62,12 @@ PRIMITIVES = ("cube", "sphere", "cylinder")
 SHADING = ("emissive", "lit")
 
 
+def check_colour(rgb: tuple[float, ...]) -> None:
+    """Colours multiply light: finite and not negative (an infinite one fills an image with Inf)."""
+    if not all(math.isfinite(c) and c >= 0 for c in rgb):
+        raise GvInputError(f"color must be finite and >= 0, not {list(rgb)}")
+
+
 @dataclass(frozen=True)
 class Transform:
     translate: Vec3 = (0.0, 0.0, 0.0)
@@ -119,6 +125,7 @@ class MeshSpec:
             raise GvInputError(f"primitive {self.primitive!r} is not one of {', '.join(PRIMITIVES)}")
         if not all(math.isfinite(s) and s > 0 for s in self.size):
             raise GvInputError(f"size must be positive, not {self.size}")
+        check_colour(self.color)
 
 
 @dataclass(frozen=True)
@@ -133,6 +140,8 @@ class InstanceSpec:
             raise GvInputError(f"shading {self.shading!r} is not one of {', '.join(SHADING)}")
         if not (math.isfinite(self.opacity) and self.opacity >= 0):
             raise GvInputError(f"opacity must be finite and >= 0, not {self.opacity}")
+        if self.color is not None:
+            check_colour(self.color)
 
 
 @dataclass(frozen=True)
@@ -154,6 +163,11 @@ class RenderSpec:
     allow_bad_bricks: bool = False  # write the image even if bricks fail to read (drawn as missing)
 
     def __post_init__(self) -> None:
+        from gv.runtime.renderer import check_image_size  # with the renderer's limits
+
+        check_image_size(self.width, self.height)
+        if not (math.isfinite(self.cache_mb) and self.cache_mb > 0):
+            raise GvInputError(f"cache_mb must be finite and > 0, not {self.cache_mb}")
         if self.filter not in FILTERS:
             raise GvInputError(f"filter must be one of {', '.join(FILTERS)}, not {self.filter!r}")
         if self.frames is not None and self.frames < 1:

@@ -283,7 +283,8 @@ class BrickCache:
         else:
             raise GvInputError("give a cache size in MB or in bricks")
         if cap < 1:
-            raise GvInputError(f"a cache of {cache_mb} MB holds no brick of {self.brick_device_bytes()} bytes")
+            given = f"{cache_bricks} bricks" if cache_bricks is not None else f"{cache_mb} MB"  # the size given
+            raise GvInputError(f"a cache of {given} holds no brick of {self.brick_device_bytes()} bytes")
         # never more slots than bricks in the file (one spare avoids a zero-sized pool)
         cap = min(cap, max(1, len(self.gvo.bricks)))
         limit = self.ctx.device.max_mem_alloc_size // self.brick_device_bytes()

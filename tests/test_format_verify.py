@@ -163,7 +163,8 @@ def test_verify_names_the_damage(good: Path, tmp_path: Path, damage) -> None:
     report = verify(str(path))
     assert report.problems == expected
     with GvoFile(path) as f:
-        assert report.bricks_checked == len(f.bricks)  # every brick still reads
+        # every brick still reads; one whose bytes another brick has is not decoded twice
+        assert report.bricks_checked == len(f.bricks) - (damage is overlapping_bricks)
     out = gv_bake_verify(path)
     assert out.returncode == EXIT_BAD_INPUT
     assert out.stdout == ""

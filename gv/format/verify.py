@@ -180,11 +180,25 @@ def check_padding(f: GvoFile, report: VerifyReport) -> None:
             report.add(f"byte {at} {where} is not zero")
 
 
+def _sharing_bytes(f: GvoFile) -> np.ndarray:
+    """For each brick, whether its stored bytes overlap those of a brick stored before it."""
+    order = np.argsort(f.bricks["offset"], kind="stable")
+    starts = f.bricks["offset"][order].astype(np.int64)
+    ends = starts + f.bricks["stored_size"][order].astype(np.int64)
+    reach = np.maximum.accumulate(ends)  # how far the bricks so far extend
+    shared = np.zeros(len(order), dtype=bool)
+    shared[order[1:]] = starts[1:] < reach[:-1]
+    return shared
+
+
 def _bricks(f: GvoFile, report: VerifyReport, progress: Callable[[int, int], None] | None) -> None:
     nodes = f.nodes
     slices = f.layout.component_slices()
     total = len(f.bricks)
+    shared = _sharing_bytes(f)
     for b in range(total):
+        if shared[b]:
+            continue  # reported as overlapping; decoding shared bytes again and again is a bomb of its own
         try:
             voxels = f.read_brick(b)
         except GvoFormatError as exc:
