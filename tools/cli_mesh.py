@@ -104,6 +104,7 @@ def _bake(args: argparse.Namespace, vertices, faces, colour_mesh, tool: str, sou
     from gv.tools.mesh_bake import bake_mesh
 
     depth = 5 if args.depth is None else args.depth
+    check_scale(vertices, faces, args.brick_res, depth)
     params = {
         **source,
         "depth": depth,
@@ -135,6 +136,36 @@ def _bake(args: argparse.Namespace, vertices, faces, colour_mesh, tool: str, sou
         f"in {time.perf_counter() - t0:.2f} s, peak memory {peak:.0f} MiB",
     )
     return EXIT_OK
+
+
+# OpenVDB (10.0) refuses a linear transform whose determinant is below 3e-15: voxels under
+# 1.44e-5 units (measured), which the distance field of every level needs.
+MIN_VOXEL = 1.5e-5
+
+
+def check_scale(vertices, faces, brick_res: int, depth: int) -> None:
+    """Refuse, before baking, a mesh too small for its finest voxels, too large to draw, or
+    enclosing less than one finest voxel (an open surface closed flat, such as a quad)."""
+    from gv.format.verify import MAX_DRAWN_EXTENT
+    from gv.tools.mesh_bake import bounding_cube
+    from gv.tools.mesh_repair import signed_volume
+    from gv.tools.mesh_sdf import level_voxel_size
+
+    origin, size = bounding_cube(vertices, brick_res)
+    finest = level_voxel_size(size, brick_res, depth)
+    if finest < MIN_VOXEL:
+        raise GvInputError(
+            f"the mesh is {size:.3g} across: at depth {depth} its voxels would be {finest:.3g}, below OpenVDB's "
+            f"smallest ({MIN_VOXEL:g}); scale the mesh up or lower --depth"
+        )
+    if float(abs(origin).max()) + size > MAX_DRAWN_EXTENT:
+        raise GvInputError(f"the mesh reaches {float(abs(origin).max()) + size:.3g} from 0, too far to draw in float32")
+    volume = abs(signed_volume(vertices, faces))
+    if volume < finest**3:
+        raise GvInputError(
+            f"the mesh encloses a volume of {volume:.3g}, less than one voxel ({finest:.3g} across) at depth "
+            f"{depth}: an open or flat surface has no inside to fill"
+        )
 
 
 def _peak_mib() -> float:

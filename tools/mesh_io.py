@@ -9,6 +9,7 @@ UVs. File colours are sRGB; the octree stores linear colour (docs/FILESPEC.md).
 
 from __future__ import annotations
 
+import io
 import logging
 import os
 from dataclasses import dataclass
@@ -74,12 +75,31 @@ def _load_trimesh(path: Path) -> trimesh.Trimesh:
         raise GvInputError(f"{path}: unknown mesh format {path.suffix!r} (known: {', '.join(SUFFIXES)})")
     try:
         # process=False: keep the file's vertices (and their UVs and colours) as they are.
-        loaded = trimesh.load_mesh(str(path), process=False)
+        # trimesh.load gives a single mesh as it is; load_mesh would copy it through a scene,
+        # which needs scipy for face colours.
+        loaded = trimesh.load(*_source(path), process=False)
+        if isinstance(loaded, trimesh.Scene):  # several objects: one mesh of them all
+            loaded = loaded.to_mesh()
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise GvInputError(f"{path}: cannot read the mesh ({type(exc).__name__}: {exc})") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise GvInputError(f"{path}: holds no triangles")
     return loaded
+
+
+def _source(path: Path) -> tuple:
+    """trimesh.load's arguments for ``path``. A text format that is not UTF-8 (a Latin-1
+    comment) is handed over re-encoded, as trimesh would otherwise guess its encoding with
+    charset_normalizer, which gv does not need; its material files are still found beside it."""
+    suffix = path.suffix.lower()
+    if suffix in (".obj", ".off"):
+        raw = path.read_bytes()
+        try:
+            raw.decode("utf-8")
+        except UnicodeDecodeError:
+            text = io.BytesIO(raw.decode("latin-1").encode("utf-8"))
+            return (text, suffix[1:], trimesh.resolvers.FilePathResolver(str(path)))
+    return (str(path),)
 
 
 def _texture_image(visual: trimesh.visual.TextureVisuals) -> np.ndarray | None:

@@ -107,7 +107,8 @@ def repair(vertices: np.ndarray, faces: np.ndarray, *, merge_tolerance: float = 
         raise GvInputError(
             f"the mesh is not closed after repair: {open_edges} open boundary edges "
             f"(length {boundary_length(v, f):.4g}, bounding-box diagonal {diag:.4g}, "
-            f"{int(topo['number_holes'])} holes larger than {max_hole} edges), {nonmanifold} non-manifold edges"
+            f"{int(topo['number_holes'])} holes left open: larger than {max_hole} edges or not fillable), "
+            f"{nonmanifold} non-manifold edges"
         )
     if len(f) == 0:
         raise GvInputError("the mesh has no faces left after repair")

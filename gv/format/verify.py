@@ -27,9 +27,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gv.errors import GvoFormatError
-from gv.format.layout import BRICK, EMPTY, HEADER_SIZE, NONE, TERMINAL, VERSION
+from gv.format.layout import BRICK, EMPTY, HEADER_DTYPE, HEADER_SIZE, NONE, TERMINAL, VERSION, field_offset
 from gv.format.reader import GvoFile
 
+# The renderer's float32 ray arithmetic: a sphere baked 1e21 across is drawn right, 1e22
+# across only in part and 1e23 not at all (PoCL), so files beyond this are refused for drawing.
+MAX_DRAWN_EXTENT = 1e20
 MAX_LISTED = 1000  # problems kept word for word; the rest are only counted
 ZERO_CHECK_CHUNK = 1 << 20  # bytes looked at per step when checking that padding is zero
 
@@ -234,6 +237,10 @@ def open_checked(path: str | os.PathLike[str]) -> GvoFile:
     tree that is not one is refused (GvoFormatError, exit code 2) rather than drawn."""
     f = GvoFile(path)
     try:
+        reach = max(abs(c) for c in f.origin) + f.size
+        if reach > MAX_DRAWN_EXTENT:
+            message = f"the cube reaches {reach:.3g} from 0, beyond {MAX_DRAWN_EXTENT:g}: too far to draw"
+            raise GvoFormatError(str(path), "size", field_offset(HEADER_DTYPE, "size"), message)
         report = VerifyReport(str(path))
         check_tables(f, report)
         if not report.ok:
