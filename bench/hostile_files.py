@@ -43,14 +43,15 @@ def make_files(folder: Path) -> dict[str, Path]:
     with GvoFile(good) as f:
         n = len(f.bricks)
     gib = (1 << 30) // RLE_BLOCK_MAX  # RLE blocks of 1 GiB
+    bombs = range(min(8, n))
     return {
         "legitimate (depth 3, 8^3 bricks)": good,
         "one frame claiming 2^62 bytes": rebuild(good, folder / "claims.gvo", stored={0: declared_bomb()}),
         "8 bricks of 1 GiB, size declared": rebuild(
-            good, folder / "declared.gvo", stored={b: zstd_rle_frame(gib, declared=gib * RLE_BLOCK_MAX) for b in range(min(8, n))}
+            good, folder / "declared.gvo", stored={b: zstd_rle_frame(gib, declared=gib * RLE_BLOCK_MAX) for b in bombs}
         ),
         "8 bricks of 1 GiB, size undeclared": rebuild(
-            good, folder / "undeclared.gvo", stored={b: zstd_rle_frame(gib, declared=None) for b in range(min(8, n))}
+            good, folder / "undeclared.gvo", stored={b: zstd_rle_frame(gib, declared=None) for b in bombs}
         ),
         "provenance of 1,500 nested [": rebuild(good, folder / "nested.gvo", provenance=b"[" * 1500 + b"]" * 1500),
     }

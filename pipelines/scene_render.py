@@ -8,6 +8,7 @@ rays enter them.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,6 +25,8 @@ from gv.runtime.image_io import check_image_output, write_image
 from gv.runtime.instances import Instance
 from gv.runtime.renderer import Renderer
 from gv.runtime.triangles import TriangleMesh, TriangleScene
+
+log = logging.getLogger("gv.pipelines")
 
 
 def scene_camera(scene: Scene) -> Camera:
@@ -62,7 +65,20 @@ def output_depth(scene: Scene, camera: Camera, ray_distance: np.ndarray) -> np.n
     eye = np.where(np.isfinite(ray_distance), eye, np.inf)
     if convention in ("eye", "exr"):
         return eye.astype(np.float32)
-    return depthconv.from_eye(eye, convention, near=scene.render.near, far=scene.render.far).astype(np.float32)
+    near, far = scene.render.near, scene.render.far
+    depth = depthconv.from_eye(eye, convention, near=near, far=far).astype(np.float32)
+    cleared = depthconv.from_eye(np.array([np.inf]), convention, near=near, far=far).astype(np.float32)[0]
+    lost = int(np.count_nonzero((eye < far) & (depth == cleared)))
+    if lost:  # float32 holds ~7 digits: with far/near huge, near surfaces round to "nothing there"
+        log.warning(
+            "output.depth %r with near %g and far %g cannot hold %d pixels' depths in float32: they read as "
+            "nothing there; raise render.near",
+            convention,
+            near,
+            far,
+            lost,
+        )
+    return depth
 
 
 def scene_inputs(scene: Scene, base: Path) -> list[Path]:

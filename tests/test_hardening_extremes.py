@@ -3,8 +3,10 @@ result; never exit 1, a traceback, Inf in an image or a silently empty bake."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_hardening_files import CUBE_OBJ
 from test_output_safety import NO_DEVICE, one_line_exit_2, run_cli
@@ -12,6 +14,8 @@ from test_output_safety import NO_DEVICE, one_line_exit_2, run_cli
 from gv.errors import GvoFormatError
 from gv.format.reader import GvoFile
 from gv.format.verify import MAX_DRAWN_EXTENT, open_checked
+from gv.pipelines.scene import load_scene
+from gv.pipelines.scene_render import output_depth, scene_camera
 from gv.tools.mesh_io import load_mesh
 from gv.tools.sample import bake_sphere
 
@@ -91,3 +95,15 @@ def test_cache_bricks_zero_names_the_value_given(tmp_path: Path) -> None:
     path = bake_sphere(tmp_path / "s.gvo", depth=1, brick_res=4)
     out = run_cli("gv.runtime.cli", str(path), "--cache-bricks", "0", "--width", "8", "--height", "8")
     one_line_exit_2(out, "a cache of 0 bricks holds no brick")
+
+
+@pytest.mark.parametrize("near, warned", [(1e-8, True), (0.01, False)])
+def test_gl_depth_warns_when_float32_cannot_hold_it(caplog, near: float, warned: bool) -> None:
+    scene, _ = load_scene({"render": {"width": 4, "height": 4, "near": near, "far": 10.0}, "output": {"depth": "gl"}})
+    ray = np.full((4, 4), 4.0, dtype=np.float32)
+    ray[0, 0] = np.inf  # nothing there: no warning for it
+    with caplog.at_level(logging.WARNING, logger="gv.pipelines"):
+        depth = output_depth(scene, scene_camera(scene), ray)
+    assert (depth[1, 1] == 1.0) == warned  # every surface read as the far plane
+    messages = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert messages == [] if not warned else len(messages) == 1 and "cannot hold 15 pixels' depths" in messages[0]

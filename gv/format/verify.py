@@ -21,7 +21,7 @@ not one.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,12 +53,12 @@ class VerifyReport:
         if len(self.problems) < MAX_LISTED:
             self.problems.append(message)
 
-    def add_each(self, indices: Iterable[int], message: Callable[[int], str]) -> None:
+    def add_each(self, indices: np.ndarray, message: Callable[[int], str]) -> None:
         """One problem per index; messages are only formatted for those that will be listed."""
-        for i in np.asarray(list(indices) if not isinstance(indices, np.ndarray) else indices, dtype=np.int64):
-            self.count += 1
-            if len(self.problems) < MAX_LISTED:
-                self.problems.append(message(int(i)))
+        hits = np.asarray(indices, dtype=np.int64).reshape(-1)
+        room = max(0, MAX_LISTED - len(self.problems))
+        self.problems.extend(message(int(i)) for i in hits[:room])
+        self.count += len(hits)
 
     def summary(self) -> str:
         """The first problem, and how many more there are: one line."""
