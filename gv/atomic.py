@@ -79,14 +79,21 @@ def remove_stale_temps(path: str | os.PathLike[str], max_age: float = STALE_TEMP
     return removed
 
 
+def check_path_text(text: str, what: str) -> str:
+    """``text`` if it can name a file, else a GvInputError naming ``what``: a file (a scene, a
+    manifest) may spell any string, but no system takes a NUL byte in a name, and control
+    characters (a newline) would break the one-line messages that name it."""
+    if not text or any(ord(c) < 0x20 or ord(c) == 0x7F for c in text):
+        raise GvInputError(f"{what}: {text!r} is not a file name (empty, or a control character in it)")
+    return text
+
+
 def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
     """Whether two paths name one file: the same resolved path, or (both existing) one inode."""
     pa, pb = Path(a), Path(b)
-    if pa.resolve() == pb.resolve():
-        return True
     try:
-        return os.path.samefile(pa, pb)
-    except OSError:
+        return pa.resolve() == pb.resolve() or os.path.samefile(pa, pb)
+    except (OSError, ValueError):  # a name no file can have (NUL), or one not there
         return False
 
 

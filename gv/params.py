@@ -254,7 +254,8 @@ def from_dict(cls: type[T], data: dict[str, Any], source: str = "<dict>", prefix
     hints = typing.get_type_hints(cls)
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise GvInputError(f"{source}: unknown key '{prefix}{unknown[0]}' (known: {', '.join(sorted(fields))})")
+        # repr: a quoted TOML key may hold a newline, which would split the one-line error
+        raise GvInputError(f"{source}: unknown key {prefix + unknown[0]!r} (known: {', '.join(sorted(fields))})")
     kwargs = {}
     for name, field in fields.items():
         key = prefix + name

@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from gv.atomic import check_path_text
 from gv.errors import GvInputError
 from gv.params import error_keys, from_dict, line_of, read_toml
 from gv.runtime.depth import CONVENTIONS, check_near_far
@@ -121,6 +122,8 @@ class MeshSpec:
     def __post_init__(self) -> None:
         if (self.file is None) == (self.primitive is None):
             raise GvInputError("a mesh needs exactly one of 'file' or 'primitive'")
+        if self.file is not None:
+            check_path_text(self.file, "file")
         if self.primitive is not None and self.primitive not in PRIMITIVES:
             raise GvInputError(f"primitive {self.primitive!r} is not one of {', '.join(PRIMITIVES)}")
         if not all(math.isfinite(s) and s > 0 for s in self.size):
@@ -148,6 +151,9 @@ class InstanceSpec:
 class VolumeSpec:
     file: str
     instance: tuple[InstanceSpec, ...] = (InstanceSpec(),)
+
+    def __post_init__(self) -> None:
+        check_path_text(self.file, "file")
 
 
 @dataclass(frozen=True)
@@ -183,6 +189,9 @@ class OutputSpec:
     depth: str = "ray"
 
     def __post_init__(self) -> None:
+        check_path_text(self.image, "image")
+        if self.png is not None:
+            check_path_text(self.png, "png")
         if self.depth not in CONVENTIONS:
             raise GvInputError(f"depth convention {self.depth!r} is not one of {', '.join(CONVENTIONS)}")
 

@@ -82,6 +82,6 @@ class RenderSettings:
         check("max_level", self.max_level is None or 0 <= self.max_level <= 16, "must be in 0..16")
         check("max_uploads", self.max_uploads is None or self.max_uploads >= 1, "must be >= 1")
         if self.light is not None:
-            n = math.sqrt(sum(float(c) ** 2 for c in self.light))
+            n = math.hypot(*(float(c) for c in self.light))  # no overflow for a component of 1e300
             check("light", finite(n) and n > 0, "must be a non-zero finite direction")
             object.__setattr__(self, "light", tuple(float(c) / n for c in self.light))

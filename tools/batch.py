@@ -112,7 +112,7 @@ def load_manifest(path: str | os.PathLike[str], output_root: str | os.PathLike[s
             fail(f"batch.{key}", f"unknown key (expected one of {sorted(BATCH_KEYS)})")
     output = batch.get("output", "baked")
     jobs = batch.get("jobs", 1)
-    if not isinstance(output, str) or not output:
+    if not isinstance(output, str) or not output or "\0" in output:
         fail("batch.output", "must be a folder name")
     root = Path(output_root) if output_root is not None else path.parent
     if isinstance(output, str) and output and not (path.parent / output).resolve().is_relative_to(root.resolve()):
@@ -128,7 +128,7 @@ def load_manifest(path: str | os.PathLike[str], output_root: str | os.PathLike[s
             if key not in ASSET_KEYS:
                 fail(f"asset[{i}].{key}", f"unknown key (expected one of {sorted(ASSET_KEYS)})")
         name, kind = a.get("name"), a.get("kind")
-        if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        if not isinstance(name, str) or not name or "/" in name or "\0" in name or name.startswith("."):
             fail(f"asset[{i}].name", "must be a plain file name")
         if name in names:
             fail(f"asset[{i}].name", f"{name!r} is used twice")
@@ -136,7 +136,7 @@ def load_manifest(path: str | os.PathLike[str], output_root: str | os.PathLike[s
         if not isinstance(kind, str) or not kind:
             fail(f"asset[{i}].kind", "must name a gv-bake command (sample, hypertexture, mesh, csg, vdb, ...)")
         inp = a.get("input")
-        if inp is not None and not isinstance(inp, str):
+        if inp is not None and (not isinstance(inp, str) or not inp or "\0" in inp):
             fail(f"asset[{i}].input", "must be a path")
         options = a.get("options", {})
         if not isinstance(options, dict):
@@ -146,6 +146,8 @@ def load_manifest(path: str | os.PathLike[str], output_root: str | os.PathLike[s
                 fail(f"asset[{i}].options.{key}", "outputs are named by the batch")
             if not isinstance(value, (str, int, float, bool, list)):
                 fail(f"asset[{i}].options.{key}", "must be a string, number, boolean or list")
+            if "\0" in str(value) or "\0" in key:
+                fail(f"asset[{i}].options.{key}", "holds a NUL byte")
         assets.append(Asset(name, kind, inp, tuple(sorted(options.items()))))
     return Manifest(path, (path.parent / output), jobs, tuple(assets))
 
