@@ -4,7 +4,8 @@ Opening a file checks the header (magic, version, sizes, CRC), every section's b
 checksum, and every node and brick record field against the counts, with vectorised
 NumPy checks, before anything is used. No allocation is sized from a field that has not
 been checked against the file's real size. Bricks are read one at a time, on demand,
-straight from the mapping; each brick's CRC is checked when it is read.
+straight from the mapping; each brick's CRC is checked when it is read, and a compressed
+brick is decoded into no more than its raw size, whatever its frame claims (no bombs).
 """
 
 from __future__ import annotations
@@ -412,7 +413,8 @@ class GvoFile:
 
     def _decode_zstd(self, index: int, stored: memoryview, raw_size: int) -> bytes:
         """One zstd frame decoded into at most ``raw_size`` + 1 bytes, whatever the frame claims:
-        the size in its header is checked first, and the stream decoder stops at the cap."""
+        the size in its header is checked first (a frame cannot decode past it), and a frame
+        that does not say is stream-decoded up to the cap."""
         try:
             declared = zstandard.frame_content_size(stored)
         except zstandard.ZstdError as exc:
@@ -422,10 +424,14 @@ class GvoFile:
         parts: list[bytes] = []
         got = 0
         try:
-            with self._decompressor.stream_reader(stored, read_across_frames=False) as reader:
-                while got <= raw_size and (part := reader.read(raw_size + 1 - got)):
-                    parts.append(part)
-                    got += len(part)
+            if declared == raw_size:  # what gv writes: one allocation of raw_size, twice as quick
+                parts.append(self._decompressor.decompress(stored))
+                got = len(parts[0])
+            else:
+                with self._decompressor.stream_reader(stored, read_across_frames=False) as reader:
+                    while got <= raw_size and (part := reader.read(raw_size + 1 - got)):
+                        parts.append(part)
+                        got += len(part)
         except zstandard.ZstdError as exc:
             self._brick_fail(index, "codec", f"zstd data does not decode: {exc}")
         if got > raw_size:
