@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from gv.atomic import check_path_text
 from gv.errors import GvInputError
 from gv.params import error_keys, from_dict, line_of, read_toml
 from gv.runtime.depth import CONVENTIONS, check_near_far
@@ -60,6 +61,12 @@ from gv.runtime.settings import FILTERS, RenderSettings
 Vec3 = tuple[float, float, float]
 PRIMITIVES = ("cube", "sphere", "cylinder")
 SHADING = ("emissive", "lit")
+
+
+def check_colour(rgb: tuple[float, ...]) -> None:
+    """Colours multiply light: finite and not negative (an infinite one fills an image with Inf)."""
+    if not all(math.isfinite(c) and c >= 0 for c in rgb):
+        raise GvInputError(f"color must be finite and >= 0, not {list(rgb)}")
 
 
 @dataclass(frozen=True)
@@ -115,10 +122,13 @@ class MeshSpec:
     def __post_init__(self) -> None:
         if (self.file is None) == (self.primitive is None):
             raise GvInputError("a mesh needs exactly one of 'file' or 'primitive'")
+        if self.file is not None:
+            check_path_text(self.file, "file")
         if self.primitive is not None and self.primitive not in PRIMITIVES:
             raise GvInputError(f"primitive {self.primitive!r} is not one of {', '.join(PRIMITIVES)}")
         if not all(math.isfinite(s) and s > 0 for s in self.size):
             raise GvInputError(f"size must be positive, not {self.size}")
+        check_colour(self.color)
 
 
 @dataclass(frozen=True)
@@ -133,12 +143,17 @@ class InstanceSpec:
             raise GvInputError(f"shading {self.shading!r} is not one of {', '.join(SHADING)}")
         if not (math.isfinite(self.opacity) and self.opacity >= 0):
             raise GvInputError(f"opacity must be finite and >= 0, not {self.opacity}")
+        if self.color is not None:
+            check_colour(self.color)
 
 
 @dataclass(frozen=True)
 class VolumeSpec:
     file: str
     instance: tuple[InstanceSpec, ...] = (InstanceSpec(),)
+
+    def __post_init__(self) -> None:
+        check_path_text(self.file, "file")
 
 
 @dataclass(frozen=True)
@@ -154,6 +169,11 @@ class RenderSpec:
     allow_bad_bricks: bool = False  # write the image even if bricks fail to read (drawn as missing)
 
     def __post_init__(self) -> None:
+        from gv.runtime.renderer import check_image_size  # with the renderer's limits
+
+        check_image_size(self.width, self.height)
+        if not (math.isfinite(self.cache_mb) and self.cache_mb > 0):
+            raise GvInputError(f"cache_mb must be finite and > 0, not {self.cache_mb}")
         if self.filter not in FILTERS:
             raise GvInputError(f"filter must be one of {', '.join(FILTERS)}, not {self.filter!r}")
         if self.frames is not None and self.frames < 1:
@@ -169,6 +189,9 @@ class OutputSpec:
     depth: str = "ray"
 
     def __post_init__(self) -> None:
+        check_path_text(self.image, "image")
+        if self.png is not None:
+            check_path_text(self.png, "png")
         if self.depth not in CONVENTIONS:
             raise GvInputError(f"depth convention {self.depth!r} is not one of {', '.join(CONVENTIONS)}")
 

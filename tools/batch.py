@@ -37,7 +37,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from gv.atomic import check_output_path, write_text
+from gv.atomic import check_output_path, refuse_inputs_as_outputs, write_text
 from gv.errors import GvInputError, GvoFormatError
 from gv.format.reader import GvoFile
 from gv.params import error_at, read_toml
@@ -94,8 +94,9 @@ class AssetResult:
     error: str | None = None
 
 
-def load_manifest(path: str | os.PathLike[str]) -> Manifest:
-    """Parse and check a manifest; errors name the file, the key and its line."""
+def load_manifest(path: str | os.PathLike[str], output_root: str | os.PathLike[str] | None = None) -> Manifest:
+    """Parse and check a manifest; errors name the file, the key and its line. A manifest may
+    come from someone else: its outputs go only under ``output_root`` (default: its own folder)."""
     path = Path(path)
     data, text = read_toml(path, "manifest")
 
@@ -111,8 +112,11 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
             fail(f"batch.{key}", f"unknown key (expected one of {sorted(BATCH_KEYS)})")
     output = batch.get("output", "baked")
     jobs = batch.get("jobs", 1)
-    if not isinstance(output, str) or not output:
+    if not isinstance(output, str) or not output or "\0" in output:
         fail("batch.output", "must be a folder name")
+    root = Path(output_root) if output_root is not None else path.parent
+    if isinstance(output, str) and output and not (path.parent / output).resolve().is_relative_to(root.resolve()):
+        fail("batch.output", f"{output!r} is outside {root.resolve()} (gv-bake batch --output-root allows another)")
     if not isinstance(jobs, int) or isinstance(jobs, bool) or not 1 <= jobs <= 256:
         fail("batch.jobs", "must be an integer in 1..256")
     raw_assets = data.get("asset", [])
@@ -124,7 +128,7 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
             if key not in ASSET_KEYS:
                 fail(f"asset[{i}].{key}", f"unknown key (expected one of {sorted(ASSET_KEYS)})")
         name, kind = a.get("name"), a.get("kind")
-        if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        if not isinstance(name, str) or not name or "/" in name or "\0" in name or name.startswith("."):
             fail(f"asset[{i}].name", "must be a plain file name")
         if name in names:
             fail(f"asset[{i}].name", f"{name!r} is used twice")
@@ -132,7 +136,7 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
         if not isinstance(kind, str) or not kind:
             fail(f"asset[{i}].kind", "must name a gv-bake command (sample, hypertexture, mesh, csg, vdb, ...)")
         inp = a.get("input")
-        if inp is not None and not isinstance(inp, str):
+        if inp is not None and (not isinstance(inp, str) or not inp or "\0" in inp):
             fail(f"asset[{i}].input", "must be a path")
         options = a.get("options", {})
         if not isinstance(options, dict):
@@ -142,6 +146,8 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
                 fail(f"asset[{i}].options.{key}", "outputs are named by the batch")
             if not isinstance(value, (str, int, float, bool, list)):
                 fail(f"asset[{i}].options.{key}", "must be a string, number, boolean or list")
+            if "\0" in str(value) or "\0" in key:
+                fail(f"asset[{i}].options.{key}", "holds a NUL byte")
         assets.append(Asset(name, kind, inp, tuple(sorted(options.items()))))
     return Manifest(path, (path.parent / output), jobs, tuple(assets))
 
@@ -295,9 +301,16 @@ def run_batch(
     return [results[a.name] for a in manifest.assets]
 
 
-def check_summary(path: Path) -> Path:
+def check_summary(path: Path, manifest: Manifest | None = None) -> Path:
     """``path``, or a GvInputError if the summary could not be written there (its folder is
-    missing, or it is a folder): to call before baking, so that a typo costs no bake."""
+    missing, or it is a folder) or is an input of the batch (the manifest, an asset's files):
+    to call before baking, so that a typo costs no bake."""
+    if manifest is not None:
+        base = manifest.path.parent
+        inputs = [manifest.path, *(base / a.input for a in manifest.assets if a.input)]
+        options = [base / str(v) for a in manifest.assets for _, v in a.options if isinstance(v, str)]
+        inputs += [p for p in options if p.is_file()]
+        refuse_inputs_as_outputs([(f"--summary {path}", path)], inputs)
     return check_output_path(path, "--summary", make_folders=False)
 
 
