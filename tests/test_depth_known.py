@@ -47,16 +47,16 @@ CLEARED = {"ray": np.inf, "eye": np.inf, "exr": np.inf, "gl": 1.0, "reversed": 0
 
 @pytest.mark.parametrize("convention", CONVENTIONS)
 def test_scene_depth_is_the_analytic_depth(ctx, cube, convention) -> None:
-    scene, base = load_scene(
+    scene, _ = load_scene(
         {
             "camera": {"position": [0.8, 0.7, 3.0], "target": [0.5, 0.5, 0.5], "fov": 40.0},
             "render": {"width": W, "height": H, "near": NEAR, "far": FAR, "filter": "sw"},
             "settings": {"density_scale": SIGMA, "opacity_cutoff": 1.0},
-            "volume": [{"file": str(cube / "cube.gvo")}],
-            "output": {"image": str(cube / f"{convention}.exr"), "depth": convention},
+            "volume": [{"file": "cube.gvo"}],
+            "output": {"image": f"{convention}.exr", "depth": convention},
         }
     )
-    got = render_scene(scene, base, device=ctx)["depth"].astype(np.float64)
+    got = render_scene(scene, cube, device=ctx)["depth"].astype(np.float64)  # paths relative to the cube's folder
     camera = scene_camera(scene)
     o, d = camera.rays(W, H)
     d = d / np.linalg.norm(d, axis=-1, keepdims=True)
