@@ -234,7 +234,7 @@ class ImageCheck:
         scene, base = load_scene(self.path(path), list(overrides))
         with tempfile.TemporaryDirectory(prefix="gv-scene-") as tmp:
             scene = replace(scene, output=replace(scene.output, image=str(Path(tmp) / "scene.exr"), png=None))
-            summary = render_scene(scene, base, device=get_context(self.device))
+            summary = render_scene(scene, base, device=get_context(self.device), output_root=Path(tmp))
         return summary["rgba"], summary["depth"]
 
     def check_scene(self, path, overrides: Sequence[str] = (), **check: Any):

@@ -94,7 +94,7 @@ def test_a_file_too_large_to_draw_is_refused_for_drawing(tmp_path: Path) -> None
 def test_cache_bricks_zero_names_the_value_given(tmp_path: Path) -> None:
     path = bake_sphere(tmp_path / "s.gvo", depth=1, brick_res=4)
     out = run_cli("gv.pipelines.cli_render", str(path), "--cache-bricks", "0", "--width", "8", "--height", "8")
-    one_line_exit_2(out, "a cache of 0 bricks holds no brick")
+    one_line_exit_2(out, "--cache-bricks 0 holds 0 bricks")
 
 
 @pytest.mark.parametrize("near, warned", [(1e-8, True), (0.01, False)])
