@@ -23,6 +23,12 @@
 #define GV_NOISE_AS __constant
 #endif
 
+/* A kernel may force the noise inline (e.g. so that a CPU compiler can vectorise a loop over
+ * work-items around it); the arithmetic is the same either way. */
+#ifndef GV_NOISE_INLINE
+#define GV_NOISE_INLINE
+#endif
+
 /* Check switches (flags argument). */
 #define GV_NOISE_CHECK_OUTSIDE 1 /* check 1: stop when [f_n - D, f_n + D] misses every interval */
 #define GV_NOISE_CHECK_INSIDE 2  /* check 2: inside one interval -> finish with no more checks */
@@ -58,7 +64,7 @@ inline float gv_noise_grad(uint h, float x, float y, float z)
 {
     h &= 15u;
     float u = h < 8u ? x : y;
-    float v = h < 4u ? y : ((h == 12u || h == 14u) ? x : z);
+    float v = h < 4u ? y : (((h == 12u) | (h == 14u)) ? x : z); /* |: no branch, so it vectorises */
     return ((h & 1u) ? -u : u) + ((h & 2u) ? -v : v);
 }
 
@@ -74,7 +80,7 @@ inline float gv_noise_frac(ulong u)
 }
 
 /* Improved Perlin noise at a Q8.56 position, |result| <= GV_NOISE_BOUND (gv.tools.noise). */
-inline float gv_noise_q(GV_NOISE_AS const uchar *P, ulong ux, ulong uy, ulong uz)
+GV_NOISE_INLINE inline float gv_noise_q(GV_NOISE_AS const uchar *P, ulong ux, ulong uy, ulong uz)
 {
     uint X = gv_noise_cell(ux), Y = gv_noise_cell(uy), Z = gv_noise_cell(uz);
     float x = gv_noise_frac(ux), y = gv_noise_frac(uy), z = gv_noise_frac(uz);
@@ -97,7 +103,7 @@ inline float gv_noise_q(GV_NOISE_AS const uchar *P, ulong ux, ulong uy, ulong uz
 }
 
 /* noise(2^i * x + o_i): the shift keeps 2^i * x mod 256 exact, wrapping is the period. */
-inline float gv_noise_octave(GV_NOISE_AS const gv_noise *nz, ulong x, ulong y, ulong z, int i)
+GV_NOISE_INLINE inline float gv_noise_octave(GV_NOISE_AS const gv_noise *nz, ulong x, ulong y, ulong z, int i)
 {
     GV_NOISE_AS const ulong *o = nz->offset + 3 * i;
     return gv_noise_q(nz->perm, (x << i) + o[0], (y << i) + o[1], (z << i) + o[2]);

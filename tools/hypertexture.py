@@ -108,6 +108,13 @@ def colour(params: HypertextureParams, u: np.ndarray) -> np.ndarray:
     return table[index]
 
 
+def colour_map(params: HypertextureParams) -> np.ndarray:
+    """The colour over u in [0, 1] as the table ``colour`` looks up: (1024, 4) float32."""
+    if params.color is not None:
+        return np.broadcast_to(np.asarray(params.color, dtype=np.float32), (1024, 4)).copy()
+    return _colour_table(params.colormap)
+
+
 @cache
 def _colour_table(name: str, size: int = 1024) -> np.ndarray:
     points = np.asarray(COLORMAPS[name], dtype=np.float64)
@@ -182,6 +189,23 @@ def depth_for_view(
 # ---- the bake ---------------------------------------------------------------------------
 
 BATCH_BRICKS = 2048  # bricks per kernel launch: large enough to fill a GPU
+FIELD_GROUP = 128  # work-items per group of the grouped field kernel (GV_FIELD_GROUP)
+PLAIN_KERNEL, GROUPED_KERNEL = "gv_hypertexture_bricks", "gv_hypertexture_bricks_grouped"
+FIELD_KERNEL_ENV = "GV_FIELD_KERNEL"
+
+
+def field_kernel(ctx) -> str:
+    """The field kernel for a device: ``$GV_FIELD_KERNEL`` (plain or grouped), else the
+    grouped one on CPUs, whose compilers vectorise it across work-items, and the plain one
+    elsewhere (a GPU runs each work-item's own loop in lockstep anyway). Same results."""
+    import os
+
+    choice = os.environ.get(FIELD_KERNEL_ENV) or ("grouped" if ctx.info.kind == "cpu" else "plain")
+    if choice not in ("plain", "grouped"):
+        raise GvInputError(f"{FIELD_KERNEL_ENV} must be 'plain' or 'grouped', got {choice!r}")
+    return GROUPED_KERNEL if choice == "grouped" else PLAIN_KERNEL
+
+
 SUB = 4  # node bounds are taken over SUB^3 boxes per node
 CLASSIFY_BATCH = 16384  # nodes per node-bound launch
 
@@ -267,8 +291,9 @@ class HypertextureBaker:
         self.size = 2.0 * self.half_side
         self.brick = params.brick
         self.timer = KernelTimer(ctx.queue)
-        program = build(ctx, "hypertexture.cl", noise_defines(ctx))
-        self._kernel = cl.Kernel(program, "gv_hypertexture_bricks")
+        program = build(ctx, "hypertexture.cl", {**noise_defines(ctx), "GV_FIELD_GROUP": FIELD_GROUP})
+        self.field_kernel = field_kernel(ctx)
+        self._kernel = cl.Kernel(program, self.field_kernel)
         # The deepest level's weights bound every level's field (weights grow with depth).
         self.fine_weights = self.weights(self.depth)
         self._fine_tails = pack(params.noise, self.fine_weights if len(self.fine_weights) else [0.0])[0]["tail"]
@@ -372,6 +397,32 @@ class HypertextureBaker:
     ) -> PendingBricks:
         """Enqueue one batch (all of ``coords`` in one launch) and return without waiting, so
         the host can store the previous batch while the device computes this one."""
+        cl = self._cl
+        side = self.brick + 2 + 2 * pad
+        nb = len(coords)
+        shell_out, oct_out, n_oct, inputs = self._launch_field(level, coords, pad, weights)
+        out = np.zeros((nb, side, side, side), dtype=np.float32)
+        counts = np.zeros(nb * side**3, dtype=np.uint8)
+        events = []
+        if nb:
+            events = [
+                cl.enqueue_copy(self.ctx.queue, out, shell_out, is_blocking=False),
+                cl.enqueue_copy(self.ctx.queue, counts, oct_out, is_blocking=False),
+            ]
+        return PendingBricks(self, out, counts, events, out.size * n_oct, (inputs, shell_out, oct_out))
+
+    def launch_encoded(self, level: int, coords: np.ndarray, pad: int, encoder) -> tuple[object, int]:
+        """Enqueue one batch computed and encoded on the device (tools/hypertexture_encode.py):
+        (its PendingEncoded, the octaves a plain sum would have taken)."""
+        side = self.brick + 2 + 2 * pad
+        shell_out, oct_out, n_oct, inputs = self._launch_field(level, coords, pad, None)
+        pending = encoder.launch(shell_out, oct_out, len(coords), pad)
+        pending.keep_alive += (inputs, shell_out, oct_out)
+        return pending, len(coords) * side**3 * n_oct
+
+    def _launch_field(self, level: int, coords: np.ndarray, pad: int, weights: np.ndarray | None):
+        """Enqueue the field kernel: (shell coordinate buffer, octave count buffer, octaves
+        of the level's sum, input buffers to keep alive)."""
         from gv.tools.noise import to_fixed
 
         cl, p = self._cl, self.params
@@ -396,24 +447,19 @@ class HypertextureBaker:
             cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a)
             for a in (world, noise_origin, np.ascontiguousarray(sdf))
         ]
-        shell_out = cl.Buffer(self.ctx.context, mf.WRITE_ONLY, max(nb, 1) * side**3 * 4)
-        oct_out = cl.Buffer(self.ctx.context, mf.WRITE_ONLY, max(nb, 1) * side**3)
-        out = np.zeros((nb, side, side, side), dtype=np.float32)
-        counts = np.zeros(nb * side**3, dtype=np.uint8)
-        events = []
+        shell_out = cl.Buffer(self.ctx.context, mf.READ_WRITE, max(nb, 1) * side**3 * 4)
+        oct_out = cl.Buffer(self.ctx.context, mf.READ_WRITE, max(nb, 1) * side**3)
         if nb:
+            grouped = self.field_kernel == GROUPED_KERNEL
+            items = -(-(side**3) // FIELD_GROUP) * FIELD_GROUP if grouped else side**3
             self.timer.launch(
-                f"hypertexture_bricks_{side}", self._kernel, (side**3, nb), None,
+                f"hypertexture_bricks_{side}", self._kernel, (items, nb), (FIELD_GROUP, 1) if grouped else None,
                 noise_buf, np.int32(self.shape.code), self.shape.device_dims(),
                 np.float32(amplitude), np.float32(p.shell), np.int32(p.noise.switches),
                 np.int32(side), np.float32(voxel), np.uint64(to_fixed(np.array([voxel * p.frequency]))[0]),
                 *bufs, shell_out, oct_out,
             )  # fmt: skip
-            events = [
-                cl.enqueue_copy(self.ctx.queue, out, shell_out, is_blocking=False),
-                cl.enqueue_copy(self.ctx.queue, counts, oct_out, is_blocking=False),
-            ]
-        return PendingBricks(self, out, counts, events, out.size * n_oct, (bufs, shell_out, oct_out))
+        return shell_out, oct_out, n_oct, bufs
 
     def brick_channels(self, u: np.ndarray, pad: int) -> dict[str, np.ndarray]:
         """Channel arrays of the bricks, stacked, from shell coordinates grown by ``pad`` (1 with normals)."""
@@ -449,6 +495,7 @@ def bake(
     from gv.format.channels import COLOR, DENSITY, NORMAL, BrickLayout
     from gv.format.layout import BRICK, EMPTY, TERMINAL
     from gv.params import to_dict
+    from gv.tools.hypertexture_encode import DeviceEncoder
     from gv.tools.noise import NOISE_BOUND
     from gv.version import __version__
 
@@ -458,6 +505,7 @@ def bake(
     layout = BrickLayout(params.brick, 1, channels)
     pad = 1 if params.normals else 0
     core = {"density": 1.0, "color": colour(params, np.zeros(()))}
+    encoder = DeviceEncoder(ctx, layout, colour_map(params), baker.timer)
     summary = BakeSummary(str(path), baker.depth, [])
     with OctreeBuilder(path, layout, origin=tuple(baker.origin), size=baker.size, codec=codec) as builder:
         nodes = np.array([builder.root])
@@ -472,28 +520,27 @@ def bake(
             shell = np.flatnonzero(kinds == BRICK)
             next_nodes, next_coords = [], []
             batches = [shell[s : s + BATCH_BRICKS] for s in range(0, len(shell), BATCH_BRICKS)]
-            pending = baker.launch_bricks(level, coords[batches[0]], pad) if batches else None
+            pending = baker.launch_encoded(level, coords[batches[0]], pad, encoder) if batches else None
             for k, batch in enumerate(batches):
                 # Keep the device busy on the next batch while this one is stored.
                 current = pending
                 if k + 1 < len(batches):
-                    pending = baker.launch_bricks(level, coords[batches[k + 1]], pad)
+                    pending = baker.launch_encoded(level, coords[batches[k + 1]], pad, encoder)
                 assert current is not None
-                u, evaluated, plain = current.result()
+                done, plain = current[0].result(), current[1]
                 start = k * BATCH_BRICKS
-                stats.octaves += evaluated
+                stats.octaves += done.octaves
                 stats.plain_octaves += plain
-                stats.voxels += u.size
+                stats.voxels += len(batch) * (params.brick + 2 + 2 * pad) ** 3
                 last = level == baker.depth
                 # At the deepest level a constant brick (border included) interpolates to
                 # that constant everywhere: storing it as empty/terminal loses nothing.
-                inner = u[:, pad : u.shape[1] - pad, pad : u.shape[2] - pad, pad : u.shape[3] - pad]
-                void = np.all(inner >= 1.0, axis=(1, 2, 3)) & last
-                solid = np.all(inner <= 0.0, axis=(1, 2, 3)) & last & ~void
+                void = done.void & last
+                solid = done.core & last & ~void
                 stored = ~(void | solid)
                 builder.set_empties(nodes[batch][void])
                 builder.set_terminals(nodes[batch][solid], core)
-                builder.set_bricks(nodes[batch][stored], baker.brick_channels(u[stored], pad))
+                builder.set_encoded_bricks(nodes[batch][stored], done.select(stored))
                 stats.empty_sampled += int(void.sum())
                 stats.terminal_sampled += int(solid.sum())
                 stats.brick += int(stored.sum())

@@ -32,9 +32,9 @@ from types import TracebackType
 import numpy as np
 
 from gv.errors import GvError, GvInputError
-from gv.format.channels import BrickLayout
+from gv.format.channels import BrickLayout, EncodedBricks
 from gv.format.layout import BRICK, EMPTY, MAX_DEPTH, NONE, TERMINAL, node_record_dtype
-from gv.format.writer import GvoWriter
+from gv.format.writer import DEFAULT_PENDING_BYTES, DEFAULT_WORKERS, GvoWriter
 
 UNDECIDED = 255
 CHILD_OFFSETS = np.array([(c & 1, (c >> 1) & 1, (c >> 2) & 1) for c in range(8)], dtype=np.int64)
@@ -49,11 +49,17 @@ class OctreeBuilder:
         origin: tuple[float, float, float],
         size: float,
         codec: str = "zstd",
+        workers: int = DEFAULT_WORKERS,
+        max_pending_bytes: int = DEFAULT_PENDING_BYTES,
     ) -> None:
+        """``workers`` threads compress the bricks, at most ``max_pending_bytes`` of raw
+        bricks waiting for them (see GvoWriter)."""
         self.layout = layout
         self.origin = np.asarray(origin, dtype=np.float64)
         self.size = float(size)
-        self._writer = GvoWriter(path, layout, origin=origin, size=size, codec=codec)
+        self._writer = GvoWriter(
+            path, layout, origin=origin, size=size, codec=codec, workers=workers, max_pending_bytes=max_pending_bytes
+        )
         self._dtype = node_record_dtype(layout.components)
         self._capacity = 0
         self._count = 0
@@ -109,6 +115,11 @@ class OctreeBuilder:
     @property
     def brick_count(self) -> int:
         return self._writer.brick_count
+
+    @property
+    def peak_pending_bytes(self) -> int:
+        """The most raw brick bytes that waited for compression at once."""
+        return self._writer.peak_pending_bytes
 
     def level(self, node: int) -> int:
         return int(self._nodes["level"][node])
@@ -189,8 +200,14 @@ class OctreeBuilder:
     def set_bricks(self, nodes, voxels: dict[str, np.ndarray]) -> np.ndarray:
         """``set_brick`` for n nodes: ``voxels[name]`` holds their bricks stacked, (n, S, S, S[, C]).
         Encoded in one pass over the batch; returns their brick indices."""
+        nodes = self._undecided(nodes)  # before the encoding: a bad node costs nothing
+        return self.set_encoded_bricks(nodes, self.layout.encode_many(voxels))
+
+    def set_encoded_bricks(self, nodes, encoded: EncodedBricks) -> np.ndarray:
+        """``set_bricks`` for bricks already encoded (e.g. on the device, which must give the
+        bytes and statistics ``BrickLayout.encode_many`` gives); ``encoded.raw`` must not
+        change afterwards. Returns their brick indices."""
         nodes = self._undecided(nodes)
-        encoded = self.layout.encode_many(voxels)
         if len(encoded.raw) != len(nodes):
             raise GvInputError(f"{len(encoded.raw)} bricks given for {len(nodes)} nodes")
         bricks = self._writer.add_raw_bricks(encoded.raw)

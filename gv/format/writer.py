@@ -6,6 +6,12 @@ target's folder, which is fsynced and renamed over the target only when complete
 writer that dies midway leaves the previous file (if any) untouched and no partial file
 at the target path. Same inputs in the same order give the same bytes: no timestamps,
 sorted JSON, a fixed compression level.
+
+Compression and checksums run on ``workers`` threads (zstandard and zlib release the GIL),
+so a baker's next batch computes while this one is packed; finished bricks are written in
+the order they were given, so the bytes do not depend on the thread count. At most
+``max_pending_bytes`` of raw bricks wait for their turn: a batch beyond that waits for the
+oldest to be written, which bounds the memory a fast producer can fill.
 """
 
 from __future__ import annotations
@@ -13,7 +19,10 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import threading
 import zlib
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
 
@@ -41,10 +50,32 @@ from gv.format.layout import (
 
 ZSTD_LEVEL = 3
 CODECS = {"none": CODEC_NONE, "zstd": CODEC_ZSTD}
+DEFAULT_WORKERS = min(8, os.cpu_count() or 1)
+CHUNK_BRICKS = 256  # bricks per compression task: enough to amortise the hand-over
+DEFAULT_PENDING_BYTES = 64 << 20
+
+_local = threading.local()
 
 
 def _crc(data: bytes | memoryview) -> int:
     return zlib.crc32(data) & 0xFFFFFFFF
+
+
+def _pack(raws: np.ndarray, codec: int) -> list[tuple[bytes | memoryview, int, int]]:
+    """(stored bytes, crc, codec) of each raw brick; incompressible bricks stay raw
+    (cheaper to read). One compressor per thread: a compressor is not thread-safe."""
+    compressor = getattr(_local, "compressor", None)
+    if compressor is None:
+        compressor = _local.compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL, write_checksum=False)
+    out: list[tuple[bytes | memoryview, int, int]] = []
+    for row in raws:
+        stored, kind = row.data, CODEC_NONE
+        if codec == CODEC_ZSTD:
+            packed = compressor.compress(stored)
+            if len(packed) < len(stored):
+                stored, kind = packed, CODEC_ZSTD
+        out.append((stored, _crc(stored), kind))
+    return out
 
 
 class GvoWriter:
@@ -63,6 +94,8 @@ class GvoWriter:
         origin: tuple[float, float, float],
         size: float,
         codec: str = "zstd",
+        workers: int = DEFAULT_WORKERS,
+        max_pending_bytes: int = DEFAULT_PENDING_BYTES,
     ) -> None:
         self.path = Path(path)
         self.layout = layout
@@ -82,8 +115,15 @@ class GvoWriter:
         self._file = os.fdopen(fd, "w+b")
         self._file.write(b"\0" * DATA_ALIGN)  # header placeholder + padding to the data
         self._pos = DATA_ALIGN
+        if workers < 0:
+            raise GvInputError(f"workers must be >= 0, got {workers}")
         self._bricks: list[tuple[int, int, int, int]] = []  # offset, stored, crc, codec
-        self._compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL, write_checksum=False)
+        self._given = 0  # bricks handed in (indices are given at once, written in order)
+        self._pool = ThreadPoolExecutor(workers, thread_name_prefix="gvo-pack") if workers else None
+        self._queue: deque[tuple[Future, int]] = deque()  # packing chunks, oldest first, raw bytes
+        self._queued_bytes = 0
+        self.max_pending_bytes = max_pending_bytes
+        self.peak_pending_bytes = 0
         self._done = False
 
     def __enter__(self) -> GvoWriter:
@@ -104,7 +144,7 @@ class GvoWriter:
 
     @property
     def brick_count(self) -> int:
-        return len(self._bricks)
+        return self._given
 
     @property
     def bytes_written(self) -> int:
@@ -118,20 +158,37 @@ class GvoWriter:
         return int(self.add_raw_bricks(np.frombuffer(raw, dtype=np.uint8)[None])[0])
 
     def add_raw_bricks(self, raws: np.ndarray) -> np.ndarray:
-        """Compress and append n raw bricks (uint8 rows of ``raw_size`` bytes); their indices."""
+        """Compress and append n raw bricks (uint8 rows of ``raw_size`` bytes); their indices.
+        With workers the rows are packed on them and written later, in order: the caller must
+        not change ``raws`` afterwards (a fresh array per batch)."""
         raws = np.asarray(raws)
         if raws.ndim != 2 or raws.shape[1] != self.layout.raw_size:
             raise GvError(f"brick of {raws.shape[-1] if raws.ndim else 0} bytes, layout says {self.layout.raw_size}")
-        first = len(self._bricks)
-        for row in raws:
-            stored, codec = row.data, CODEC_NONE
-            if self.codec == CODEC_ZSTD:
-                packed = self._compressor.compress(stored)
-                if len(packed) < len(stored):  # incompressible bricks stay raw: cheaper to read
-                    stored, codec = packed, CODEC_ZSTD
-            self._bricks.append((self._pos, len(stored), _crc(stored), codec))
+        first = self._given
+        self._given += len(raws)
+        if self._pool is None:
+            self._write_packed(_pack(raws, self.codec))
+            return np.arange(first, self._given)
+        for start in range(0, len(raws), CHUNK_BRICKS):
+            chunk = raws[start : start + CHUNK_BRICKS]
+            self._queue.append((self._pool.submit(_pack, chunk, self.codec), chunk.nbytes))
+            self._queued_bytes += chunk.nbytes
+        self.peak_pending_bytes = max(self.peak_pending_bytes, self._queued_bytes)
+        self._drain(self.max_pending_bytes)
+        return np.arange(first, self._given)
+
+    def _drain(self, keep_bytes: int) -> None:
+        """Write the packed chunks at the head of the queue: every finished one, and more,
+        waiting, until at most ``keep_bytes`` of raw bricks are still queued."""
+        while self._queue and (self._queue[0][0].done() or self._queued_bytes > keep_bytes):
+            future, nbytes = self._queue.popleft()
+            self._queued_bytes -= nbytes
+            self._write_packed(future.result())
+
+    def _write_packed(self, packed: list[tuple[bytes | memoryview, int, int]]) -> None:
+        for stored, crc, codec in packed:
+            self._bricks.append((self._pos, len(stored), crc, codec))
             self._write_aligned(stored)
-        return np.arange(first, len(self._bricks))
 
     def _write_aligned(self, data: bytes | memoryview) -> int:
         start = self._pos
@@ -146,6 +203,8 @@ class GvoWriter:
         if self._done:
             raise GvError("writer already finished")
         try:
+            self._drain(0)
+            self._shutdown()
             self._finish(nodes, provenance or {})
         except BaseException:
             self.abort()
@@ -164,12 +223,13 @@ class GvoWriter:
             raise GvInputError(f"depth {max_depth} exceeds the format's maximum {MAX_DEPTH}")
         bricks = np.zeros(len(self._bricks), dtype=BRICK_RECORD_DTYPE)
         bricks["node"] = NONE
-        for i, (offset, stored, crc, codec) in enumerate(self._bricks):
-            bricks[i]["offset"] = offset
-            bricks[i]["stored_size"] = stored
-            bricks[i]["raw_size"] = layout.raw_size
-            bricks[i]["crc"] = crc
-            bricks[i]["codec"] = codec
+        if self._bricks:
+            table = np.array(self._bricks, dtype=np.uint64).reshape(-1, 4)
+            bricks["offset"] = table[:, 0]
+            bricks["stored_size"] = table[:, 1]
+            bricks["crc"] = table[:, 2]
+            bricks["codec"] = table[:, 3]
+        bricks["raw_size"] = layout.raw_size
         owners = np.nonzero(nodes["brick"] != NONE)[0]
         if np.any(nodes["brick"][owners] >= len(bricks)):
             raise GvError("a node refers to a brick that was never written")
@@ -221,8 +281,16 @@ class GvoWriter:
         os.replace(self._tmp_path, self.path)
         fsync_dir(self.path.parent)
 
+    def _shutdown(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        self._queue.clear()
+        self._queued_bytes = 0
+
     def abort(self) -> None:
         """Drop the temporary file; the target path is left as it was."""
+        self._shutdown()
         if not self._file.closed:
             self._file.close()
         self._tmp_path.unlink(missing_ok=True)
