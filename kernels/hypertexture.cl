@@ -8,9 +8,7 @@
  * side of the shell whenever it stopped.
  */
 #include "gv_common.h"
-/* inline: the grouped kernel's octave loop vectorises across work-items only without calls */
-#define GV_NOISE_INLINE __attribute__((always_inline))
-#include "noise.h"
+#include "noise_simd.h"
 
 #define GV_SHAPE_CALLABLE (-1) /* distances precomputed on the host (gv.tools.shapes) */
 #define GV_SHAPE_SPHERE 0
@@ -73,85 +71,86 @@ __kernel void gv_hypertexture_bricks(GV_NOISE_AS const gv_noise *nz, int shape, 
     octaves[out] = (uchar)n;
 }
 
-/* The same field, octave by octave across a work-group: every work-item takes one voxel and
- * the group sums octave n for all its still undecided voxels before octave n + 1, stopping
- * once none is left. A CPU runs a work-group as a loop over its work-items between two
- * barriers, so this keeps one octave's permutation and offsets hot across the group, and
- * whole groups of decided voxels stop at once (PoCL: about 20 % less time than the plain
- * kernel). Per voxel it is gv_fractal's arithmetic, operation for operation, with the one
- * interval the per-voxel lo/hi of gv_hypertexture_bricks use, so the results are the same.
- * Global size (groups * GV_FIELD_GROUP, bricks); items past the brick's voxels only keep
- * the barriers. */
-#ifndef GV_FIELD_GROUP
-#define GV_FIELD_GROUP 128
-#endif
-__kernel __attribute__((reqd_work_group_size(GV_FIELD_GROUP, 1, 1))) void
-gv_hypertexture_bricks_grouped(GV_NOISE_AS const gv_noise *nz, int shape, float4 dims,
-                               float amplitude, float shell, int flags, int side, float voxel,
-                               ulong noise_step, __global const float4 *world_origin,
-                               __global const ulong *noise_origin, __global const float *sdf_in,
-                               __global float *shell_coord, __global uchar *octaves)
+/* The same field, eight voxels per work-item on float8 lanes (kernels/noise_simd.h): for
+ * CPUs, whose OpenCL compilers keep a work-item with a data-dependent loop scalar. Each lane
+ * runs gv_fractal's arithmetic with the one interval of gv_hypertexture_bricks, so the
+ * results are the same bits; a work-item stops once its eight voxels are all decided.
+ * Global size (ceil(side^3 / 8), bricks). */
+__kernel void gv_hypertexture_bricks_simd(GV_NOISE_AS const gv_noise *nz, int shape, float4 dims,
+                                          float amplitude, float shell, int flags, int side,
+                                          float voxel, ulong noise_step,
+                                          __global const float4 *world_origin,
+                                          __global const ulong *noise_origin,
+                                          __global const float *sdf_in,
+                                          __global float *shell_coord, __global uchar *octaves)
 {
-    __local int item_alive[GV_FIELD_GROUP];
-    __local int group_alive;
-    int v = get_global_id(0), b = get_global_id(1), lid = get_local_id(0);
+    int w = get_global_id(0), b = get_global_id(1);
     int n3 = side * side * side;
-    int inside = v < n3;
-    int vv = inside ? v : 0;
-    int i = vv % side, j = (vv / side) % side, k = vv / (side * side);
-    size_t out = (size_t)b * n3 + vv;
-    float3 p = world_origin[b].xyz + (float3)((float)i, (float)j, (float)k) * voxel;
-    float sdf = shape == GV_SHAPE_CALLABLE ? sdf_in[out] : gv_shape_sdf(shape, dims, p);
-    ulong x = noise_origin[3 * b] + (ulong)i * noise_step;
-    ulong y = noise_origin[3 * b + 1] + (ulong)j * noise_step;
-    ulong z = noise_origin[3 * b + 2] + (ulong)k * noise_step;
-    float lo = (sdf - shell) / amplitude;
-    float hi = sdf / amplitude;
-    float f = 0.0f;
-    int cls = GV_NOISE_FULL, done = 0;
-    int active = inside && amplitude > 0.0f;
-    const int check_outside = (flags & GV_NOISE_CHECK_OUTSIDE) != 0;
-    const int check_inside = (flags & GV_NOISE_CHECK_INSIDE) != 0;
-    int checking = check_outside | check_inside;
-    const int N = nz->octaves;
-    for (int n = 0; n < N; ++n) {
-        if (active) {
-            if (checking) {
-                float d = nz->tail[n];
-                float bmin = f - d, bmax = f + d;
-                if (check_outside && (isless(bmax, lo) || isgreater(bmin, hi))) {
-                    cls = bmax < lo ? GV_NOISE_BELOW : (bmin > hi ? GV_NOISE_ABOVE : GV_NOISE_BETWEEN);
-                    done = n;
-                    active = 0;
-                } else if (check_inside && isgreaterequal(bmin, lo) && islessequal(bmax, hi)) {
-                    cls = GV_NOISE_INSIDE;
-                    checking = 0;
-                }
+    float sdf_l[8];
+    uint ijk[3][8];
+    /* lanes past the last voxel run on beyond the brick (harmless) and are not stored */
+    int i = (8 * w) % side, j = (8 * w / side) % side, k = 8 * w / (side * side);
+    for (int l = 0; l < 8; ++l) {
+        size_t out = (size_t)b * n3 + min(8 * w + l, n3 - 1);
+        float3 p = world_origin[b].xyz + (float3)((float)i, (float)j, (float)k) * voxel;
+        sdf_l[l] = shape == GV_SHAPE_CALLABLE ? sdf_in[out] : gv_shape_sdf(shape, dims, p);
+        ijk[0][l] = i;
+        ijk[1][l] = j;
+        ijk[2][l] = k;
+        if (++i == side) { /* the next voxel, x fastest, without a division per lane */
+            i = 0;
+            if (++j == side) {
+                j = 0;
+                ++k;
             }
-            if (active)
-                f += nz->amp[n] * gv_noise_octave(nz, x, y, z, n);
         }
-        item_alive[lid] = active;
-        barrier(CLK_LOCAL_MEM_FENCE);
-        if (lid == 0) {
-            int any = 0;
-            for (int w = 0; w < GV_FIELD_GROUP; ++w)
-                any |= item_alive[w];
-            group_alive = any;
-        }
-        barrier(CLK_LOCAL_MEM_FENCE);
-        if (!group_alive)
-            break;
     }
-    if (active)
-        done = N;
-    if (!inside)
-        return;
-    float s = (sdf - amplitude * f) / shell;
-    if (cls == GV_NOISE_ABOVE)
-        s = fmin(s, 0.0f);
-    else if (cls == GV_NOISE_BELOW)
-        s = fmax(s, 1.0f);
-    shell_coord[out] = s;
-    octaves[out] = (uchar)done;
+    float8 sdf = vload8(0, sdf_l);
+    ulong8 x = noise_origin[3 * b] + convert_ulong8(vload8(0, ijk[0])) * noise_step;
+    ulong8 y = noise_origin[3 * b + 1] + convert_ulong8(vload8(0, ijk[1])) * noise_step;
+    ulong8 z = noise_origin[3 * b + 2] + convert_ulong8(vload8(0, ijk[2])) * noise_step;
+    float8 f = 0.0f;
+    int8 cls = GV_NOISE_FULL, done = 0;
+    if (amplitude > 0.0f) {
+        float8 lo = (sdf - shell) / amplitude;
+        float8 hi = sdf / amplitude;
+        const int N = nz->octaves;
+        int8 active = -1; /* vector truth: all bits set */
+        int8 checking = (flags & (GV_NOISE_CHECK_OUTSIDE | GV_NOISE_CHECK_INSIDE)) ? -1 : 0;
+        const int8 outside = (flags & GV_NOISE_CHECK_OUTSIDE) ? -1 : 0;
+        const int8 inside = (flags & GV_NOISE_CHECK_INSIDE) ? -1 : 0;
+        int n = 0;
+        for (; n < N; ++n) {
+            float d = nz->tail[n];
+            float8 bmin = f - d, bmax = f + d;
+            int8 below = isless(bmax, lo), above = isgreater(bmin, hi);
+            int8 stop = active & checking & outside & (below | above);
+            int8 within = active & checking & inside & ~stop & isgreaterequal(bmin, lo) & islessequal(bmax, hi);
+            int8 stop_cls = select(select((int8)GV_NOISE_BETWEEN, (int8)GV_NOISE_ABOVE, bmin > hi),
+                                   (int8)GV_NOISE_BELOW, bmax < lo);
+            cls = select(select(cls, (int8)GV_NOISE_INSIDE, within), stop_cls, stop);
+            done = select(done, (int8)n, stop);
+            checking &= ~within;
+            active &= ~stop;
+            if (!any(active))
+                break;
+            float8 noise = gv_noise_octave8(nz, x, y, z, n);
+            f = select(f, f + nz->amp[n] * noise, active); /* f += amp * noise, as gv_fractal */
+        }
+        done = select(done, (int8)N, active);
+    }
+    float8 s = (sdf - amplitude * f) / shell;
+    s = select(s, fmin(s, 0.0f), cls == GV_NOISE_ABOVE);
+    s = select(s, fmax(s, 1.0f), cls == GV_NOISE_BELOW);
+    float s_l[8];
+    int done_l[8];
+    vstore8(s, 0, s_l);
+    vstore8(done, 0, done_l);
+    for (int l = 0; l < 8; ++l) {
+        int v = 8 * w + l;
+        if (v < n3) {
+            shell_coord[(size_t)b * n3 + v] = s_l[l];
+            octaves[(size_t)b * n3 + v] = (uchar)done_l[l];
+        }
+    }
 }

@@ -23,12 +23,6 @@
 #define GV_NOISE_AS __constant
 #endif
 
-/* A kernel may force the noise inline (e.g. so that a CPU compiler can vectorise a loop over
- * work-items around it); the arithmetic is the same either way. */
-#ifndef GV_NOISE_INLINE
-#define GV_NOISE_INLINE
-#endif
-
 /* Check switches (flags argument). */
 #define GV_NOISE_CHECK_OUTSIDE 1 /* check 1: stop when [f_n - D, f_n + D] misses every interval */
 #define GV_NOISE_CHECK_INSIDE 2  /* check 2: inside one interval -> finish with no more checks */
@@ -64,7 +58,7 @@ inline float gv_noise_grad(uint h, float x, float y, float z)
 {
     h &= 15u;
     float u = h < 8u ? x : y;
-    float v = h < 4u ? y : (((h == 12u) | (h == 14u)) ? x : z); /* |: no branch, so it vectorises */
+    float v = h < 4u ? y : ((h == 12u || h == 14u) ? x : z);
     return ((h & 1u) ? -u : u) + ((h & 2u) ? -v : v);
 }
 
@@ -80,7 +74,7 @@ inline float gv_noise_frac(ulong u)
 }
 
 /* Improved Perlin noise at a Q8.56 position, |result| <= GV_NOISE_BOUND (gv.tools.noise). */
-GV_NOISE_INLINE inline float gv_noise_q(GV_NOISE_AS const uchar *P, ulong ux, ulong uy, ulong uz)
+inline float gv_noise_q(GV_NOISE_AS const uchar *P, ulong ux, ulong uy, ulong uz)
 {
     uint X = gv_noise_cell(ux), Y = gv_noise_cell(uy), Z = gv_noise_cell(uz);
     float x = gv_noise_frac(ux), y = gv_noise_frac(uy), z = gv_noise_frac(uz);
@@ -103,7 +97,7 @@ GV_NOISE_INLINE inline float gv_noise_q(GV_NOISE_AS const uchar *P, ulong ux, ul
 }
 
 /* noise(2^i * x + o_i): the shift keeps 2^i * x mod 256 exact, wrapping is the period. */
-GV_NOISE_INLINE inline float gv_noise_octave(GV_NOISE_AS const gv_noise *nz, ulong x, ulong y, ulong z, int i)
+inline float gv_noise_octave(GV_NOISE_AS const gv_noise *nz, ulong x, ulong y, ulong z, int i)
 {
     GV_NOISE_AS const ulong *o = nz->offset + 3 * i;
     return gv_noise_q(nz->perm, (x << i) + o[0], (y << i) + o[1], (z << i) + o[2]);

@@ -38,6 +38,14 @@ def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser)
     p.add_argument("--config", help="TOML parameter file")
     p.add_argument("--json", help="also write the bake summary as JSON here (written atomically)")
     p.add_argument("--codec", default="zstd", choices=("zstd", "none"), help="brick codec")
+    p.add_argument(
+        "--memory-mb",
+        type=int,
+        default=None,
+        help="working-memory budget of the bake in MiB (default 1024): bricks in flight, the "
+        "compression queue and the node bounds; the node table comes on top",
+    )
+    p.add_argument("--workers", type=int, default=None, help="compression threads (default: one per core, at most 8)")
     g = p.add_argument_group("object (override the config file)")
     g.add_argument("--shape", choices=("sphere", "torus", "box", "cylinder"))
     g.add_argument("--dims", type=_floats, help="shape dims, e.g. 0.6,0.25 for a torus")
@@ -154,7 +162,22 @@ def run_hypertexture(args: argparse.Namespace) -> int:
     # both outputs are checked before the bake: a missing folder must not cost one
     out = check_output_path(args.output, f"-o {args.output}")
     report_path = check_output_path(args.json, f"--json {args.json}") if args.json else None
-    summary = bake(get_context(args.device), params, out, depth=depth, codec=args.codec, progress=_Progress(args.quiet))
+    from gv.format.writer import DEFAULT_WORKERS
+    from gv.tools.bake_budget import DEFAULT_MEMORY_MB
+
+    workers = DEFAULT_WORKERS if args.workers is None else args.workers
+    if workers < 0:
+        raise GvInputError(f"--workers must be >= 0, got {workers}")
+    summary = bake(
+        get_context(args.device),
+        params,
+        out,
+        depth=depth,
+        codec=args.codec,
+        progress=_Progress(args.quiet),
+        memory_mb=DEFAULT_MEMORY_MB if args.memory_mb is None else args.memory_mb,
+        workers=workers,
+    )
     # what the bake skipped against a dense bake of the same depth, from its own counts
     report = summary.as_dict() | {"against_dense": bake_report(summary, params)}
     if report_path is not None:

@@ -29,15 +29,23 @@ constant, so nothing is lost, and the summary counts those as "sampled".
 from __future__ import annotations
 
 import math
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gv.errors import GvInputError
 from gv.format.layout import MAX_DEPTH
+from gv.format.writer import DEFAULT_WORKERS
+from gv.tools.bake_budget import DEFAULT_MEMORY_MB, MAX_BATCH_BRICKS
 from gv.tools.noise import FractalParams
 from gv.tools.shapes import Shape
+
+if TYPE_CHECKING:
+    from gv.tools.hypertexture_encode import PendingEncoded
 
 # Colour maps over the shell coordinate u in [0, 1] (0 = core side): control points.
 COLORMAPS = {
@@ -188,22 +196,23 @@ def depth_for_view(
 
 # ---- the bake ---------------------------------------------------------------------------
 
-BATCH_BRICKS = 2048  # bricks per kernel launch: large enough to fill a GPU
-FIELD_GROUP = 128  # work-items per group of the grouped field kernel (GV_FIELD_GROUP)
-PLAIN_KERNEL, GROUPED_KERNEL = "gv_hypertexture_bricks", "gv_hypertexture_bricks_grouped"
+BATCH_BRICKS = MAX_BATCH_BRICKS  # bricks per launch of shell_coords
+PLAIN_KERNEL, SIMD_KERNEL = "gv_hypertexture_bricks", "gv_hypertexture_bricks_simd"
+SIMD_LANES = 8  # voxels per work-item of the SIMD kernel
 FIELD_KERNEL_ENV = "GV_FIELD_KERNEL"
 
 
 def field_kernel(ctx) -> str:
-    """The field kernel for a device: ``$GV_FIELD_KERNEL`` (plain or grouped), else the
-    grouped one on CPUs, whose compilers vectorise it across work-items, and the plain one
-    elsewhere (a GPU runs each work-item's own loop in lockstep anyway). Same results."""
+    """The field kernel for a device: ``$GV_FIELD_KERNEL`` (plain or simd), else the SIMD one
+    on CPUs, whose OpenCL compilers keep a work-item with a data-dependent loop scalar, and
+    the plain one elsewhere (a GPU runs work-items in lockstep already). Same results."""
     import os
 
-    choice = os.environ.get(FIELD_KERNEL_ENV) or ("grouped" if ctx.info.kind == "cpu" else "plain")
-    if choice not in ("plain", "grouped"):
-        raise GvInputError(f"{FIELD_KERNEL_ENV} must be 'plain' or 'grouped', got {choice!r}")
-    return GROUPED_KERNEL if choice == "grouped" else PLAIN_KERNEL
+    choice = os.environ.get(FIELD_KERNEL_ENV) or ("simd" if ctx.info.kind == "cpu" else "plain")
+    kernels = {"plain": PLAIN_KERNEL, "simd": SIMD_KERNEL}
+    if choice not in kernels:
+        raise GvInputError(f"{FIELD_KERNEL_ENV} must be one of {', '.join(kernels)}, got {choice!r}")
+    return kernels[choice]
 
 
 SUB = 4  # node bounds are taken over SUB^3 boxes per node
@@ -230,6 +239,7 @@ class BakeSummary:
     seconds: float = 0.0
     bytes: int = 0
     kernels: list = field(default_factory=list)  # (name, launches, device seconds)
+    memory: dict = field(default_factory=dict)  # the budget, bricks per batch, the most queued
 
     @property
     def bricks(self) -> int:
@@ -245,6 +255,7 @@ class BakeSummary:
             "bytes": self.bytes,
             "seconds": self.seconds,
             "kernels": [{"name": n, "launches": k, "seconds": t} for n, k, t in self.kernels],
+            "memory": self.memory,
             "voxels_per_second": voxels / self.seconds if self.seconds > 0 else 0.0,
             "octaves": sum(s.octaves for s in self.levels),
             "plain_octaves": sum(s.plain_octaves for s in self.levels),
@@ -273,7 +284,17 @@ class PendingBricks:
 class HypertextureBaker:
     """Evaluates one hypertexture on a device: node bounds and batched bricks."""
 
-    def __init__(self, ctx, params: HypertextureParams, shape: Shape | None = None, depth: int | None = None) -> None:
+    def __init__(
+        self,
+        ctx,
+        params: HypertextureParams,
+        shape: Shape | None = None,
+        depth: int | None = None,
+        *,
+        workers: int = DEFAULT_WORKERS,
+        classify_nodes: int = CLASSIFY_BATCH,
+    ) -> None:
+        """``workers`` threads prepare the node bounds, ``classify_nodes`` nodes at a time."""
         import pyopencl as cl
 
         from gv.cl.programs import build
@@ -291,13 +312,15 @@ class HypertextureBaker:
         self.size = 2.0 * self.half_side
         self.brick = params.brick
         self.timer = KernelTimer(ctx.queue)
-        program = build(ctx, "hypertexture.cl", {**noise_defines(ctx), "GV_FIELD_GROUP": FIELD_GROUP})
+        program = build(ctx, "hypertexture.cl", noise_defines(ctx))
         self.field_kernel = field_kernel(ctx)
         self._kernel = cl.Kernel(program, self.field_kernel)
         # The deepest level's weights bound every level's field (weights grow with depth).
         self.fine_weights = self.weights(self.depth)
         self._fine_tails = pack(params.noise, self.fine_weights if len(self.fine_weights) else [0.0])[0]["tail"]
         self._level_noise: dict[object, object] = {}
+        self.workers, self.classify_nodes = workers, max(1, classify_nodes)
+        self._pool: ThreadPoolExecutor | None = None
 
     @property
     def fine_weights_bound(self) -> float:
@@ -355,26 +378,54 @@ class HypertextureBaker:
         ev = None
         if n > 0:
             ev = self._evaluator(self.ctx, FractalParams(seed=p.noise.seed, octaves=n), weights=self.fine_weights[:n])
+        edge = self.edge(level)
+
+        def prepare(c: np.ndarray):  # NumPy releases the GIL: chunks overlap on worker threads
+            centres = self.origin + (c[:, None, :] + offsets[None]) * edge
+            fixed = to_fixed(centres.reshape(-1, 3) * p.frequency) if ev is not None else None
+            return centres, self.shape.distance(centres), fixed
+
         kinds = np.zeros(len(coords), dtype=np.int64)
-        for start in range(0, len(coords), CLASSIFY_BATCH):
-            c = coords[start : start + CLASSIFY_BATCH]
-            centres = self.origin + (c[:, None, :] + offsets[None]) * self.edge(level)
-            sdf = self.shape.distance(centres)
+        step = self.classify_nodes
+        chunks = (coords[start : start + step] for start in range(0, len(coords), step))
+        for k, (centres, sdf, fixed) in enumerate(self._in_order(prepare, chunks)):
+            start = k * step
             f_c = np.zeros(sdf.shape)
             if ev is not None:
-                f_c = ev.points(to_fixed(centres.reshape(-1, 3) * p.frequency), 0).value.reshape(sdf.shape)
+                f_c = ev.points(fixed, 0).value.reshape(sdf.shape)
             s_lo = sdf - sdf_r - p.amplitude * (f_c + f_r)
             s_hi = sdf + sdf_r - p.amplitude * (f_c - f_r)
             if boxes is not None:
                 boxes.append((centres, s_lo / p.shell, s_hi / p.shell, r))
             empty, core = np.all(s_lo >= p.shell, axis=1), np.all(s_hi <= 0.0, axis=1)
-            kinds[start : start + len(c)] = np.where(empty, EMPTY, np.where(core, TERMINAL, BRICK))
+            kinds[start : start + len(sdf)] = np.where(empty, EMPTY, np.where(core, TERMINAL, BRICK))
         if ev is not None:
             stat = self.timer.stats["node_bounds"]
             for _, launches, seconds in ev.timer.report():
                 stat.launches += launches
                 stat.seconds += seconds
         return kinds
+
+    def _in_order(self, fn, items):
+        """``fn`` of each item, in order, at most ``workers`` computed ahead on worker threads
+        (none for a Python-callable shape, which need not be thread-safe)."""
+        if self.workers == 0 or self.shape.code < 0:
+            yield from map(fn, items)
+            return
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="gv-bounds")
+        ahead: deque = deque()
+        for item in items:
+            ahead.append(self._pool.submit(fn, item))
+            if len(ahead) > self.workers:
+                yield ahead.popleft().result()
+        while ahead:
+            yield ahead.popleft().result()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
     # -- bricks -----------------------------------------------------------------------------
     def shell_coords(
@@ -411,7 +462,7 @@ class HypertextureBaker:
             ]
         return PendingBricks(self, out, counts, events, out.size * n_oct, (inputs, shell_out, oct_out))
 
-    def launch_encoded(self, level: int, coords: np.ndarray, pad: int, encoder) -> tuple[object, int]:
+    def launch_encoded(self, level: int, coords: np.ndarray, pad: int, encoder) -> tuple[PendingEncoded, int]:
         """Enqueue one batch computed and encoded on the device (tools/hypertexture_encode.py):
         (its PendingEncoded, the octaves a plain sum would have taken)."""
         side = self.brick + 2 + 2 * pad
@@ -450,10 +501,9 @@ class HypertextureBaker:
         shell_out = cl.Buffer(self.ctx.context, mf.READ_WRITE, max(nb, 1) * side**3 * 4)
         oct_out = cl.Buffer(self.ctx.context, mf.READ_WRITE, max(nb, 1) * side**3)
         if nb:
-            grouped = self.field_kernel == GROUPED_KERNEL
-            items = -(-(side**3) // FIELD_GROUP) * FIELD_GROUP if grouped else side**3
+            items = -(-(side**3) // SIMD_LANES) if self.field_kernel == SIMD_KERNEL else side**3
             self.timer.launch(
-                f"hypertexture_bricks_{side}", self._kernel, (items, nb), (FIELD_GROUP, 1) if grouped else None,
+                f"hypertexture_bricks_{side}", self._kernel, (items, nb), None,
                 noise_buf, np.int32(self.shape.code), self.shape.device_dims(),
                 np.float32(amplitude), np.float32(p.shell), np.int32(p.noise.switches),
                 np.int32(side), np.float32(voxel), np.uint64(to_fixed(np.array([voxel * p.frequency]))[0]),
@@ -484,88 +534,119 @@ def bake(
     codec: str = "zstd",
     progress=None,
     provenance: dict | None = None,
+    memory_mb: int = DEFAULT_MEMORY_MB,
+    workers: int = DEFAULT_WORKERS,
 ) -> BakeSummary:
     """Bake to ``path`` (atomic: nothing is left there on failure). ``progress(level,
     done, total)`` is called as each level's bricks are computed; ``provenance`` adds keys
-    to the file's provenance block."""
+    to the file's provenance block. ``memory_mb`` bounds the working memory (see
+    tools/bake_budget.py; a budget too small is refused before anything is written);
+    ``workers`` threads compress bricks and prepare node bounds: the bytes do not depend on it."""
     import os
     import time
 
     from gv.format.builder import OctreeBuilder
     from gv.format.channels import COLOR, DENSITY, NORMAL, BrickLayout
-    from gv.format.layout import BRICK, EMPTY, TERMINAL
     from gv.params import to_dict
+    from gv.tools.bake_budget import MemoryPlan
     from gv.tools.hypertexture_encode import DeviceEncoder
     from gv.tools.noise import NOISE_BOUND
     from gv.version import __version__
 
     t0 = time.perf_counter()
-    baker = HypertextureBaker(ctx, params, shape, depth)
     channels = (DENSITY, COLOR, NORMAL) if params.normals else (DENSITY, COLOR)
     layout = BrickLayout(params.brick, 1, channels)
     pad = 1 if params.normals else 0
-    core = {"density": 1.0, "color": colour(params, np.zeros(()))}
+    host_sdf = (shape or params.base_shape()).code < 0
+    plan = MemoryPlan.for_bake(memory_mb, layout, pad, workers, host_sdf)
+    baker = HypertextureBaker(ctx, params, shape, depth, workers=workers, classify_nodes=plan.classify_nodes)
     encoder = DeviceEncoder(ctx, layout, colour_map(params), baker.timer)
     summary = BakeSummary(str(path), baker.depth, [])
-    with OctreeBuilder(path, layout, origin=tuple(baker.origin), size=baker.size, codec=codec) as builder:
-        nodes = np.array([builder.root])
-        coords = np.zeros((1, 3), dtype=np.int64)
-        for level in range(baker.depth + 1):
-            stats = LevelStats()
-            summary.levels.append(stats)
-            kinds = baker.classify(level, coords) if len(coords) else np.zeros(0, dtype=np.int64)
-            builder.set_empties(nodes[kinds == EMPTY])
-            builder.set_terminals(nodes[kinds == TERMINAL], core)
-            stats.empty, stats.terminal = int((kinds == EMPTY).sum()), int((kinds == TERMINAL).sum())
-            shell = np.flatnonzero(kinds == BRICK)
-            next_nodes, next_coords = [], []
-            batches = [shell[s : s + BATCH_BRICKS] for s in range(0, len(shell), BATCH_BRICKS)]
-            pending = baker.launch_encoded(level, coords[batches[0]], pad, encoder) if batches else None
-            for k, batch in enumerate(batches):
-                # Keep the device busy on the next batch while this one is stored.
-                current = pending
-                if k + 1 < len(batches):
-                    pending = baker.launch_encoded(level, coords[batches[k + 1]], pad, encoder)
-                assert current is not None
-                done, plain = current[0].result(), current[1]
-                start = k * BATCH_BRICKS
-                stats.octaves += done.octaves
-                stats.plain_octaves += plain
-                stats.voxels += len(batch) * (params.brick + 2 + 2 * pad) ** 3
-                last = level == baker.depth
-                # At the deepest level a constant brick (border included) interpolates to
-                # that constant everywhere: storing it as empty/terminal loses nothing.
-                void = done.void & last
-                solid = done.core & last & ~void
-                stored = ~(void | solid)
-                builder.set_empties(nodes[batch][void])
-                builder.set_terminals(nodes[batch][solid], core)
-                builder.set_encoded_bricks(nodes[batch][stored], done.select(stored))
-                stats.empty_sampled += int(void.sum())
-                stats.terminal_sampled += int(solid.sum())
-                stats.brick += int(stored.sum())
-                if not last:
-                    children = builder.subdivide_many(nodes[batch][stored]).reshape(-1)
-                    next_nodes.append(children)
-                    next_coords.append(builder.coords_many(children))
-                if progress:
-                    progress(level, start + len(batch), len(shell))
-            if progress and not len(shell):
-                progress(level, 0, 0)
-            nodes = np.concatenate(next_nodes) if next_nodes else np.zeros(0, dtype=np.int64)
-            coords = np.concatenate(next_coords) if next_coords else np.zeros((0, 3), dtype=np.int64)
-        provenance = {
-            "tool": "gv-bake hypertexture",
-            "gv_version": __version__,
-            "params": to_dict(params) if shape is None else {**to_dict(params), "shape": "python callable"},
-            "depth": baker.depth,
-            "noise_bound": NOISE_BOUND,
-            "codec": codec,
-            **(provenance or {}),  # what the caller knows of the shape (e.g. the mesh it came from)
-        }
-        out = builder.finish(provenance=provenance)
+    summary.memory = {"budget_mb": plan.budget_mb, "batch_bricks": plan.batch_bricks}
+    try:
+        with OctreeBuilder(
+            path,
+            layout,
+            origin=tuple(baker.origin),
+            size=baker.size,
+            codec=codec,
+            workers=workers,
+            max_pending_bytes=plan.pending_bytes,
+        ) as builder:
+            nodes = np.array([builder.root])
+            coords = np.zeros((1, 3), dtype=np.int64)
+            for level in range(baker.depth + 1):
+                stats = LevelStats()
+                summary.levels.append(stats)
+                nodes, coords = _bake_level(baker, builder, encoder, level, nodes, coords, plan, stats, progress)
+            provenance = {
+                "tool": "gv-bake hypertexture",
+                "gv_version": __version__,
+                "params": to_dict(params) if shape is None else {**to_dict(params), "shape": "python callable"},
+                "depth": baker.depth,
+                "noise_bound": NOISE_BOUND,
+                "codec": codec,
+                **(provenance or {}),  # what the caller knows of the shape (e.g. the mesh it came from)
+            }
+            summary.memory["peak_queued_mb"] = builder.peak_pending_bytes / 2**20
+            out = builder.finish(provenance=provenance)
+    finally:
+        baker.close()
     summary.seconds = time.perf_counter() - t0
     summary.kernels = baker.timer.report()
     summary.bytes = os.path.getsize(out)
     summary.path = str(out)
     return summary
+
+
+def _bake_level(baker, builder, encoder, level, nodes, coords, plan, stats, progress):
+    """Decide one level's nodes; returns the next level's (nodes, coords)."""
+    from gv.format.layout import BRICK, EMPTY, TERMINAL
+
+    params = baker.params
+    pad = 1 if params.normals else 0
+    core = {"density": 1.0, "color": colour(params, np.zeros(()))}
+    kinds = baker.classify(level, coords) if len(coords) else np.zeros(0, dtype=np.int64)
+    builder.set_empties(nodes[kinds == EMPTY])
+    builder.set_terminals(nodes[kinds == TERMINAL], core)
+    stats.empty, stats.terminal = int((kinds == EMPTY).sum()), int((kinds == TERMINAL).sum())
+    shell = np.flatnonzero(kinds == BRICK)
+    del kinds
+    size = plan.batch_bricks
+    next_nodes, next_coords = [], []
+    batches = [shell[s : s + size] for s in range(0, len(shell), size)]
+    pending = baker.launch_encoded(level, coords[batches[0]], pad, encoder) if batches else None
+    last = level == baker.depth
+    for k, batch in enumerate(batches):
+        # Keep the device busy on the next batch while this one is stored.
+        current = pending
+        if k + 1 < len(batches):
+            pending = baker.launch_encoded(level, coords[batches[k + 1]], pad, encoder)
+        assert current is not None
+        done, plain = current[0].result(), current[1]
+        stats.octaves += done.octaves
+        stats.plain_octaves += plain
+        stats.voxels += len(batch) * (params.brick + 2 + 2 * pad) ** 3
+        # At the deepest level a constant brick (border included) interpolates to
+        # that constant everywhere: storing it as empty/terminal loses nothing.
+        void = done.void & last
+        solid = done.core & last & ~void
+        stored = ~(void | solid)
+        builder.set_empties(nodes[batch][void])
+        builder.set_terminals(nodes[batch][solid], core)
+        builder.set_encoded_bricks(nodes[batch][stored], done.select(stored))
+        del done, current
+        stats.empty_sampled += int(void.sum())
+        stats.terminal_sampled += int(solid.sum())
+        stats.brick += int(stored.sum())
+        if not last:
+            children = builder.subdivide_many(nodes[batch][stored]).reshape(-1)
+            next_nodes.append(children)
+            next_coords.append(builder.coords_many(children))
+        if progress:
+            progress(level, k * size + len(batch), len(shell))
+    if progress and not len(shell):
+        progress(level, 0, 0)
+    nodes = np.concatenate(next_nodes) if next_nodes else np.zeros(0, dtype=np.int64)
+    coords = np.concatenate(next_coords) if next_coords else np.zeros((0, 3), dtype=np.int64)
+    return nodes, coords

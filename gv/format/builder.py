@@ -245,15 +245,15 @@ class OctreeBuilder:
 
     # -- output -----------------------------------------------------------------------------
     def _bfs_order(self) -> np.ndarray:
-        nodes = self._nodes[: self._count]
-        order = [0]
-        head = 0
-        while head < len(order):
-            child = int(nodes["child"][order[head]])
-            if child != NONE:
-                order.extend(range(child, child + 8))
-            head += 1
-        return np.asarray(order, dtype=np.int64)
+        """Node ids in breadth-first order, children in child order: one level at a time."""
+        child = self._nodes["child"][: self._count].astype(np.int64)
+        parts, frontier = [], np.zeros(1, dtype=np.int64)
+        while len(frontier):
+            parts.append(frontier)
+            first = child[frontier]
+            first = first[first != NONE]
+            frontier = (first[:, None] + np.arange(8)).reshape(-1)
+        return np.concatenate(parts)
 
     def finish(self, provenance: dict | None = None) -> Path:
         """Check that every node is decided, put nodes in breadth-first order, write the file."""
