@@ -64,16 +64,16 @@ class OctreeBuilder:
         self._capacity = 0
         self._count = 0
         self._nodes = np.zeros(0, dtype=self._dtype)
-        self._coords = np.zeros((0, 3), dtype=np.int64)
+        self._coords = np.zeros((0, 3), dtype=np.int32)
         self._new_nodes(1, level=0, coords=np.zeros((1, 3), dtype=np.int64))
 
     # -- storage --------------------------------------------------------------------------
     def _new_nodes(self, n: int, level: int, coords: np.ndarray) -> np.ndarray:
         if self._count + n > self._capacity:
-            cap = max(1024, 2 * (self._count + n))
+            cap = max(1024, (3 * (self._count + n)) // 2)
             grown = np.zeros(cap, dtype=self._dtype)
             grown[: self._count] = self._nodes[: self._count]
-            grown_coords = np.zeros((cap, 3), dtype=np.int64)
+            grown_coords = np.zeros((cap, 3), dtype=np.int32)  # < 2^MAX_DEPTH
             grown_coords[: self._count] = self._coords[: self._count]
             self._nodes, self._coords, self._capacity = grown, grown_coords, cap
         ids = np.arange(self._count, self._count + n)
@@ -131,7 +131,7 @@ class OctreeBuilder:
 
     def coords_many(self, nodes) -> np.ndarray:
         """``coords`` of many nodes, (n, 3) int64."""
-        return self._coords[self._existing(nodes)].copy()
+        return self._coords[self._existing(nodes)].astype(np.int64)
 
     def node_box(self, node: int) -> tuple[np.ndarray, float]:
         """(world-space min corner, edge length) of the node's cube."""
@@ -257,7 +257,7 @@ class OctreeBuilder:
 
     def finish(self, provenance: dict | None = None) -> Path:
         """Check that every node is decided, put nodes in breadth-first order, write the file."""
-        nodes = self._nodes[: self._count].copy()
+        nodes = self._nodes[: self._count]  # a view: copied only if it must be reordered
         undecided = np.flatnonzero(nodes["kind"] == UNDECIDED)
         if len(undecided):
             self._writer.abort()
@@ -266,7 +266,7 @@ class OctreeBuilder:
         if not np.array_equal(order, np.arange(len(nodes))):
             new_index = np.zeros(len(nodes), dtype=np.int64)
             new_index[order] = np.arange(len(order))
-            nodes = nodes[order]
+            nodes = nodes[order]  # a copy
             has_child = nodes["child"] != NONE
             nodes["child"][has_child] = new_index[nodes["child"][has_child].astype(np.int64)]
         return self._writer.finish(nodes, provenance)

@@ -21,6 +21,7 @@ import os
 import tempfile
 import threading
 import zlib
+from array import array
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -117,7 +118,7 @@ class GvoWriter:
         self._pos = DATA_ALIGN
         if workers < 0:
             raise GvInputError(f"workers must be >= 0, got {workers}")
-        self._bricks: list[tuple[int, int, int, int]] = []  # offset, stored, crc, codec
+        self._bricks = array("Q")  # offset, stored size, crc, codec per brick: 32 bytes each
         self._given = 0  # bricks handed in (indices are given at once, written in order)
         self._pool = ThreadPoolExecutor(workers, thread_name_prefix="gvo-pack") if workers else None
         self._queue: deque[tuple[Future, int]] = deque()  # packing chunks, oldest first, raw bytes
@@ -187,7 +188,7 @@ class GvoWriter:
 
     def _write_packed(self, packed: list[tuple[bytes | memoryview, int, int]]) -> None:
         for stored, crc, codec in packed:
-            self._bricks.append((self._pos, len(stored), crc, codec))
+            self._bricks.extend((self._pos, len(stored), crc, codec))
             self._write_aligned(stored)
 
     def _write_aligned(self, data: bytes | memoryview) -> int:
@@ -221,10 +222,10 @@ class GvoWriter:
         max_depth = int(nodes["level"].max())
         if max_depth > MAX_DEPTH:
             raise GvInputError(f"depth {max_depth} exceeds the format's maximum {MAX_DEPTH}")
-        bricks = np.zeros(len(self._bricks), dtype=BRICK_RECORD_DTYPE)
+        table = np.frombuffer(self._bricks, dtype=np.uint64).reshape(-1, 4) if self._bricks else None
+        bricks = np.zeros(len(self._bricks) // 4, dtype=BRICK_RECORD_DTYPE)
         bricks["node"] = NONE
-        if self._bricks:
-            table = np.array(self._bricks, dtype=np.uint64).reshape(-1, 4)
+        if table is not None:
             bricks["offset"] = table[:, 0]
             bricks["stored_size"] = table[:, 1]
             bricks["crc"] = table[:, 2]
@@ -237,8 +238,8 @@ class GvoWriter:
         bricks["level"][nodes["brick"][owners]] = nodes["level"][owners]
 
         data_size = self._pos - DATA_ALIGN
-        node_bytes = nodes.tobytes()
-        brick_bytes = bricks.tobytes()
+        node_bytes = memoryview(nodes.view(np.uint8))  # no copy: the node table may be large
+        brick_bytes = memoryview(bricks.view(np.uint8))
         prov_bytes = json.dumps(provenance, sort_keys=True, separators=(",", ":")).encode()
         node_off = self._write_aligned(node_bytes)
         brick_off = self._write_aligned(brick_bytes)
