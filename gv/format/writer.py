@@ -238,8 +238,8 @@ class GvoWriter:
         bricks["level"][nodes["brick"][owners]] = nodes["level"][owners]
 
         data_size = self._pos - DATA_ALIGN
-        node_bytes = memoryview(nodes.view(np.uint8))  # no copy: the node table may be large
-        brick_bytes = memoryview(bricks.view(np.uint8))
+        node_bytes = nodes.view(np.uint8).data  # no copy: the node table may be large
+        brick_bytes = bricks.view(np.uint8).data
         prov_bytes = json.dumps(provenance, sort_keys=True, separators=(",", ":")).encode()
         node_off = self._write_aligned(node_bytes)
         brick_off = self._write_aligned(brick_bytes)
