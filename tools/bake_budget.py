@@ -20,7 +20,8 @@ from gv.errors import GvInputError
 from gv.format.channels import BrickLayout
 
 DEFAULT_MEMORY_MB = 1024
-MAX_BATCH_BRICKS = 2048  # bricks per launch: large enough to fill a GPU
+MAX_BATCH_BRICKS = 2048  # bricks per launch: enough for a CPU device
+MAX_BATCH_BRICKS_GPU = 8192  # ... and to keep a GPU busy between the host's turns
 MAX_CLASSIFY_NODES = 16384
 BYTES_PER_BOUND_NODE = 64 * 200  # SUB^3 boxes, ~25 float64 values each, in NumPy temporaries
 MB = 1 << 20
@@ -42,7 +43,15 @@ class MemoryPlan:
         return grown * (5 + (4 if host_sdf else 0)) + 3 * layout.raw_size + 256
 
     @classmethod
-    def for_bake(cls, budget_mb: int, layout: BrickLayout, pad: int, workers: int, host_sdf: bool) -> MemoryPlan:
+    def for_bake(
+        cls,
+        budget_mb: int,
+        layout: BrickLayout,
+        pad: int,
+        workers: int,
+        host_sdf: bool,
+        max_batch: int = MAX_BATCH_BRICKS,
+    ) -> MemoryPlan:
         """The plan for a budget; a budget too small for one brick per stage is refused,
         naming the smallest that works."""
         per_brick = 2 * cls.brick_bytes(layout, pad, host_sdf)  # two batches in flight
@@ -57,7 +66,7 @@ class MemoryPlan:
         budget = budget_mb * MB
         return cls(
             budget_mb=budget_mb,
-            batch_bricks=min(MAX_BATCH_BRICKS, budget // 2 // per_brick),
+            batch_bricks=min(max_batch, budget // 2 // per_brick),
             pending_bytes=budget // 8,  # its packed copies take up to as much again
             classify_nodes=min(MAX_CLASSIFY_NODES, budget // 4 // (bound_chunks * BYTES_PER_BOUND_NODE)),
         )

@@ -548,7 +548,7 @@ def bake(
     from gv.format.builder import OctreeBuilder
     from gv.format.channels import COLOR, DENSITY, NORMAL, BrickLayout
     from gv.params import to_dict
-    from gv.tools.bake_budget import MemoryPlan
+    from gv.tools.bake_budget import MAX_BATCH_BRICKS_GPU, MemoryPlan
     from gv.tools.hypertexture_encode import DeviceEncoder
     from gv.tools.noise import NOISE_BOUND
     from gv.version import __version__
@@ -558,7 +558,8 @@ def bake(
     layout = BrickLayout(params.brick, 1, channels)
     pad = 1 if params.normals else 0
     host_sdf = (shape or params.base_shape()).code < 0
-    plan = MemoryPlan.for_bake(memory_mb, layout, pad, workers, host_sdf)
+    max_batch = MAX_BATCH_BRICKS_GPU if ctx.info.kind == "gpu" else MAX_BATCH_BRICKS
+    plan = MemoryPlan.for_bake(memory_mb, layout, pad, workers, host_sdf, max_batch)
     baker = HypertextureBaker(ctx, params, shape, depth, workers=workers, classify_nodes=plan.classify_nodes)
     encoder = DeviceEncoder(ctx, layout, colour_map(params), baker.timer)
     summary = BakeSummary(str(path), baker.depth, [])

@@ -187,9 +187,16 @@ class GvoWriter:
             self._write_packed(future.result())
 
     def _write_packed(self, packed: list[tuple[bytes | memoryview, int, int]]) -> None:
+        """Append packed bricks, each on a SECTION_ALIGN boundary, in one write."""
+        parts: list[bytes | memoryview] = []
+        pos = self._pos
         for stored, crc, codec in packed:
-            self._bricks.extend((self._pos, len(stored), crc, codec))
-            self._write_aligned(stored)
+            self._bricks.extend((pos, len(stored), crc, codec))
+            end = align(pos + len(stored), SECTION_ALIGN)
+            parts += [stored, b"\0" * (end - pos - len(stored))]
+            pos = end
+        self._file.write(b"".join(parts))
+        self._pos = pos
 
     def _write_aligned(self, data: bytes | memoryview) -> int:
         start = self._pos
