@@ -55,7 +55,7 @@ class MemoryPlan:
         """The plan for a budget; a budget too small for one brick per stage is refused,
         naming the smallest that works."""
         per_brick = 2 * cls.brick_bytes(layout, pad, host_sdf)  # two batches in flight
-        bound_chunks = workers + 2  # prepared ahead, plus the one being decided
+        bound_chunks = 2 * workers + 2  # prepared ahead, decided ahead, the one on the device
         needs = (2 * per_brick, 8 * layout.raw_size, 4 * bound_chunks * BYTES_PER_BOUND_NODE)
         smallest = max(1, math.ceil(max(needs) / MB))
         if isinstance(budget_mb, bool) or budget_mb < smallest:

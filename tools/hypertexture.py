@@ -385,20 +385,27 @@ class HypertextureBaker:
             fixed = to_fixed(centres.reshape(-1, 3) * p.frequency) if ev is not None else None
             return centres, self.shape.distance(centres), fixed
 
-        kinds = np.zeros(len(coords), dtype=np.int64)
-        step = self.classify_nodes
-        chunks = (coords[start : start + step] for start in range(0, len(coords), step))
-        for k, (centres, sdf, fixed) in enumerate(self._in_order(prepare, chunks)):
-            start = k * step
-            f_c = np.zeros(sdf.shape)
-            if ev is not None:
-                f_c = ev.points(fixed, 0).value.reshape(sdf.shape)
+        def evaluated(prepared):  # the noise at the centres, on the device, from this thread
+            for centres, sdf, fixed in prepared:
+                f_c = ev.points(fixed, 0).value.reshape(sdf.shape) if ev is not None else np.zeros(sdf.shape)
+                yield centres, sdf, f_c
+
+        def decide(item):  # on worker threads too
+            centres, sdf, f_c = item
             s_lo = sdf - sdf_r - p.amplitude * (f_c + f_r)
             s_hi = sdf + sdf_r - p.amplitude * (f_c - f_r)
-            if boxes is not None:
-                boxes.append((centres, s_lo / p.shell, s_hi / p.shell, r))
             empty, core = np.all(s_lo >= p.shell, axis=1), np.all(s_hi <= 0.0, axis=1)
-            kinds[start : start + len(sdf)] = np.where(empty, EMPTY, np.where(core, TERMINAL, BRICK))
+            kinds = np.where(empty, EMPTY, np.where(core, TERMINAL, BRICK))
+            return kinds, ((centres, s_lo / p.shell, s_hi / p.shell, r) if boxes is not None else None)
+
+        step = self.classify_nodes
+        chunks = (coords[start : start + step] for start in range(0, len(coords), step))
+        parts = []
+        for chunk_kinds, box in self._in_order(decide, evaluated(self._in_order(prepare, chunks))):
+            parts.append(chunk_kinds)
+            if boxes is not None:
+                boxes.append(box)
+        kinds = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
         if ev is not None:
             stat = self.timer.stats["node_bounds"]
             for _, launches, seconds in ev.timer.report():
