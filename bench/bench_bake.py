@@ -12,8 +12,9 @@ colour rgba8 = 6 bytes per voxel).
 
 ``--compare OLD_TREE`` also bakes with the gv source tree at OLD_TREE (e.g. a worktree of an
 older commit: ``git worktree add --detach /tmp/gv-old <commit>``), alternating old and new
-``--repeat`` times in this one run, and prints both with the speed-up (best of the runs):
-the machine's load changes by the minute, so figures from separate runs do not compare.
+``--repeat`` times in this one run, and prints both with the speed-up (best of the runs)
+and whether every run's file has the same sha256: the machine's load changes by the
+minute, so figures from separate runs do not compare.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ def _use_tree(root: str) -> None:
 
 def _child(args: argparse.Namespace) -> int:
     """One bake in this process; prints its report as JSON on the last line."""
+    import hashlib
     import resource
     import tempfile
     import time
@@ -76,6 +78,11 @@ def _child(args: argparse.Namespace) -> int:
         t0, cpu0 = time.perf_counter(), time.process_time()
         summary = ht.bake(ctx, params, Path(tmp) / "torus.gvo", depth=depth, **options)
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - cpu0
+        digest = hashlib.sha256()
+        with open(summary.path, "rb") as f:
+            while block := f.read(1 << 24):
+                digest.update(block)
     report = summary.as_dict()
     report.update(
         device=ctx.info.label,
@@ -84,7 +91,8 @@ def _child(args: argparse.Namespace) -> int:
         depth=depth,
         side=args.brick << depth,
         peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        cpu_seconds=time.process_time() - cpu0,
+        cpu_seconds=cpu,
+        sha256=digest.hexdigest(),
         params={"brick": args.brick, "normals": args.normals, "amplitude": params.amplitude},
     )
     print(json.dumps(report))
@@ -179,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
         speedup = best["old"]["seconds"] / best["new"]["seconds"]
         cpu = best["old"]["cpu_seconds"] / best["new"]["cpu_seconds"]
         lines.append(f"speed-up {speedup:.2f}x wall, {cpu:.2f}x CPU (all runs: old {times['old']}, new {times['new']})")
+        same = {r["sha256"] for v in runs.values() for r in v}
+        lines.append(f"files byte for byte the same: {'yes' if len(same) == 1 else 'NO'} (sha256 {sorted(same)})")
     print("\n".join(lines))
     if args.json:
         report = dict(best["new"])
