@@ -136,3 +136,52 @@ def test_cli_refuses_a_budget_too_small(tmp_path) -> None:
     done = subprocess.run([*cmd, "--memory-mb", "1", "--workers", "1"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert out.exists()
+
+
+def _levels(path: Path) -> dict:
+    out = subprocess.run(
+        [sys.executable, "-m", "gv.tools.cli", "info", "--json", str(path)], capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    import json
+
+    return json.loads(out.stdout)["levels"]
+
+
+def test_for_view_refines_only_where_the_view_resolves(ctx, tmp_path) -> None:
+    from gv.tools.hypertexture import View
+
+    params = HypertextureParams(noise=NOISE)
+    uniform = bake(ctx, params, tmp_path / "u.gvo", depth=5)
+    view = View((1.6, 0.0, 0.0), 40.0, 32)  # level 5 only within ~0.3 of the camera's side
+    near = bake(ctx, params, tmp_path / "v.gvo", depth=5, views=(view,))
+    assert near.levels[5].brick > 0  # the near side reaches the deepest level ...
+    assert near.bricks < uniform.bricks / 2  # ... and the far side stays coarser
+    assert near.levels[5].brick < uniform.levels[5].brick / 4
+    lo, edge = np.zeros((1, 3)), np.ones(1)  # the rule itself: farther needs no deeper
+    far = View((16.0, 0.0, 0.0), 40.0, 32).levels(lo, edge, 1.0, 8)
+    close = View((0.5, 0.5, 0.5), 40.0, 32).levels(lo, edge, 1.0, 8)  # inside the node
+    assert far[0] < View((4.0, 0.0, 0.0), 40.0, 32).levels(lo, edge, 1.0, 8)[0] and close[0] == 16
+
+
+def test_for_scene_uses_each_instance_in_object_space(tmp_path) -> None:
+    out = tmp_path / "t.gvo"
+    scene = tmp_path / "scene.toml"
+    # world camera at x = 5.2 on an instance scaled 2 and moved by 2: object camera x = 1.6
+    scene.write_text(
+        "[camera]\nposition = [5.2, 0.0, 0.0]\ntarget = [2.0, 0.0, 0.0]\nfov = 40.0\n"
+        "[render]\nwidth = 64\nheight = 32\n"
+        f'[[volume]]\nfile = "{out.name}"\n[[volume.instance]]\n'
+        "transform = { translate = [2.0, 0.0, 0.0], scale = 2.0 }\n",
+        encoding="utf-8",
+    )
+    base = [sys.executable, "-m", "gv.tools.cli", "hypertexture", "--quiet", "--seed", "3", "--octaves", "8"]
+    done = subprocess.run([*base, "-o", str(out), "--for-scene", str(scene)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    same = tmp_path / "same.gvo"
+    view = subprocess.run([*base, "-o", str(same), "--for-view", "1.6,0,0,40,32"], capture_output=True, text=True)
+    assert view.returncode == 0, view.stderr
+    assert _levels(out) == _levels(same)
+    other = tmp_path / "other.gvo"
+    refused = subprocess.run([*base, "-o", str(other), "--for-scene", str(scene)], capture_output=True, text=True)
+    assert refused.returncode == 2 and "no volume of the scene" in refused.stderr and not other.exists()

@@ -65,7 +65,18 @@ def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser)
     d = p.add_argument_group("depth (at most one)").add_mutually_exclusive_group()
     d.add_argument("--max-depth", type=int, help="deepest level")
     d.add_argument("--resolution", type=int, help="voxels per side at the finest level")
-    d.add_argument("--for-view", type=_floats, metavar="X,Y,Z,FOV,WIDTH", help="depth a view needs")
+    d.add_argument(
+        "--for-view",
+        type=_floats,
+        metavar="X,Y,Z,FOV,WIDTH",
+        help="refine each node only as deep as this view resolves it (its deepest: the nearest point)",
+    )
+    d.add_argument(
+        "--for-scene",
+        metavar="SCENE.toml",
+        help="the same for every instance of this output in a gv-render scene file (its camera, "
+        "render.height, settings.lod_bias)",
+    )
     p.set_defaults(func=run_hypertexture)
 
 
@@ -100,21 +111,64 @@ def _default_dims(shape: str) -> list[float]:
 
 
 def resolve_depth(args: argparse.Namespace, params) -> int:
+    return resolve_views(args, params)[0]
+
+
+def resolve_views(args: argparse.Namespace, params, output=None) -> tuple[int, tuple]:
+    """(deepest level, views to refine for) from --max-depth / --resolution / --for-view /
+    --for-scene; no views: a uniform bake to that depth."""
     from gv.tools import hypertexture as ht
 
     if args.resolution is not None:
-        return ht.depth_for_resolution(args.resolution, params.brick)
+        return ht.depth_for_resolution(args.resolution, params.brick), ()
+    views: tuple = ()
     if args.for_view is not None:
         if len(args.for_view) != 5:
             raise GvInputError("--for-view takes X,Y,Z,FOV,WIDTH")
         x, y, z, fov, width = args.for_view
-        shape = params.base_shape()
-        half = ht.extent(params, shape)
-        radius = shape.bounding_radius + params.amplitude * params.noise.max_abs() + params.shell
         if width != int(width):
             raise GvInputError(f"--for-view image width must be an integer, got {width}")
-        return ht.depth_for_view((x, y, z), fov, int(width), half, radius, params.brick)
-    return params.max_depth
+        views = (ht.View((x, y, z), fov, int(width)),)
+    elif getattr(args, "for_scene", None) is not None:
+        views = scene_views(args.for_scene, output if output is not None else args.output)
+    if not views:
+        return params.max_depth, ()
+    shape = params.base_shape()
+    half = ht.extent(params, shape)
+    radius = shape.bounding_radius + params.amplitude * params.noise.max_abs() + params.shell
+    depth = max(
+        ht.depth_for_view(v.camera, v.fov_degrees, v.width, half, radius, params.brick, v.lod_bias) for v in views
+    )
+    return depth, views
+
+
+def scene_views(scene_file: str, output) -> tuple:
+    """One View per instance of ``output`` in a scene file: its camera in the instance's
+    object space (a uniform scale leaves the footprint-to-voxel ratio as it is)."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from gv.pipelines.scene import load_scene
+    from gv.tools.hypertexture import View
+
+    scene, base = load_scene(scene_file)
+    if scene.camera.ortho_height is not None:
+        raise GvInputError(f"--for-scene {scene_file}: an orthographic camera is not supported")
+    target = Path(output).resolve()
+    views = []
+    for volume in scene.volume:
+        if (base / volume.file).resolve() != target:
+            continue
+        for instance in volume.instance:
+            world_to_object = np.linalg.inv(instance.transform.matrix())
+            cam = world_to_object @ np.array([*scene.camera.position, 1.0])
+            views.append(
+                View(tuple(float(c) for c in cam[:3]), scene.camera.fov, scene.render.height, scene.settings.lod_bias)
+            )
+    if not views:
+        raise GvInputError(f"--for-scene {scene_file}: no volume of the scene is {output}")
+    return tuple(views)
 
 
 class _Progress:
@@ -158,9 +212,9 @@ def run_hypertexture(args: argparse.Namespace) -> int:
     from gv.tools.hypertexture import bake
 
     params = params_from_args(args)
-    depth = resolve_depth(args, params)
     # both outputs are checked before the bake: a missing folder must not cost one
     out = check_output_path(args.output, f"-o {args.output}")
+    depth, views = resolve_views(args, params, out)
     report_path = check_output_path(args.json, f"--json {args.json}") if args.json else None
     from gv.format.writer import DEFAULT_WORKERS
     from gv.tools.bake_budget import DEFAULT_MEMORY_MB
@@ -177,6 +231,7 @@ def run_hypertexture(args: argparse.Namespace) -> int:
         progress=_Progress(args.quiet),
         memory_mb=DEFAULT_MEMORY_MB if args.memory_mb is None else args.memory_mb,
         workers=workers,
+        views=views,
     )
     # what the bake skipped against a dense bake of the same depth, from its own counts
     report = summary.as_dict() | {"against_dense": bake_report(summary, params)}

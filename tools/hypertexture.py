@@ -172,9 +172,16 @@ def depth_for_resolution(resolution: int, brick: int) -> int:
 
 
 def depth_for_view(
-    camera: tuple[float, float, float], fov_degrees: float, width: int, half_side: float, radius: float, brick: int
+    camera: tuple[float, float, float],
+    fov_degrees: float,
+    width: int,
+    half_side: float,
+    radius: float,
+    brick: int,
+    lod_bias: float = 1.0,
 ) -> int:
-    """Depth where a voxel gets smaller than a pixel's footprint at the object's nearest point.
+    """Depth where a voxel gets smaller than a pixel's footprint (times the renderer's LOD
+    bias) at the object's nearest point.
 
     Footprint of a pixel at distance z: 2 z tan(fov / 2) / width; the nearest point of the
     object is at least |camera| - radius away. A camera inside that ball has no finite
@@ -187,11 +194,36 @@ def depth_for_view(
         raise GvInputError(
             f"camera {camera} is within the object's bounding ball (radius {radius:.3g}): use --max-depth"
         )
-    footprint = 2 * nearest * math.tan(math.radians(fov_degrees) / 2) / width
+    if not (math.isfinite(lod_bias) and lod_bias > 0):
+        raise GvInputError(f"LOD bias must be > 0, got {lod_bias}")
+    footprint = 2 * nearest * math.tan(math.radians(fov_degrees) / 2) / width * lod_bias
     depth = max(0, math.ceil(math.log2(2 * half_side / (brick * footprint))))
     if depth > MAX_DEPTH:
         raise GvInputError(f"that view needs depth {depth} > the format's maximum {MAX_DEPTH}")
     return depth
+
+
+@dataclass(frozen=True)
+class View:
+    """A camera the bake is for: position (object space), the field of view across ``width``
+    pixels, and the renderer's LOD bias (voxel size sought / cone diameter)."""
+
+    camera: tuple[float, float, float]
+    fov_degrees: float
+    width: int
+    lod_bias: float = 1.0
+
+    def levels(self, lo: np.ndarray, edge: np.ndarray, half_side: float, brick: int) -> np.ndarray:
+        """The level each node (min corners (n, 3), edges (n,)) must reach for this view: the
+        one whose voxel is no larger than a pixel's footprint at the node's nearest point to
+        the camera, times the LOD bias; a camera inside a node needs every level."""
+        cam = np.asarray(self.camera, dtype=np.float64)
+        gap = np.maximum(np.maximum(lo - cam, cam - (lo + edge[:, None])), 0.0)
+        distance = np.sqrt((gap * gap).sum(axis=1))
+        footprint = 2 * distance * math.tan(math.radians(self.fov_degrees) / 2) / self.width * self.lod_bias
+        with np.errstate(divide="ignore"):
+            need = np.ceil(np.log2(2 * half_side / (brick * footprint)))
+        return np.clip(np.nan_to_num(need, posinf=MAX_DEPTH), 0, MAX_DEPTH).astype(np.int64)
 
 
 # ---- the bake ---------------------------------------------------------------------------
@@ -543,12 +575,15 @@ def bake(
     provenance: dict | None = None,
     memory_mb: int = DEFAULT_MEMORY_MB,
     workers: int = DEFAULT_WORKERS,
+    views: tuple[View, ...] = (),
 ) -> BakeSummary:
     """Bake to ``path`` (atomic: nothing is left there on failure). ``progress(level,
     done, total)`` is called as each level's bricks are computed; ``provenance`` adds keys
     to the file's provenance block. ``memory_mb`` bounds the working memory (see
     tools/bake_budget.py; a budget too small is refused before anything is written);
-    ``workers`` threads compress bricks and prepare node bounds: the bytes do not depend on it."""
+    ``workers`` threads compress bricks and prepare node bounds: the bytes do not depend on it.
+    ``views``, if given, refine each node only to the level its nearest view resolves
+    (View.levels), ``depth`` still the deepest; elsewhere coarser bricks are leaves."""
     import os
     import time
 
@@ -586,7 +621,7 @@ def bake(
             for level in range(baker.depth + 1):
                 stats = LevelStats()
                 summary.levels.append(stats)
-                nodes, coords = _bake_level(baker, builder, encoder, level, nodes, coords, plan, stats, progress)
+                nodes, coords = _bake_level(baker, builder, encoder, level, nodes, coords, plan, stats, progress, views)
             provenance = {
                 "tool": "gv-bake hypertexture",
                 "gv_version": __version__,
@@ -594,6 +629,7 @@ def bake(
                 "depth": baker.depth,
                 "noise_bound": NOISE_BOUND,
                 "codec": codec,
+                **({"views": [vars(v) for v in views]} if views else {}),
                 **(provenance or {}),  # what the caller knows of the shape (e.g. the mesh it came from)
             }
             summary.memory["peak_queued_mb"] = builder.peak_pending_bytes / 2**20
@@ -607,7 +643,7 @@ def bake(
     return summary
 
 
-def _bake_level(baker, builder, encoder, level, nodes, coords, plan, stats, progress):
+def _bake_level(baker, builder, encoder, level, nodes, coords, plan, stats, progress, views=()):
     """Decide one level's nodes; returns the next level's (nodes, coords)."""
     from gv.format.layout import BRICK, EMPTY, TERMINAL
 
@@ -635,10 +671,17 @@ def _bake_level(baker, builder, encoder, level, nodes, coords, plan, stats, prog
         stats.octaves += done.octaves
         stats.plain_octaves += plain
         stats.voxels += len(batch) * (params.brick + 2 + 2 * pad) ** 3
-        # At the deepest level a constant brick (border included) interpolates to
-        # that constant everywhere: storing it as empty/terminal loses nothing.
-        void = done.void & last
-        solid = done.core & last & ~void
+        # A leaf (the deepest level, or as deep as every view needs) that is constant
+        # (border included) interpolates to that constant everywhere: storing it as
+        # empty/terminal loses nothing.
+        leaf = np.full(len(batch), last)
+        if views and not last:
+            lo = baker.origin + coords[batch] * baker.edge(level)
+            edge = np.full(len(batch), baker.edge(level))
+            need = np.max([v.levels(lo, edge, baker.half_side, params.brick) for v in views], axis=0)
+            leaf = need <= level
+        void = done.void & leaf
+        solid = done.core & leaf & ~void
         stored = ~(void | solid)
         builder.set_empties(nodes[batch][void])
         builder.set_terminals(nodes[batch][solid], core)
@@ -648,7 +691,7 @@ def _bake_level(baker, builder, encoder, level, nodes, coords, plan, stats, prog
         stats.terminal_sampled += int(solid.sum())
         stats.brick += int(stored.sum())
         if not last:
-            children = builder.subdivide_many(nodes[batch][stored]).reshape(-1)
+            children = builder.subdivide_many(nodes[batch][stored & ~leaf]).reshape(-1)
             next_nodes.append(children)
             next_coords.append(builder.coords_many(children))
         if progress:
