@@ -2,13 +2,18 @@
 
     python bench/bench_bake.py [--device pocl|nvidia|P:D] [--resolution 512] [--brick 8]
                                [--normals] [--memory-mb 1024] [--workers N] [--no-checks]
-                               [--compare OLD_TREE] [--repeat 1] [--json OUT.json]
+                               [--for-view X,Y,Z,FOV,WIDTH] [--compare OLD_TREE] [--repeat 1]
+                               [--tmp DIR] [--json OUT.json]
 
 Each bake runs in a process of its own, so its peak RSS (ru_maxrss) is its own. Reports
 wall time, dense voxels per second (the finest level's side cubed over the time), computed
 voxels per second, peak RSS, nodes per kind, octaves against the plain sum, the per-kernel
 device time and the file size against a dense grid of the same channels (density f16 +
 colour rgba8 = 6 bytes per voxel).
+
+``--for-view`` refines each node only as deep as that view resolves it, the depth being the
+view's deepest (``--resolution`` is then ignored): the close-up of the issue is
+``--for-view 1.5,0,0,40,1920`` (depth 11, 16384^3 where the camera looks).
 
 ``--compare OLD_TREE`` also bakes with the gv source tree at OLD_TREE (e.g. a worktree of an
 older commit: ``git worktree add --detach /tmp/gv-old <commit>``), alternating old and new
@@ -71,9 +76,16 @@ def _child(args: argparse.Namespace) -> int:
     noise = FractalParams(seed=0, octaves=10, persistence=0.5, check_outside=checks, check_inside=checks)
     params = ht.HypertextureParams(noise=noise, brick=args.brick, normals=args.normals)
     depth = ht.depth_for_resolution(args.resolution, args.brick)
-    options = {}
-    if not args.tree:  # the older code has neither option
-        options = {"memory_mb": args.memory_mb} | ({"workers": args.workers} if args.workers is not None else {})
+    options: dict = {}
+    if args.for_view:
+        x, y, z, fov, width = (float(v) for v in args.for_view.split(","))
+        view = ht.View((x, y, z), fov, int(width))
+        shape = params.base_shape()
+        radius = shape.bounding_radius + params.amplitude * noise.max_abs() + params.shell
+        depth = ht.depth_for_view(view.camera, fov, int(width), ht.extent(params, shape), radius, args.brick)
+        options["views"] = (view,)
+    if not args.tree:  # the older code has none of these options
+        options |= {"memory_mb": args.memory_mb} | ({"workers": args.workers} if args.workers is not None else {})
     with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
         t0, cpu0 = time.perf_counter(), time.process_time()
         summary = ht.bake(ctx, params, Path(tmp) / "torus.gvo", depth=depth, **options)
@@ -104,7 +116,8 @@ def _run(args: argparse.Namespace, tree: str | None) -> dict:
     cmd += ["--memory-mb", str(args.memory_mb)]
     for flag, on in (("--normals", args.normals), ("--no-checks", args.no_checks)):
         cmd += [flag] if on else []
-    for flag, value in (("--device", args.device), ("--workers", args.workers), ("--tmp", args.tmp), ("--tree", tree)):
+    named = (("--device", args.device), ("--workers", args.workers), ("--tmp", args.tmp), ("--tree", tree))
+    for flag, value in (*named, ("--for-view", args.for_view)):
         cmd += [flag, str(value)] if value is not None else []
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode:
@@ -154,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--memory-mb", type=int, default=1024)
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--no-checks", action="store_true", help="unwindowed sums (no early termination)")
+    ap.add_argument("--for-view", default=None, metavar="X,Y,Z,FOV,WIDTH", help="refine for this view (new tree)")
     ap.add_argument("--compare", default=None, metavar="OLD_TREE", help="also bake with the gv tree there")
     ap.add_argument("--repeat", type=int, default=1, help="bakes per tree (the best is reported)")
     ap.add_argument("--tmp", default=None, help="folder for the baked files (default: the system's)")
