@@ -2,8 +2,10 @@
 
 Parameters come from ``--config FILE.toml`` (schema in tools/hypertexture.py), then from
 the options given on the command line, which override the file. Depth: ``--max-depth``,
-``--resolution R`` (voxels per side at the finest level) or ``--for-view X,Y,Z,FOV,WIDTH``
-(camera position, horizontal field of view in degrees, image width in pixels).
+``--resolution R`` (voxels per side at the finest level), ``--for-view X,Y,Z,FOV,WIDTH``
+(camera position, horizontal field of view in degrees, image width in pixels) or
+``--for-scene SCENE.toml``; the last two refine each node only as deep as its nearest view
+resolves it. ``--memory-mb`` bounds the bake's working memory (tools/bake_budget.py).
 """
 
 from __future__ import annotations
