@@ -71,11 +71,16 @@ class OctreeBuilder:
     def _new_nodes(self, n: int, level: int, coords: np.ndarray) -> np.ndarray:
         if self._count + n > self._capacity:
             cap = max(1024, (3 * (self._count + n)) // 2)
-            grown = np.zeros(cap, dtype=self._dtype)
-            grown[: self._count] = self._nodes[: self._count]
-            grown_coords = np.zeros((cap, 3), dtype=np.int32)  # < 2^MAX_DEPTH
-            grown_coords[: self._count] = self._coords[: self._count]
-            self._nodes, self._coords, self._capacity = grown, grown_coords, cap
+            try:  # in place (realloc): a large table is not held twice while it grows
+                self._nodes.resize(cap, refcheck=True)
+                self._coords.resize((cap, 3), refcheck=True)
+            except ValueError:  # something still views the table: grow by copying
+                grown = np.zeros(cap, dtype=self._dtype)
+                grown[: self._count] = self._nodes[: self._count]
+                grown_coords = np.zeros((cap, 3), dtype=np.int32)  # < 2^MAX_DEPTH
+                grown_coords[: self._count] = self._coords[: self._count]
+                self._nodes, self._coords = grown, grown_coords
+            self._capacity = cap
         ids = np.arange(self._count, self._count + n)
         self._nodes["kind"][ids] = UNDECIDED
         self._nodes["level"][ids] = level
