@@ -164,12 +164,15 @@ def test_for_view_refines_only_where_the_view_resolves(ctx, tmp_path) -> None:
     assert far[0] < View((4.0, 0.0, 0.0), 40.0, 32).levels(lo, edge, 1.0, 8)[0] and close[0] == 16
 
 
-def test_for_scene_uses_each_instance_in_object_space(tmp_path) -> None:
+def test_for_scene_uses_each_instance_in_object_space(ctx, tmp_path) -> None:
+    from gv.tools.hypertexture import View
+
     out = tmp_path / "t.gvo"
     scene = tmp_path / "scene.toml"
-    # world camera at x = 5.2 on an instance scaled 2 and moved by 2: object camera x = 1.6
+    # world camera at x = 5.2 on an instance scaled 2 and moved by 2: object camera x = 1.6,
+    # looking along -x at a point 0.6 off the axis (the torus's near side)
     scene.write_text(
-        "[camera]\nposition = [5.2, 0.0, 0.0]\ntarget = [2.0, 0.0, 0.0]\nfov = 40.0\n"
+        "[camera]\nposition = [5.2, 0.0, 0.0]\ntarget = [2.0, 1.2, 0.0]\nfov = 20.0\n"
         "[render]\nwidth = 64\nheight = 32\n"
         f'[[volume]]\nfile = "{out.name}"\n[[volume.instance]]\n'
         "transform = { translate = [2.0, 0.0, 0.0], scale = 2.0 }\n",
@@ -178,10 +181,17 @@ def test_for_scene_uses_each_instance_in_object_space(tmp_path) -> None:
     base = [sys.executable, "-m", "gv.tools.cli", "hypertexture", "--quiet", "--seed", "3", "--octaves", "8"]
     done = subprocess.run([*base, "-o", str(out), "--for-scene", str(scene)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    same = tmp_path / "same.gvo"
-    view = subprocess.run([*base, "-o", str(same), "--for-view", "1.6,0,0,40,32"], capture_output=True, text=True)
-    assert view.returncode == 0, view.stderr
-    assert _levels(out) == _levels(same)
+    params = HypertextureParams(noise=FractalParams(seed=3, octaves=8, persistence=0.5))
+    view = View((1.6, 0.0, 0.0), 20.0, 32, forward=(-1.6, 0.6, 0.0), up=(0.0, 1.0, 0.0), aspect=2.0)
+    direct = bake(ctx, params, tmp_path / "direct.gvo", depth=int(done_depth(out)), views=(view,))
+    assert _levels(out) == _levels(Path(direct.path))
+    # the frustum keeps the far side coarse: the same camera looking every way needs more
+    around = bake(ctx, params, tmp_path / "around.gvo", depth=direct.depth, views=(View((1.6, 0.0, 0.0), 20.0, 32),))
+    assert direct.bricks < around.bricks
     other = tmp_path / "other.gvo"
     refused = subprocess.run([*base, "-o", str(other), "--for-scene", str(scene)], capture_output=True, text=True)
     assert refused.returncode == 2 and "no volume of the scene" in refused.stderr and not other.exists()
+
+
+def done_depth(path: Path) -> int:
+    return max(int(level) for level in _levels(path))

@@ -206,12 +206,18 @@ def depth_for_view(
 @dataclass(frozen=True)
 class View:
     """A camera the bake is for: position (object space), the field of view across ``width``
-    pixels, and the renderer's LOD bias (voxel size sought / cone diameter)."""
+    pixels, and the renderer's LOD bias (voxel size sought / cone diameter). With ``forward``
+    and ``up`` (object space) and ``aspect`` (image width / height, ``width`` then being the
+    height the field of view spans, as a gv-render camera has it) it is a frustum: nodes
+    wholly outside it need no more than the root's level."""
 
     camera: tuple[float, float, float]
     fov_degrees: float
     width: int
     lod_bias: float = 1.0
+    forward: tuple[float, float, float] | None = None
+    up: tuple[float, float, float] | None = None
+    aspect: float = 1.0
 
     def levels(self, lo: np.ndarray, edge: np.ndarray, half_side: float, brick: int) -> np.ndarray:
         """The level each node (min corners (n, 3), edges (n,)) must reach for this view: the
@@ -223,7 +229,27 @@ class View:
         footprint = 2 * distance * math.tan(math.radians(self.fov_degrees) / 2) / self.width * self.lod_bias
         with np.errstate(divide="ignore"):
             need = np.ceil(np.log2(2 * half_side / (brick * footprint)))
-        return np.clip(np.nan_to_num(need, posinf=MAX_DEPTH), 0, MAX_DEPTH).astype(np.int64)
+        need = np.clip(np.nan_to_num(need, posinf=MAX_DEPTH), 0, MAX_DEPTH).astype(np.int64)
+        if self.forward is not None:
+            need[~self._in_frustum(lo + edge[:, None] / 2, edge * math.sqrt(3) / 2)] = 0
+        return need
+
+    def _in_frustum(self, centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
+        """Whether each sphere (centres (n, 3), radii (n,)) may meet the view's frustum."""
+        f = np.asarray(self.forward, dtype=np.float64)
+        f = f / np.linalg.norm(f)
+        u = np.asarray(self.up, dtype=np.float64)
+        u = u - (u @ f) * f
+        u = u / np.linalg.norm(u)
+        r = np.cross(f, u)
+        tan_v = math.tan(math.radians(self.fov_degrees) / 2)
+        tan_h = tan_v * self.aspect
+        v: np.ndarray = centre - np.asarray(self.camera, dtype=np.float64)
+        inside = v @ f > -radius  # not wholly behind the camera
+        for side, tan in ((r, tan_h), (-r, tan_h), (u, tan_v), (-u, tan_v)):
+            normal = side - tan * f  # outward normal of a side plane through the camera
+            inside &= v @ normal / np.linalg.norm(normal) <= radius
+        return inside
 
 
 # ---- the bake ---------------------------------------------------------------------------
