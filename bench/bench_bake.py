@@ -2,7 +2,8 @@
 
     python bench/bench_bake.py [--device pocl|nvidia|P:D] [--resolution 512] [--brick 8]
                                [--normals] [--memory-mb 1024] [--workers N] [--no-checks]
-                               [--for-view X,Y,Z,FOV,WIDTH] [--compare OLD_TREE] [--repeat 1]
+                               [--for-view X,Y,Z,FOV,WIDTH | --for-scene SCENE.toml]
+                               [--compare OLD_TREE] [--repeat 1]
                                [--tmp DIR] [--json OUT.json]
 
 Each bake runs in a process of its own, so its peak RSS (ru_maxrss) is its own. Reports
@@ -11,9 +12,9 @@ voxels per second, peak RSS, nodes per kind, octaves against the plain sum, the 
 device time and the file size against a dense grid of the same channels (density f16 +
 colour rgba8 = 6 bytes per voxel).
 
-``--for-view`` refines each node only as deep as that view resolves it, the depth being the
-view's deepest (``--resolution`` is then ignored): the close-up of the issue is
-``--for-view 1.5,0,0,40,1920`` (depth 11, 16384^3 where the camera looks).
+``--for-view`` / ``--for-scene`` refine each node only as deep as the views resolve it, the
+depth being their deepest (``--resolution`` is then ignored): the close-up of the issue is
+``--for-scene bench/closeup_torus.toml`` (1080p, depth 11: 16384^3 where the camera looks).
 
 ``--compare OLD_TREE`` also bakes with the gv source tree at OLD_TREE (e.g. a worktree of an
 older commit: ``git worktree add --detach /tmp/gv-old <commit>``), alternating old and new
@@ -77,13 +78,16 @@ def _child(args: argparse.Namespace) -> int:
     params = ht.HypertextureParams(noise=noise, brick=args.brick, normals=args.normals)
     depth = ht.depth_for_resolution(args.resolution, args.brick)
     options: dict = {}
-    if args.for_view:
-        x, y, z, fov, width = (float(v) for v in args.for_view.split(","))
-        view = ht.View((x, y, z), fov, int(width))
-        shape = params.base_shape()
-        radius = shape.bounding_radius + params.amplitude * noise.max_abs() + params.shell
-        depth = ht.depth_for_view(view.camera, fov, int(width), ht.extent(params, shape), radius, args.brick)
-        options["views"] = (view,)
+    if args.for_view or args.for_scene:
+        if args.for_scene:
+            from gv.tools.cli_hypertexture import scene_views
+
+            views = scene_views(args.for_scene)  # every instance of every volume
+        else:
+            x, y, z, fov, width = (float(v) for v in args.for_view.split(","))
+            views = (ht.View((x, y, z), fov, int(width)),)
+        depth = ht.depth_for_views(params, views)
+        options["views"] = views
     if not args.tree:  # the older code has none of these options
         options |= {"memory_mb": args.memory_mb} | ({"workers": args.workers} if args.workers is not None else {})
     with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
@@ -117,7 +121,7 @@ def _run(args: argparse.Namespace, tree: str | None) -> dict:
     for flag, on in (("--normals", args.normals), ("--no-checks", args.no_checks)):
         cmd += [flag] if on else []
     named = (("--device", args.device), ("--workers", args.workers), ("--tmp", args.tmp), ("--tree", tree))
-    for flag, value in (*named, ("--for-view", args.for_view)):
+    for flag, value in (*named, ("--for-view", args.for_view), ("--for-scene", args.for_scene)):
         cmd += [flag, str(value)] if value is not None else []
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode:
@@ -168,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--no-checks", action="store_true", help="unwindowed sums (no early termination)")
     ap.add_argument("--for-view", default=None, metavar="X,Y,Z,FOV,WIDTH", help="refine for this view (new tree)")
+    ap.add_argument("--for-scene", default=None, metavar="SCENE.toml", help="refine for a scene's views (new tree)")
     ap.add_argument("--compare", default=None, metavar="OLD_TREE", help="also bake with the gv tree there")
     ap.add_argument("--repeat", type=int, default=1, help="bakes per tree (the best is reported)")
     ap.add_argument("--tmp", default=None, help="folder for the baked files (default: the system's)")

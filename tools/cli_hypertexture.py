@@ -135,13 +135,7 @@ def resolve_views(args: argparse.Namespace, params, output=None) -> tuple[int, t
         views = scene_views(args.for_scene, output if output is not None else args.output)
     if not views:
         return params.max_depth, ()
-    shape = params.base_shape()
-    half = ht.extent(params, shape)
-    radius = shape.bounding_radius + params.amplitude * params.noise.max_abs() + params.shell
-    depth = max(
-        ht.depth_for_view(v.camera, v.fov_degrees, v.width, half, radius, params.brick, v.lod_bias) for v in views
-    )
-    return depth, views
+    return ht.depth_for_views(params, views), views
 
 
 def scene_views(scene_file: str, output=None) -> tuple:

@@ -252,6 +252,14 @@ class View:
         return inside
 
 
+def depth_for_views(params: HypertextureParams, views) -> int:
+    """The deepest level any of the views needs (depth_for_view at the object's nearest point)."""
+    shape = params.base_shape()
+    half = extent(params, shape)
+    radius = shape.bounding_radius + params.amplitude * params.noise.max_abs() + params.shell
+    return max(depth_for_view(v.camera, v.fov_degrees, v.width, half, radius, params.brick, v.lod_bias) for v in views)
+
+
 # ---- the bake ---------------------------------------------------------------------------
 
 BATCH_BRICKS = MAX_BATCH_BRICKS  # bricks per launch of shell_coords
