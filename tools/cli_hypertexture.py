@@ -2,8 +2,10 @@
 
 Parameters come from ``--config FILE.toml`` (schema in tools/hypertexture.py), then from
 the options given on the command line, which override the file. Depth: ``--max-depth``,
-``--resolution R`` (voxels per side at the finest level) or ``--for-view X,Y,Z,FOV,WIDTH``
-(camera position, horizontal field of view in degrees, image width in pixels).
+``--resolution R`` (voxels per side at the finest level), ``--for-view X,Y,Z,FOV,WIDTH``
+(camera position, horizontal field of view in degrees, image width in pixels) or
+``--for-scene SCENE.toml``; the last two refine each node only as deep as its nearest view
+resolves it. ``--memory-mb`` bounds the bake's working memory (tools/bake_budget.py).
 """
 
 from __future__ import annotations
@@ -38,6 +40,14 @@ def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser)
     p.add_argument("--config", help="TOML parameter file")
     p.add_argument("--json", help="also write the bake summary as JSON here (written atomically)")
     p.add_argument("--codec", default="zstd", choices=("zstd", "none"), help="brick codec")
+    p.add_argument(
+        "--memory-mb",
+        type=int,
+        default=None,
+        help="working-memory budget of the bake in MiB (default 1024): bricks in flight, the "
+        "compression queue and the node bounds; the node table comes on top",
+    )
+    p.add_argument("--workers", type=int, default=None, help="compression threads (default: one per core, at most 8)")
     g = p.add_argument_group("object (override the config file)")
     g.add_argument("--shape", choices=("sphere", "torus", "box", "cylinder"))
     g.add_argument("--dims", type=_floats, help="shape dims, e.g. 0.6,0.25 for a torus")
@@ -57,7 +67,18 @@ def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser)
     d = p.add_argument_group("depth (at most one)").add_mutually_exclusive_group()
     d.add_argument("--max-depth", type=int, help="deepest level")
     d.add_argument("--resolution", type=int, help="voxels per side at the finest level")
-    d.add_argument("--for-view", type=_floats, metavar="X,Y,Z,FOV,WIDTH", help="depth a view needs")
+    d.add_argument(
+        "--for-view",
+        type=_floats,
+        metavar="X,Y,Z,FOV,WIDTH",
+        help="refine each node only as deep as this view resolves it (its deepest: the nearest point)",
+    )
+    d.add_argument(
+        "--for-scene",
+        metavar="SCENE.toml",
+        help="the same for every instance of this output in a gv-render scene file (its camera, "
+        "render.height, settings.lod_bias)",
+    )
     p.set_defaults(func=run_hypertexture)
 
 
@@ -92,21 +113,70 @@ def _default_dims(shape: str) -> list[float]:
 
 
 def resolve_depth(args: argparse.Namespace, params) -> int:
+    return resolve_views(args, params)[0]
+
+
+def resolve_views(args: argparse.Namespace, params, output=None) -> tuple[int, tuple]:
+    """(deepest level, views to refine for) from --max-depth / --resolution / --for-view /
+    --for-scene; no views: a uniform bake to that depth."""
     from gv.tools import hypertexture as ht
 
     if args.resolution is not None:
-        return ht.depth_for_resolution(args.resolution, params.brick)
+        return ht.depth_for_resolution(args.resolution, params.brick), ()
+    views: tuple = ()
     if args.for_view is not None:
         if len(args.for_view) != 5:
             raise GvInputError("--for-view takes X,Y,Z,FOV,WIDTH")
         x, y, z, fov, width = args.for_view
-        shape = params.base_shape()
-        half = ht.extent(params, shape)
-        radius = shape.bounding_radius + params.amplitude * params.noise.max_abs() + params.shell
         if width != int(width):
             raise GvInputError(f"--for-view image width must be an integer, got {width}")
-        return ht.depth_for_view((x, y, z), fov, int(width), half, radius, params.brick)
-    return params.max_depth
+        views = (ht.View((x, y, z), fov, int(width)),)
+    elif getattr(args, "for_scene", None) is not None:
+        views = scene_views(args.for_scene, output if output is not None else args.output)
+    if not views:
+        return params.max_depth, ()
+    return ht.depth_for_views(params, views), views
+
+
+def scene_views(scene_file: str, output=None) -> tuple:
+    """One View per instance of ``output`` (of every volume if None) in a scene file: its
+    camera and frustum in the instance's object space (a uniform scale leaves the
+    footprint-to-voxel ratio as it is)."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from gv.pipelines.scene import load_scene
+    from gv.tools.hypertexture import View
+
+    scene, base = load_scene(scene_file)
+    c = scene.camera
+    if c.ortho_height is not None:
+        raise GvInputError(f"--for-scene {scene_file}: an orthographic camera is not supported")
+    target = Path(output).resolve() if output is not None else None
+    views = []
+    for volume in scene.volume:
+        if target is not None and (base / volume.file).resolve() != target:
+            continue
+        for instance in volume.instance:
+            to_object = np.linalg.inv(instance.transform.matrix())
+            cam = to_object @ np.array([*c.position, 1.0])
+            look = to_object[:3, :3] @ (np.array(c.target, dtype=np.float64) - np.array(c.position))
+            up = to_object[:3, :3] @ np.array(c.up, dtype=np.float64)
+            views.append(
+                View(
+                    tuple(float(x) for x in cam[:3]),
+                    c.fov,
+                    scene.render.height,
+                    scene.settings.lod_bias,
+                    forward=tuple(float(x) for x in look),
+                    up=tuple(float(x) for x in up),
+                    aspect=scene.render.width / scene.render.height,
+                )
+            )
+    if not views:
+        raise GvInputError(f"--for-scene {scene_file}: no volume of the scene is {output}")
+    return tuple(views)
 
 
 class _Progress:
@@ -150,12 +220,28 @@ def run_hypertexture(args: argparse.Namespace) -> int:
     from gv.tools.hypertexture import bake
 
     params = params_from_args(args)
-    depth = resolve_depth(args, params)
     # both outputs are checked before the bake: a missing folder must not cost one
     out = check_output_path(args.output, f"-o {args.output}")
+    depth, views = resolve_views(args, params, out)
     report_path = check_output_path(args.json, f"--json {args.json}") if args.json else None
     refuse_inputs_as_outputs([("-o", out), ("--json", report_path)], [args.config])
-    summary = bake(get_context(args.device), params, out, depth=depth, codec=args.codec, progress=_Progress(args.quiet))
+    from gv.format.writer import DEFAULT_WORKERS
+    from gv.tools.bake_budget import DEFAULT_MEMORY_MB
+
+    workers = DEFAULT_WORKERS if args.workers is None else args.workers
+    if workers < 0:
+        raise GvInputError(f"--workers must be >= 0, got {workers}")
+    summary = bake(
+        get_context(args.device),
+        params,
+        out,
+        depth=depth,
+        codec=args.codec,
+        progress=_Progress(args.quiet),
+        memory_mb=DEFAULT_MEMORY_MB if args.memory_mb is None else args.memory_mb,
+        workers=workers,
+        views=views,
+    )
     # what the bake skipped against a dense bake of the same depth, from its own counts
     report = summary.as_dict() | {"against_dense": bake_report(summary, params)}
     if report_path is not None:

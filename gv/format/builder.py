@@ -32,9 +32,9 @@ from types import TracebackType
 import numpy as np
 
 from gv.errors import GvError, GvInputError
-from gv.format.channels import BrickLayout
+from gv.format.channels import BrickLayout, EncodedBricks
 from gv.format.layout import BRICK, EMPTY, MAX_DEPTH, NONE, TERMINAL, node_record_dtype
-from gv.format.writer import GvoWriter
+from gv.format.writer import DEFAULT_PENDING_BYTES, DEFAULT_WORKERS, GvoWriter
 
 UNDECIDED = 255
 CHILD_OFFSETS = np.array([(c & 1, (c >> 1) & 1, (c >> 2) & 1) for c in range(8)], dtype=np.int64)
@@ -49,27 +49,38 @@ class OctreeBuilder:
         origin: tuple[float, float, float],
         size: float,
         codec: str = "zstd",
+        workers: int = DEFAULT_WORKERS,
+        max_pending_bytes: int = DEFAULT_PENDING_BYTES,
     ) -> None:
+        """``workers`` threads compress the bricks, at most ``max_pending_bytes`` of raw
+        bricks waiting for them (see GvoWriter)."""
         self.layout = layout
         self.origin = np.asarray(origin, dtype=np.float64)
         self.size = float(size)
-        self._writer = GvoWriter(path, layout, origin=origin, size=size, codec=codec)
+        self._writer = GvoWriter(
+            path, layout, origin=origin, size=size, codec=codec, workers=workers, max_pending_bytes=max_pending_bytes
+        )
         self._dtype = node_record_dtype(layout.components)
         self._capacity = 0
         self._count = 0
         self._nodes = np.zeros(0, dtype=self._dtype)
-        self._coords = np.zeros((0, 3), dtype=np.int64)
+        self._coords = np.zeros((0, 3), dtype=np.int32)
         self._new_nodes(1, level=0, coords=np.zeros((1, 3), dtype=np.int64))
 
     # -- storage --------------------------------------------------------------------------
     def _new_nodes(self, n: int, level: int, coords: np.ndarray) -> np.ndarray:
         if self._count + n > self._capacity:
-            cap = max(1024, 2 * (self._count + n))
-            grown = np.zeros(cap, dtype=self._dtype)
-            grown[: self._count] = self._nodes[: self._count]
-            grown_coords = np.zeros((cap, 3), dtype=np.int64)
-            grown_coords[: self._count] = self._coords[: self._count]
-            self._nodes, self._coords, self._capacity = grown, grown_coords, cap
+            cap = max(1024, (3 * (self._count + n)) // 2)
+            try:  # in place (realloc): a large table is not held twice while it grows
+                self._nodes.resize(cap, refcheck=True)
+                self._coords.resize((cap, 3), refcheck=True)
+            except ValueError:  # something still views the table: grow by copying
+                grown = np.zeros(cap, dtype=self._dtype)
+                grown[: self._count] = self._nodes[: self._count]
+                grown_coords = np.zeros((cap, 3), dtype=np.int32)  # < 2^MAX_DEPTH
+                grown_coords[: self._count] = self._coords[: self._count]
+                self._nodes, self._coords = grown, grown_coords
+            self._capacity = cap
         ids = np.arange(self._count, self._count + n)
         self._nodes["kind"][ids] = UNDECIDED
         self._nodes["level"][ids] = level
@@ -110,6 +121,11 @@ class OctreeBuilder:
     def brick_count(self) -> int:
         return self._writer.brick_count
 
+    @property
+    def peak_pending_bytes(self) -> int:
+        """The most raw brick bytes that waited for compression at once."""
+        return self._writer.peak_pending_bytes
+
     def level(self, node: int) -> int:
         return int(self._nodes["level"][node])
 
@@ -120,7 +136,7 @@ class OctreeBuilder:
 
     def coords_many(self, nodes) -> np.ndarray:
         """``coords`` of many nodes, (n, 3) int64."""
-        return self._coords[self._existing(nodes)].copy()
+        return self._coords[self._existing(nodes)].astype(np.int64)
 
     def node_box(self, node: int) -> tuple[np.ndarray, float]:
         """(world-space min corner, edge length) of the node's cube."""
@@ -189,8 +205,14 @@ class OctreeBuilder:
     def set_bricks(self, nodes, voxels: dict[str, np.ndarray]) -> np.ndarray:
         """``set_brick`` for n nodes: ``voxels[name]`` holds their bricks stacked, (n, S, S, S[, C]).
         Encoded in one pass over the batch; returns their brick indices."""
+        nodes = self._undecided(nodes)  # before the encoding: a bad node costs nothing
+        return self.set_encoded_bricks(nodes, self.layout.encode_many(voxels))
+
+    def set_encoded_bricks(self, nodes, encoded: EncodedBricks) -> np.ndarray:
+        """``set_bricks`` for bricks already encoded (e.g. on the device, which must give the
+        bytes and statistics ``BrickLayout.encode_many`` gives); ``encoded.raw`` must not
+        change afterwards. Returns their brick indices."""
         nodes = self._undecided(nodes)
-        encoded = self.layout.encode_many(voxels)
         if len(encoded.raw) != len(nodes):
             raise GvInputError(f"{len(encoded.raw)} bricks given for {len(nodes)} nodes")
         bricks = self._writer.add_raw_bricks(encoded.raw)
@@ -228,19 +250,19 @@ class OctreeBuilder:
 
     # -- output -----------------------------------------------------------------------------
     def _bfs_order(self) -> np.ndarray:
-        nodes = self._nodes[: self._count]
-        order = [0]
-        head = 0
-        while head < len(order):
-            child = int(nodes["child"][order[head]])
-            if child != NONE:
-                order.extend(range(child, child + 8))
-            head += 1
-        return np.asarray(order, dtype=np.int64)
+        """Node ids in breadth-first order, children in child order: one level at a time."""
+        child = self._nodes["child"][: self._count].astype(np.int64)
+        parts, frontier = [], np.zeros(1, dtype=np.int64)
+        while len(frontier):
+            parts.append(frontier)
+            first = child[frontier]
+            first = first[first != NONE]
+            frontier = (first[:, None] + np.arange(8)).reshape(-1)
+        return np.concatenate(parts)
 
     def finish(self, provenance: dict | None = None) -> Path:
         """Check that every node is decided, put nodes in breadth-first order, write the file."""
-        nodes = self._nodes[: self._count].copy()
+        nodes = self._nodes[: self._count]  # a view: copied only if it must be reordered
         undecided = np.flatnonzero(nodes["kind"] == UNDECIDED)
         if len(undecided):
             self._writer.abort()
@@ -249,7 +271,7 @@ class OctreeBuilder:
         if not np.array_equal(order, np.arange(len(nodes))):
             new_index = np.zeros(len(nodes), dtype=np.int64)
             new_index[order] = np.arange(len(order))
-            nodes = nodes[order]
+            nodes = nodes[order]  # a copy
             has_child = nodes["child"] != NONE
             nodes["child"][has_child] = new_index[nodes["child"][has_child].astype(np.int64)]
         return self._writer.finish(nodes, provenance)
