@@ -5,7 +5,7 @@
 # commit into the git-ignored .old/ (`rm -rf .old && mkdir .old && git archive COMMIT | tar -x -C .old`),
 # carried with .wheels/ (bench/fetch-gpu-wheels.sh).
 #   bash bench/gpu-compare.sh [step names...]    (default: all; names as in the log)
-# The log goes to $OUT (or ./gpu-results), with a table of the wall times of each step last.
+# The log goes to $OUT (or ./gpu-results), with each step's exit code and seconds last.
 here=$(cd "$(dirname "$0")/.." && pwd)
 source "$here/bench/gpu-env.sh"
 old=${GV_OLD:-$here/.old}
@@ -27,27 +27,22 @@ step() {  # step SECONDS NAME COMMAND...
 old_py() {  # the old code's interpreter set-up, for one command
     PYTHONPATH=/tmp/gvold:/tmp/gvpy python3 "$@"
 }
+have_old() { [ -d /tmp/gvold ]; }
 {
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-step "${GV_TESTS_S:-150}" tests python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection -x
+step "${GV_TESTS_S:-120}" tests python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection
 cd "$here/bench" || exit 1
-if [ -d /tmp/gvold ]; then
-    step 90 bake_old old_py "$old/bench/bench_bake.py" --device nvidia --resolution 512
-fi
-step 60 bake python3 bench_bake.py --device nvidia --resolution 512
-step 150 bake_2048 python3 bench_bake.py --device nvidia --resolution 2048
-if [ -d /tmp/gvold ]; then
-    step 150 bake_2048_old old_py "$old/bench/bench_bake.py" --device nvidia --resolution 2048
-    step 60 render_old old_py "$old/bench/bench_render.py" --device nvidia --frames 20 --filters hw,sw
-fi
-step 60 render python3 bench_render.py --device nvidia --frames 20 --filters hw,sw
-if [ -f bench_out_of_core.py ]; then
-    step 240 out_of_core python3 bench_out_of_core.py --device nvidia --size 1920x1080
-fi
-if [ -d /tmp/gvold ]; then
-    step 80 presets_old old_py "$old/bench/bench_presets.py" --device nvidia --sizes 1920x1080 --frames 5
-fi
-step 80 presets python3 bench_presets.py --device nvidia --sizes 1920x1080 --frames 5
+have_old && step 40 bake_old old_py "$old/bench/bench_bake.py" --device nvidia --resolution 512
+step 40 bake python3 bench_bake.py --device nvidia --resolution 512
+step 80 bake_2048 python3 bench_bake.py --device nvidia --resolution 2048
+step 80 bake_closeup python3 bench_bake.py --device nvidia --for-scene closeup_torus.toml
+have_old && step 30 render_old old_py "$old/bench/bench_render.py" --device nvidia --frames 20 --filters hw
+step 30 render python3 bench_render.py --device nvidia --frames 20 --filters hw
+step 120 out_of_core python3 bench_out_of_core.py --device nvidia --size 1920x1080
+step 60 forest python3 bench_instancing.py --device nvidia --counts 1000000 --object torus --depth 5 \
+    --cache-mb 1024 --frames 10
+have_old && step 45 presets_old old_py "$old/bench/bench_presets.py" --device nvidia --sizes 1920x1080 --frames 5
+step 45 presets python3 bench_presets.py --device nvidia --sizes 1920x1080 --frames 5
 echo "== summary"
 printf '%s\n' "${summary[@]}"
 } 2>&1 | tee "$out/log.txt"

@@ -66,6 +66,7 @@ GPU_FILES = [
     "test_segments.py",
     "test_out_of_core.py",
     "test_render_golden.py",  # the tolerance between devices that gv.testing states
+    "test_bake_pipeline.py",  # the bake's device encoding, bit for bit the host's
 ]
 GPU_DESELECT = ["default_is_pocl", "cli_reports_missing", "no_platform"]
 
