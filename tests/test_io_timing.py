@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pyopencl as cl
 import pytest
@@ -21,22 +23,26 @@ def sphere(tmp_path_factory):
 
 def test_pipeline_stats_hold_the_slot_conversions(sphere) -> None:
     cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0))
+    started = time.perf_counter()
     with Pipeline.open(sphere) as gv:
         gv.set_io(Slot.I_COLOR, HostArray(np.full((H, W, 4), 0.25, np.float32)))
         gv.set_io(Slot.I_DEPTH, HostArray(np.full((H, W), np.inf, np.float32)))
         gv.set_io(Slot.O_COLOR, HostArray(np.zeros((H, W, 4), np.uint8)))
         gv.set_io(Slot.O_DEPTH, HostArray(np.zeros((H, W), np.float32)))
         image = gv.render(cam, W, H, frames=2)
+    wall = time.perf_counter() - started
     kernels = image.stats.kernels
     for name in ("color_in_f32", "depth_in", "color_out_u8", "depth_out", "render"):
         assert name in kernels, f"{name} missing from {sorted(kernels)}"
         launches, seconds = kernels[name]
-        assert launches > 0 and seconds >= 0.0
+        # profiled device time in seconds, inside the call's wall time (not ns, not a stale sum)
+        assert launches > 0 and 0.0 < seconds < wall
     assert kernels["color_out_u8"][0] == kernels["depth_out"][0] == 1  # written once per render call
 
 
 def test_every_io_kernel_is_timed_by_name(ctx) -> None:
     """All eight io.cl kernels, each launched once through a storage, each counted once."""
+    started = time.perf_counter()
     mf = cl.mem_flags
     frame = Frame(
         ctx, W, H, cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ones(W * H, np.float32))
@@ -57,6 +63,7 @@ def test_every_io_kernel_is_timed_by_name(ctx) -> None:
         image.read(frame, "color", colour)
         names |= {"color_in_image", "color_out_image"}
     report = frame.timer.report()
+    wall = time.perf_counter() - started
     assert {name for name, _, _ in report} == names
-    assert all(launches == 1 and seconds >= 0.0 for _, launches, seconds in report)
+    assert all(launches == 1 and 0.0 < seconds < wall for _, launches, seconds in report)
     assert len(names) == 8 or not ctx.supports_images

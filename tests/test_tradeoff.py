@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -113,7 +114,9 @@ def test_tradeoff_command_end_to_end(tmp_path) -> None:
         "brick = [8]\nmax_depth = [3]\nearly_termination = [true]\nframes = 1\nreference_dt = 0.005\n"
         "[scenes.torus]\nmax_depth = 3\n"
     )
+    started = time.perf_counter()
     assert main(["tradeoff", str(cfg), "--out", str(tmp_path / "out"), "-q"]) == 0
+    wall = time.perf_counter() - started
     doc = json.loads((tmp_path / "out" / "tradeoff.json").read_text())
     assert (tmp_path / "out" / "tradeoff.png").stat().st_size > 1000
     lines = (tmp_path / "out" / "tradeoff.csv").read_text().splitlines()
@@ -122,7 +125,10 @@ def test_tradeoff_command_end_to_end(tmp_path) -> None:
     assert {r["level_filter"] for r in doc["rows"]} == {"linear", "nearest"}
     assert {(r["subsample"], r["subsample_tolerance"]) for r in doc["rows"]} >= {(1, 0.05), (2, 0.05), (2, 0.2)}
     for row in doc["rows"]:
-        assert row["nan_pixels"] == 0 and math.isfinite(row["psnr"]) and row["seconds"] > 0
+        assert row["nan_pixels"] == 0 and math.isfinite(row["psnr"])
+        # device time of the row's frames, in seconds: within the sweep's own wall time (a unit
+        # slip, nanoseconds for seconds, or a sum over the wrong frames would break this)
+        assert 0 < row["seconds"] < wall
         assert 0 < row["bytes_streamed"] <= row["file_bytes"]
         # a measured error must stand above the reference's own step-halving change
         assert row["rmse"] > 3 * doc["references"][0]["rmse"]
