@@ -122,6 +122,14 @@ MUTATIONS = [
         "early termination's check 1 loses its 'above every interval' half",
     ),
     Mutation(
+        "timer_units",
+        "gv/cl/timing.py",
+        "(event.profile.end - event.profile.start) * 1e-9",
+        "(event.profile.end - event.profile.start) * 1e-3",
+        ("tests/test_io_timing.py", "tests/test_tradeoff.py"),
+        "kernel timings reported in the wrong unit",
+    ),
+    Mutation(
         "brick_crc_unchecked",
         "gv/format/reader.py",
         'if _crc(stored) != int(rec["crc"]):',
