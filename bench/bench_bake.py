@@ -80,7 +80,7 @@ def _child(args: argparse.Namespace) -> int:
     options: dict = {}
     if args.for_view or args.for_scene:
         if args.for_scene:
-            from gv.tools.cli_hypertexture import scene_views
+            from gv.pipelines.bake_views import scene_views
 
             views = scene_views(args.for_scene)  # every instance of every volume
         else:

@@ -57,12 +57,19 @@ def make_files(folder: Path) -> dict[str, Path]:
     }
 
 
+CLI_MODULES = {  # command: (its module now, its module before the command lines moved to gv.pipelines)
+    "gv-bake": ("cli_bake", "gv.tools.cli"),
+    "gv-render": ("cli_render", "gv.runtime.cli"),
+}
+
+
 def cli_module(command: str, tree: str | None) -> str:
-    """gv-render's module in a tree: gv.pipelines.cli_render, or gv.runtime.cli before it moved."""
-    if command != "gv-render":
+    """A command's module in a tree: gv.pipelines.cli_*, or where it was before it moved."""
+    if command not in CLI_MODULES:
         return command
-    moved = Path(tree or Path(__file__).resolve().parent.parent, "pipelines", "cli_render.py").is_file()
-    return "gv.pipelines.cli_render" if moved else "gv.runtime.cli"
+    name, before = CLI_MODULES[command]
+    moved = Path(tree or Path(__file__).resolve().parent.parent, "pipelines", f"{name}.py").is_file()
+    return f"gv.pipelines.{name}" if moved else before
 
 
 def run(argv: list[str], tree: str | None) -> tuple[int, float, str]:
@@ -83,7 +90,7 @@ def main() -> None:
     ap.add_argument("--old-tree", help="also run the gv tree in this folder, for comparison")
     ap.add_argument("--render", action="store_true", help="also run gv-render (PoCL, 16x16)")
     args = ap.parse_args()
-    commands = {"info": ["gv.tools.cli", "info"], "verify": ["gv.tools.cli", "verify"]}
+    commands = {"info": ["gv-bake", "info"], "verify": ["gv-bake", "verify"]}
     if args.render:
         commands["render"] = ["gv-render", "render", "--width", "16", "--height", "16", "--max-frames", "4", "-q"]
     trees = {"this tree": None} | ({"old tree": args.old_tree} if args.old_tree else {})

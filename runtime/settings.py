@@ -61,7 +61,9 @@ class RenderSettings:
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, why: str) -> None:
             if not ok:
-                raise GvInputError(f"{name.replace('_', '-')} {getattr(self, name)}: {why}")
+                value = getattr(self, name)
+                shown = repr(value) if isinstance(value, str) else value  # quoted: one line whatever it holds
+                raise GvInputError(f"{name.replace('_', '-')} {shown}: {why}")
 
         finite = math.isfinite
         check("step_factor", finite(self.step_factor) and 1e-4 <= self.step_factor <= 64, "must be in [1e-4, 64]")

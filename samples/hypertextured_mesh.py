@@ -28,7 +28,18 @@ params.write_text(
     "[noise]\nseed = 3\noctaves = 8\npersistence = 0.5\n"
 )
 gvo = out / "bunny_hypertexture.gvo"
-bake = [sys.executable, "-m", "gv.tools.cli", "mesh", str(bunny), "--hypertexture", str(params), "-o", str(gvo), "-q"]
+bake = [
+    sys.executable,
+    "-m",
+    "gv.pipelines.cli_bake",
+    "mesh",
+    str(bunny),
+    "--hypertexture",
+    str(params),
+    "-o",
+    str(gvo),
+    "-q",
+]
 subprocess.run(bake + (["--device", args.device] if args.device else []), check=True)
 
 settings = RenderSettings(density_scale=400.0, light=(0.4, 0.8, 0.6), ambient=0.35)

@@ -128,7 +128,7 @@ def test_budget_plan_and_refusal() -> None:
 
 def test_cli_refuses_a_budget_too_small(tmp_path) -> None:
     out = tmp_path / "t.gvo"
-    cmd = [sys.executable, "-m", "gv.tools.cli", "hypertexture", "-o", str(out), "--max-depth", "2", "--quiet"]
+    cmd = [sys.executable, "-m", "gv.pipelines.cli_bake", "hypertexture", "-o", str(out), "--max-depth", "2", "--quiet"]
     refused = subprocess.run([*cmd, "--memory-mb", "0"], capture_output=True, text=True)
     assert refused.returncode == 2
     assert "smallest that works is --memory-mb 1" in refused.stderr and len(refused.stderr.splitlines()) == 1
@@ -140,7 +140,7 @@ def test_cli_refuses_a_budget_too_small(tmp_path) -> None:
 
 def _levels(path: Path) -> dict:
     out = subprocess.run(
-        [sys.executable, "-m", "gv.tools.cli", "info", "--json", str(path)], capture_output=True, text=True
+        [sys.executable, "-m", "gv.pipelines.cli_bake", "info", "--json", str(path)], capture_output=True, text=True
     )
     assert out.returncode == 0, out.stderr
     import json
@@ -178,7 +178,7 @@ def test_for_scene_uses_each_instance_in_object_space(ctx, tmp_path) -> None:
         "transform = { translate = [2.0, 0.0, 0.0], scale = 2.0 }\n",
         encoding="utf-8",
     )
-    base = [sys.executable, "-m", "gv.tools.cli", "hypertexture", "--quiet", "--seed", "3", "--octaves", "8"]
+    base = [sys.executable, "-m", "gv.pipelines.cli_bake", "hypertexture", "--quiet", "--seed", "3", "--octaves", "8"]
     done = subprocess.run([*base, "-o", str(out), "--for-scene", str(scene)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     params = HypertextureParams(noise=FractalParams(seed=3, octaves=8, persistence=0.5))

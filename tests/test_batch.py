@@ -37,7 +37,7 @@ options = { depth = 99 }
 
 
 def gv_bake(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.tools.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_bake", *args], capture_output=True, text=True)
 
 
 def summary(folder: Path) -> dict:

@@ -13,7 +13,7 @@ from gv.version import __version__
 
 
 def gv_bake(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.tools.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_bake", *args], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")

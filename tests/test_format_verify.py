@@ -35,7 +35,7 @@ def good(tmp_path_factory) -> Path:
 
 def gv_bake_verify(path: Path, *options: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "gv.tools.cli", "verify", *options, str(path)], capture_output=True, text=True
+        [sys.executable, "-m", "gv.pipelines.cli_bake", "verify", *options, str(path)], capture_output=True, text=True
     )
 
 

@@ -68,7 +68,7 @@ def test_ply_face_colours_load_without_scipy(tmp_path: Path) -> None:
 )
 def test_open_surfaces_are_refused(tmp_path: Path, mesh: str, words: str) -> None:
     (tmp_path / "open.obj").write_text(mesh)
-    out = run_cli("gv.tools.cli", "mesh", "open.obj", "-o", "open.gvo", "--depth", "2", cwd=tmp_path)
+    out = run_cli("gv.pipelines.cli_bake", "mesh", "open.obj", "-o", "open.gvo", "--depth", "2", cwd=tmp_path)
     one_line_exit_2(out, words)
     assert "larger than 100 edges)" not in out.stderr  # the triangle's one hole has 3 edges
     assert not (tmp_path / "open.gvo").exists()
@@ -77,7 +77,7 @@ def test_open_surfaces_are_refused(tmp_path: Path, mesh: str, words: str) -> Non
 @pytest.mark.parametrize("scale, words", [(1e-30, "below OpenVDB's smallest"), (1e30, "too far to draw")])
 def test_meshes_too_small_or_too_large_are_refused(tmp_path: Path, scale: float, words: str) -> None:
     path = scaled_cube(tmp_path, scale)
-    out = run_cli("gv.tools.cli", "mesh", path.name, "-o", "c.gvo", "--depth", "2", *NO_DEVICE, cwd=tmp_path)
+    out = run_cli("gv.pipelines.cli_bake", "mesh", path.name, "-o", "c.gvo", "--depth", "2", *NO_DEVICE, cwd=tmp_path)
     one_line_exit_2(out, words)
     assert not (tmp_path / "c.gvo").exists()
 

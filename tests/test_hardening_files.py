@@ -85,7 +85,7 @@ def test_bake_refuses_an_output_that_is_its_input(sphere: Path, tmp_path: Path, 
     args = bake_args(tmp_path, sphere, case)
     (tmp_path / "sub").mkdir()
     before = files(tmp_path)
-    res = run_cli("gv.tools.cli", *args, *NO_DEVICE, cwd=tmp_path)
+    res = run_cli("gv.pipelines.cli_bake", *args, *NO_DEVICE, cwd=tmp_path)
     words = "x.gvo is also -o" if case == "hypertexture-json" else "is an input of this run"
     one_line_exit_2(res, words)
     assert files(tmp_path) == before
@@ -118,7 +118,7 @@ def manifest(tmp_path: Path, output: str) -> Path:
 def test_batch_summary_may_not_replace_the_manifest(tmp_path: Path) -> None:
     path = manifest(tmp_path, "baked")
     before = files(tmp_path)
-    res = run_cli("gv.tools.cli", "batch", str(path), "--summary", str(path), *NO_DEVICE)
+    res = run_cli("gv.pipelines.cli_bake", "batch", str(path), "--summary", str(path), *NO_DEVICE)
     one_line_exit_2(res, "--summary", "is an input of this run")
     assert files(tmp_path) == before
     check_summary(tmp_path / "m" / "summary.json", load_manifest(path))  # any other file is fine
@@ -129,7 +129,7 @@ def test_batch_outputs_stay_under_the_manifest_folder(tmp_path: Path, output: st
     path = manifest(tmp_path, output)
     with pytest.raises(GvInputError, match=r"batch\.output.*is outside.*--output-root"):
         load_manifest(path)
-    res = run_cli("gv.tools.cli", "batch", str(path), *NO_DEVICE)
+    res = run_cli("gv.pipelines.cli_bake", "batch", str(path), *NO_DEVICE)
     one_line_exit_2(res, "batch.output")
     assert not (tmp_path / "elsewhere").exists() and not Path("/tmp/gv-hardening-elsewhere").exists()
     if not output.startswith("/"):

@@ -27,9 +27,15 @@ SECONDS = 25  # and at most this long
 LIBFUZZER = ["-rss_limit_mb=1024", "-timeout=10", "-max_len=32768", "-print_final_stats=1"]
 
 
+# libFuzzer's -rss_limit_mb reads the process's peak RSS, which Linux carries across exec
+# from the process that forked it (pytest, holding what the suite's earlier tests used): a
+# small shell forks the target, so the peak it reads is its own.
+OWN_PEAK = ["/bin/sh", "-c", '"$@"; exit $?', "fuzz"]
+
+
 def fuzz(*args: str | Path, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, str(TARGET), *map(str, args), *LIBFUZZER, f"-artifact_prefix={cwd}/"],
+        [*OWN_PEAK, sys.executable, str(TARGET), *map(str, args), *LIBFUZZER, f"-artifact_prefix={cwd}/"],
         capture_output=True,
         text=True,
         cwd=cwd,

@@ -124,7 +124,11 @@ def gv_bake(*args: str, limit_bytes: int | None = None) -> subprocess.CompletedP
             resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
 
     return subprocess.run(
-        [sys.executable, "-m", "gv.tools.cli", *args], capture_output=True, text=True, preexec_fn=pre, timeout=120
+        [sys.executable, "-m", "gv.pipelines.cli_bake", *args],
+        capture_output=True,
+        text=True,
+        preexec_fn=pre,
+        timeout=120,
     )
 
 

@@ -29,7 +29,7 @@ SAMPLES = Path(str(importlib.resources.files("pymeshlab") / "tests" / "sample_me
 
 
 def gv_bake(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.tools.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_bake", *args], capture_output=True, text=True)
 
 
 def manifold_arrays(m: mf.Manifold) -> tuple[np.ndarray, np.ndarray]:

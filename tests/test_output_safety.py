@@ -122,7 +122,15 @@ def test_pipeline_refuses_frame_counts_below_one_before_writing(ctx, sphere, tmp
 def test_bake_refuses_a_json_report_in_a_missing_folder_before_baking(tmp_path: Path) -> None:
     gvo = tmp_path / "h.gvo"
     res = run_cli(
-        "gv.tools.cli", "hypertexture", "-o", str(gvo), "--max-depth", "1", "--json", "nodir/s.json", *NO_DEVICE
+        "gv.pipelines.cli_bake",
+        "hypertexture",
+        "-o",
+        str(gvo),
+        "--max-depth",
+        "1",
+        "--json",
+        "nodir/s.json",
+        *NO_DEVICE,
     )
     one_line_exit_2(res, "--json nodir/s.json: output folder nodir does not exist")
     assert not gvo.exists()
@@ -132,7 +140,15 @@ def test_bake_replaces_its_json_report(tmp_path: Path) -> None:
     report = tmp_path / "s.json"
     report.write_text("an earlier report")
     res = run_cli(
-        "gv.tools.cli", "hypertexture", "-o", str(tmp_path / "h.gvo"), "--max-depth", "1", "--json", str(report), "-q"
+        "gv.pipelines.cli_bake",
+        "hypertexture",
+        "-o",
+        str(tmp_path / "h.gvo"),
+        "--max-depth",
+        "1",
+        "--json",
+        str(report),
+        "-q",
     )
     assert res.returncode == 0, res.stderr
     assert json.loads(report.read_text())["bricks"] > 0

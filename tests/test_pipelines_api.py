@@ -107,7 +107,7 @@ def same_octree(a: Path, b: Path) -> bool:
 def test_mesh_and_csg_bake_as_their_commands_do(tmp_path: Path) -> None:
     (tmp_path / "cube.obj").write_text(CUBE_OBJ)
     api.bake_mesh(tmp_path / "api.gvo", tmp_path / "cube.obj", depth=2)
-    cli = [sys.executable, "-m", "gv.tools.cli"]
+    cli = [sys.executable, "-m", "gv.pipelines.cli_bake"]
     res = subprocess.run([*cli, "mesh", str(tmp_path / "cube.obj"), "--depth", "2", "-o", str(tmp_path / "cli.gvo")])
     assert res.returncode == 0
     assert same_octree(tmp_path / "api.gvo", tmp_path / "cli.gvo")

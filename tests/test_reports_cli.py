@@ -17,7 +17,7 @@ DEPTH, BRICK = 3, 8
 
 
 def gv_bake(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.tools.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_bake", *args], capture_output=True, text=True)
 
 
 def gv_render(*args: str) -> subprocess.CompletedProcess:

@@ -24,7 +24,7 @@ F16_REL = 2.0**-11
 
 
 def gv_bake(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.tools.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_bake", *args], capture_output=True, text=True)
 
 
 def transform(h: float, t: tuple[float, float, float]) -> vdb.Transform:

@@ -20,7 +20,7 @@ U8_HALF = 0.5 / 255
 
 
 def gv_bake(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gv.tools.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_bake", *args], capture_output=True, text=True)
 
 
 def vdb_print(path: Path) -> str:

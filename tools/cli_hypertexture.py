@@ -132,51 +132,14 @@ def resolve_views(args: argparse.Namespace, params, output=None) -> tuple[int, t
             raise GvInputError(f"--for-view image width must be an integer, got {width}")
         views = (ht.View((x, y, z), fov, int(width)),)
     elif getattr(args, "for_scene", None) is not None:
-        views = scene_views(args.for_scene, output if output is not None else args.output)
+        # scene files belong to the user layer: its gv-bake (gv.pipelines.cli_bake) hands the reader down
+        read_views = getattr(args, "scene_views", None)
+        if read_views is None:
+            raise GvInputError("--for-scene needs the gv-bake command (gv.pipelines.cli_bake), which reads scene files")
+        views = read_views(args.for_scene, output if output is not None else args.output)
     if not views:
         return params.max_depth, ()
     return ht.depth_for_views(params, views), views
-
-
-def scene_views(scene_file: str, output=None) -> tuple:
-    """One View per instance of ``output`` (of every volume if None) in a scene file: its
-    camera and frustum in the instance's object space (a uniform scale leaves the
-    footprint-to-voxel ratio as it is)."""
-    from pathlib import Path
-
-    import numpy as np
-
-    from gv.pipelines.scene import load_scene
-    from gv.tools.hypertexture import View
-
-    scene, base = load_scene(scene_file)
-    c = scene.camera
-    if c.ortho_height is not None:
-        raise GvInputError(f"--for-scene {scene_file}: an orthographic camera is not supported")
-    target = Path(output).resolve() if output is not None else None
-    views = []
-    for volume in scene.volume:
-        if target is not None and (base / volume.file).resolve() != target:
-            continue
-        for instance in volume.instance:
-            to_object = np.linalg.inv(instance.transform.matrix())
-            cam = to_object @ np.array([*c.position, 1.0])
-            look = to_object[:3, :3] @ (np.array(c.target, dtype=np.float64) - np.array(c.position))
-            up = to_object[:3, :3] @ np.array(c.up, dtype=np.float64)
-            views.append(
-                View(
-                    tuple(float(x) for x in cam[:3]),
-                    c.fov,
-                    scene.render.height,
-                    scene.settings.lod_bias,
-                    forward=tuple(float(x) for x in look),
-                    up=tuple(float(x) for x in up),
-                    aspect=scene.render.width / scene.render.height,
-                )
-            )
-    if not views:
-        raise GvInputError(f"--for-scene {scene_file}: no volume of the scene is {output}")
-    return tuple(views)
 
 
 class _Progress:
