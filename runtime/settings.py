@@ -62,7 +62,8 @@ class RenderSettings:
         def check(name: str, ok: bool, why: str) -> None:
             if not ok:
                 value = getattr(self, name)
-                shown = repr(value) if isinstance(value, str) else value  # quoted: one line whatever it holds
+                # a string with a newline or a control character is quoted: the error stays one line
+                shown = repr(value) if isinstance(value, str) and not value.isprintable() else value
                 raise GvInputError(f"{name.replace('_', '-')} {shown}: {why}")
 
         finite = math.isfinite
