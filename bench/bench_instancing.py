@@ -58,9 +58,8 @@ except ImportError:
 from gv.cl.device import get_context  # noqa: E402
 from gv.runtime.camera import Camera  # noqa: E402
 from gv.runtime.instances import Instance  # noqa: E402
-from gv.runtime.presets import PRESETS, preset  # noqa: E402
+from gv.runtime.presets import PRESETS, pool_for, settings_for  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
-from gv.runtime.settings import RenderSettings  # noqa: E402
 
 VIEW_DIR = np.array([0.35, 0.3, 0.89])  # from the scene's centre towards the camera (1 and 27)
 FOV = 40.0
@@ -153,9 +152,8 @@ class Case:
 
     def __init__(self, ctx, path: Path, count: int, bvh: bool, w: int, h: int, args) -> None:
         self.count, self.bvh, self.w, self.h = count, bvh, w, h
-        knobs = preset(args.preset) if args.preset else {"filter": "auto"}
-        filter = str(knobs.pop("filter"))
-        self.settings = RenderSettings(density_scale=args.density_scale, light=(0.5, 0.8, 0.3), **knobs)
+        filter = str(pool_for(args.preset)["filter"])
+        self.settings = settings_for(args.preset, density_scale=args.density_scale, light=(0.5, 0.8, 0.3))
         self.renderer = Renderer(ctx, path, cache_mb=args.cache_mb, filter=filter, empty_runs=args.empty_runs == "on")
         r = self.renderer
         centre = np.asarray(r.gvo.origin, dtype=np.float64) + r.gvo.size / 2

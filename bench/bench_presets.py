@@ -123,11 +123,11 @@ def main(argv: list[str] | None = None) -> int:
                 tag += {None: "", True: " zero-blocks", False: " no-zero-blocks"}[zero]
                 tag += "" if split is None else f" segments {split or 'auto'}"
                 for name, preset in PRESETS.items():
-                    knobs = {k: v for k, v in preset.items() if k != "filter"}
+                    knobs = dict(preset.knobs)
                     if split is not None:
                         knobs["ray_segments"] = split
                     s = RenderSettings(density_scale=cfg.density_scale, **knobs)  # type: ignore[arg-type]
-                    filter = resolve_filter(ctx, str(preset["filter"] if chosen is None else chosen))
+                    filter = resolve_filter(ctx, str(preset.filter if chosen is None else chosen))
                     total, total_steps, strides, errors = 0.0, 0, set(), []
                     for view, cam in enumerate(cams):
                         with Renderer(

@@ -91,14 +91,14 @@ def main(argv: list[str] | None = None) -> int:
                 plans += [(n, s, t, p) for n in names for s, t, p in variants]
                 renderers = []
                 for name in dict.fromkeys(n for n, _, _, _ in plans):
-                    f = resolve_filter(ctx, str(PRESETS[name]["filter"]))
+                    f = resolve_filter(ctx, PRESETS[name].filter)
                     renderers.append((name, [Renderer(ctx, path, cache_mb=cfg.cache_mb[0], filter=f) for _ in cams]))
                 by_name = dict(renderers)
                 full_images: dict[tuple[str, int], object] = {}
                 for name, stride, tol, pass_mode in plans:
                     # the preset's settings with the plan's subsampling (the preset may subsample)
                     own = ("filter", "subsample", "subsample_tolerance", "subsample_depth_tolerance", "subsample_fit")
-                    knobs = {k: v for k, v in PRESETS[name].items() if k not in own}
+                    knobs = {k: v for k, v in PRESETS[name].knobs.items() if k not in own}
                     s = RenderSettings(
                         density_scale=cfg.density_scale,
                         subsample=stride,

@@ -117,17 +117,16 @@ def main(argv: list[str] | None = None) -> int:
                 return 0
             # whole rays: the report times the longest ray's steps
             plans = {
-                "fast traced": dict(PRESETS["fast"], subsample=1),
-                "accurate": dict(PRESETS["accurate"], ray_segments=1),
+                "fast traced": dict(PRESETS["fast"].knobs, subsample=1),
+                "accurate": dict(PRESETS["accurate"].knobs, ray_segments=1),
             }
             if args.passes:
-                plans["fast"] = dict(PRESETS["fast"])
+                plans["fast"] = dict(PRESETS["fast"].knobs)
             for width, height in sizes:
                 for view in FULL.views[: args.views]:
                     cam = orbit(*view)
-                    for name, preset in plans.items():
-                        knobs = {k: v for k, v in preset.items() if k != "filter"}
-                        base = RenderSettings(density_scale=FULL.density_scale, **knobs)  # type: ignore[arg-type]
+                    for name, knobs in plans.items():
+                        base = RenderSettings(density_scale=FULL.density_scale, **knobs)
                         r.render_until_converged(cam, width, height, base)
                         cells, by_pass = [], {k: [] for k in RENDER_KERNELS}
                         for cap in CAPS:

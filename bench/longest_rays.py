@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     zero = {"auto": None, "on": True, "off": False}[args.zero_blocks]
     ctx = get_context(args.device)
     cams = [orbit(d, az, el) for d, az, el in FULL.views]
-    variants = {name: {k: v for k, v in p.items() if k != "filter"} for name, p in PRESETS.items()}
+    variants = {name: dict(p.knobs) for name, p in PRESETS.items()}
     variants["fast, every pixel"] = dict(variants["fast"], subsample=1)
     print(f"device: {ctx.info.label}, zero blocks {args.zero_blocks}")
     with tempfile.TemporaryDirectory(prefix="gv-longest-") as tmp:

@@ -31,7 +31,6 @@ from gv.runtime.cache import resolve_filter  # noqa: E402
 from gv.runtime.camera import orbit  # noqa: E402
 from gv.runtime.presets import PRESETS  # noqa: E402
 from gv.runtime.renderer import Renderer  # noqa: E402
-from gv.runtime.settings import RenderSettings  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,9 +56,8 @@ def main(argv: list[str] | None = None) -> int:
         params = dataclasses.replace(default_scenes()["torus"], brick=FULL.brick[0], max_depth=FULL.max_depth[0])
         bake(ctx, params, path)
         preset = PRESETS[args.preset]
-        with Renderer(ctx, path, cache_mb=FULL.cache_mb[0], filter=resolve_filter(ctx, str(preset["filter"]))) as r:
-            knobs = {k: v for k, v in preset.items() if k != "filter"}
-            s = RenderSettings(density_scale=FULL.density_scale, **knobs)  # type: ignore[arg-type]
+        with Renderer(ctx, path, cache_mb=FULL.cache_mb[0], filter=resolve_filter(ctx, preset.filter)) as r:
+            s = preset.settings(density_scale=FULL.density_scale)
             cam = orbit(*FULL.views[0])
             launches[0] = 0
             r.render_until_converged(cam, width, height, s)

@@ -66,8 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
     ctx = get_context(args.device)
-    knobs = {k: v for k, v in PRESETS[args.preset].items() if k != "filter"}
-    settings = RenderSettings(density_scale=FULL.density_scale, **knobs)  # type: ignore[arg-type]
+    settings = PRESETS[args.preset].settings(density_scale=FULL.density_scale)
     settings = dataclasses.replace(settings, subsample=1, ray_segments=1)
     print(f"device: {ctx.info.label}; {args.preset} at {width}x{height}, a first pass of stride {args.stride}")
     with tempfile.TemporaryDirectory(prefix="gv-ray-steps-") as tmp:

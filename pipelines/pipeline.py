@@ -27,6 +27,7 @@ from gv.pipelines.io_slots import Slot, SlotTable
 from gv.pipelines.storage import Frame, Storage
 from gv.runtime.camera import Camera, eye_depth_per_distance
 from gv.runtime.image_io import write_image
+from gv.runtime.presets import pool_for, settings_for
 from gv.runtime.renderer import FrameStats, Renderer
 from gv.runtime.settings import RenderSettings
 
@@ -66,7 +67,10 @@ class Pipeline:
     ``cache_mb``: device memory for bricks, in MB. ``filter``: ``"hw"`` samples bricks through a
     3D image with the device's trilinear filter (fast on GPUs; 8-bit weights on NVIDIA), ``"sw"``
     interpolates in software (exact; the quicker on CPUs), ``"auto"`` (default) picks hw on GPUs
-    and sw on CPUs. ``settings``: the default RenderSettings.
+    and sw on CPUs. ``settings``: the default RenderSettings. ``preset``: a named preset
+    (gv.runtime.presets: fast, balanced, accurate) for both, ``filter`` and ``settings``
+    given explicitly overriding it (``settings`` whole; ``preset("fast").settings(...)``
+    overrides single fields).
     """
 
     def __init__(
@@ -75,12 +79,15 @@ class Pipeline:
         *,
         device: str | GvContext | None = None,
         cache_mb: float = 256.0,
-        filter: str = "auto",
+        filter: str | None = None,
         settings: RenderSettings | None = None,
+        preset: str | None = None,
     ) -> None:
+        pool = pool_for(preset, filter=filter)  # before the device: a bad name costs nothing
+        default_settings = settings or settings_for(preset)
         self.ctx = device if isinstance(device, GvContext) else get_context(device)
-        self.renderer = Renderer(self.ctx, path, cache_mb=cache_mb, filter=filter)
-        self.settings = settings or RenderSettings()
+        self.renderer = Renderer(self.ctx, path, cache_mb=cache_mb, **pool)
+        self.settings = default_settings
         self.slots = SlotTable()
         self._instances: list = []  # added with add_instance; empty: one identity instance
         self._gl = None  # the OpenGL compositor, made on the first draw
@@ -147,7 +154,8 @@ class Pipeline:
 
     @classmethod
     def open(cls, path: str | os.PathLike[str], **kwargs) -> Pipeline:
-        """Open ``path`` (a ``.gvo`` file); keyword arguments as for the constructor."""
+        """Open ``path`` (a ``.gvo`` file); keyword arguments as for the constructor
+        (``Pipeline.open("torus.gvo", preset="fast")``)."""
         return cls(path, **kwargs)
 
     def render(

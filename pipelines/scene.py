@@ -9,6 +9,7 @@ instances and shading, light, outputs and knobs, in TOML or a dict with the same
     [render]
     width = 512
     height = 512
+    preset = "fast"             # optional: a named preset's filter and settings, those given here win
 
     [settings]                  # gv.runtime.settings.RenderSettings: every knob by name
     density_scale = 30.0
@@ -55,6 +56,7 @@ import numpy as np
 from gv.errors import GvInputError
 from gv.params import error_keys, from_dict, line_of, read_toml
 from gv.runtime.depth import CONVENTIONS, check_near_far
+from gv.runtime.presets import PRESETS
 from gv.runtime.settings import FILTERS, RenderSettings
 
 Vec3 = tuple[float, float, float]
@@ -152,6 +154,7 @@ class RenderSpec:
     near: float = 0.01  # planes for the gl / reversed depth conventions
     far: float = 1000.0
     allow_bad_bricks: bool = False  # write the image even if bricks fail to read (drawn as missing)
+    preset: str | None = None  # a named preset (gv.runtime.presets): its filter and [settings]; keys given win
 
     def __post_init__(self) -> None:
         if self.filter not in FILTERS:
@@ -236,9 +239,24 @@ def load_scene(source: str | os.PathLike[str] | dict, overrides: list[str] | Non
     for assignment in overrides or []:
         apply_override(data, assignment)
     try:
-        return from_dict(Scene, data, source=name), base
+        return from_dict(Scene, with_preset(data, name), source=name), base
     except GvInputError as exc:
         raise GvInputError(_located(str(exc), name, text, overrides or [])) from None
+
+
+def with_preset(data: dict, source: str) -> dict:
+    """``data`` with its ``render.preset``'s filter and settings where the scene gives none."""
+    render = data.get("render")
+    name = render.get("preset") if isinstance(render, dict) else None
+    if name is None or not isinstance(render, dict):
+        return data
+    if not isinstance(name, str) or name not in PRESETS:
+        raise GvInputError(f"{source}: 'render.preset' {name!r} is not one of {', '.join(PRESETS)}")
+    chosen = PRESETS[name]
+    settings = data.get("settings", {})
+    if not isinstance(settings, dict):
+        return data  # from_dict names the bad table
+    return {**data, "render": {**chosen.pool, **render}, "settings": {**chosen.knobs, **settings}}
 
 
 def _located(message: str, name: str, text: str, overrides: list[str]) -> str:

@@ -18,7 +18,7 @@ import sys
 from gv.cl.device import choose_device, get_context, list_devices
 from gv.errors import EXIT_FAILURE, EXIT_OK, GvInputError
 from gv.runtime.camera import Camera
-from gv.runtime.presets import PRESETS, PresetAction
+from gv.runtime.presets import PRESETS, pool_for, settings_for
 from gv.runtime.renderer import MAX_PIXELS, MAX_SIDE, FrameResult, FrameStats, Renderer, check_image_size
 from gv.runtime.settings import FILTERS, LEVEL_FILTERS, SUBSAMPLE_PASSES, SUBSAMPLES, RenderSettings
 from gv.runtime.view_report import view_report, view_rows
@@ -64,25 +64,39 @@ def parse_camera(spec: str, centre: tuple[float, ...], args: argparse.Namespace)
     return Camera(eye, target, up, args.fov, args.ortho)  # type: ignore[arg-type]
 
 
+# the options that set RenderSettings fields: their defaults are None, so that an option given
+# (even at the default's value) is told from one left out, which takes the preset's value
+SETTING_OPTIONS = (
+    "step_factor",
+    "lod_bias",
+    "level_filter",
+    "opacity_cutoff",
+    "density_scale",
+    "depth_threshold",
+    "subsample",
+    "subsample_tolerance",
+    "subsample_depth_tolerance",
+    "subsample_fit",
+    "subsample_passes",
+    "ray_segments",
+    "max_level",
+    "max_uploads",
+)
+
+
+def given_settings(args: argparse.Namespace) -> dict:
+    """The RenderSettings fields given on the command line."""
+    given = {k: getattr(args, k) for k in SETTING_OPTIONS if getattr(args, k) is not None}
+    if args.light:
+        given["light"] = _floats(args.light, 3, "--light")
+    if args.max_upload_mb is not None:
+        given["max_upload_bytes"] = _upload_bytes(args.max_upload_mb)
+    return given
+
+
 def settings_from(args: argparse.Namespace) -> RenderSettings:
-    return RenderSettings(
-        step_factor=args.step_factor,
-        lod_bias=args.lod_bias,
-        level_filter=args.level_filter,
-        opacity_cutoff=args.opacity_cutoff,
-        density_scale=args.density_scale,
-        depth_threshold=args.depth_threshold,
-        light=_floats(args.light, 3, "--light") if args.light else None,  # type: ignore[arg-type]
-        subsample=args.subsample,
-        subsample_tolerance=args.subsample_tolerance,
-        subsample_depth_tolerance=args.subsample_depth_tolerance,
-        subsample_fit=args.subsample_fit,
-        subsample_passes=args.subsample_passes,
-        ray_segments=args.ray_segments,
-        max_level=args.max_level,
-        max_uploads=args.max_uploads,
-        max_upload_bytes=None if args.max_upload_mb is None else _upload_bytes(args.max_upload_mb),
-    )
+    """The preset's settings (the defaults without ``--preset``), the options given overriding them."""
+    return settings_for(args.preset, **given_settings(args))
 
 
 def _upload_bytes(mb: float) -> int:
@@ -177,7 +191,8 @@ def run_render(args: argparse.Namespace) -> int:
     check_image_size(args.width, args.height)
     settings = settings_from(args)
     ctx = get_context(args.device)
-    with Renderer(ctx, args.file, cache_mb=args.cache_mb, cache_bricks=args.cache_bricks, filter=args.filter) as r:
+    pool = pool_for(args.preset, filter=args.filter)
+    with Renderer(ctx, args.file, cache_mb=args.cache_mb, cache_bricks=args.cache_bricks, **pool) as r:
         size = r.gvo.size
         centre = tuple(o + size / 2 for o in r.gvo.origin)
         camera = parse_camera(args.camera or f"orbit:{2.2 * size}", centre, args)
@@ -229,52 +244,72 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     g.add_argument("--frames", type=int, default=None, help="render exactly N frames")
     g.add_argument("--until-converged", action="store_true", help="render until nothing is missing (the default)")
     p.add_argument("--max-frames", type=int, default=100, help="give up converging after this many frames")
-    d = RenderSettings()
-    p.add_argument("--step-factor", type=float, default=d.step_factor, help="step / voxel size of the level")
-    p.add_argument("--lod-bias", type=float, default=d.lod_bias, help="voxel size sought / cone diameter")
+    d = RenderSettings()  # the defaults shown; the options' own default is None (SETTING_OPTIONS)
     p.add_argument(
-        "--level-filter", choices=LEVEL_FILTERS, default=d.level_filter, help="blend two levels, or take the nearest"
+        "--step-factor", type=float, default=None, help=f"step / voxel size of the level (default {d.step_factor})"
     )
-    p.add_argument("--opacity-cutoff", type=float, default=d.opacity_cutoff, help="early ray termination")
-    p.add_argument("--density-scale", type=float, default=d.density_scale, help="extinction per unit density, 1/units")
-    p.add_argument("--depth-threshold", type=float, default=d.depth_threshold, help="opacity that defines depth")
+    p.add_argument(
+        "--lod-bias", type=float, default=None, help=f"voxel size sought / cone diameter (default {d.lod_bias})"
+    )
+    p.add_argument(
+        "--level-filter",
+        choices=LEVEL_FILTERS,
+        default=None,
+        help=f"blend two levels, or take the nearest (default {d.level_filter})",
+    )
+    p.add_argument(
+        "--opacity-cutoff", type=float, default=None, help=f"early ray termination (default {d.opacity_cutoff})"
+    )
+    p.add_argument(
+        "--density-scale",
+        type=float,
+        default=None,
+        help=f"extinction per unit density, 1/units (default {d.density_scale})",
+    )
+    p.add_argument(
+        "--depth-threshold", type=float, default=None, help=f"opacity that defines depth (default {d.depth_threshold})"
+    )
     p.add_argument("--light", default=None, help="direction towards a directional light, x,y,z (default: unlit)")
     p.add_argument(
         "--subsample",
         type=int,
-        default=d.subsample,
-        help=f"trace one pixel in N x N first, fill the rest where neighbours agree (N in {SUBSAMPLES}; 1: all)",
+        default=None,
+        help=f"trace one pixel in N x N first, fill the rest where neighbours agree (N in {SUBSAMPLES}; 1: all)"
+        f" (default {d.subsample})",
     )
     p.add_argument(
         "--subsample-tolerance",
         type=float,
-        default=d.subsample_tolerance,
-        help="largest difference of neighbours' RGBA for a pixel to be filled",
+        default=None,
+        help=f"largest difference of neighbours' RGBA for a pixel to be filled (default {d.subsample_tolerance})",
     )
     p.add_argument(
         "--subsample-depth-tolerance",
         type=float,
-        default=d.subsample_depth_tolerance,
-        help="largest difference of neighbours' depths, relative to the nearest, for a pixel to be filled",
+        default=None,
+        help=f"largest difference of neighbours' depths, relative to the nearest, for a pixel to be filled"
+        f" (default {d.subsample_depth_tolerance})",
     )
     p.add_argument(
         "--subsample-fit",
         action=argparse.BooleanOptionalAction,
-        default=d.subsample_fit,
-        help="on a GPU, no subsampling for a frame too small to fill the device (runtime/subsample.py)",
+        default=None,
+        help=f"on a GPU, no subsampling for a frame too small to fill the device (runtime/subsample.py)"
+        f" (default {d.subsample_fit})",
     )
     p.add_argument(
         "--subsample-passes",
         choices=SUBSAMPLE_PASSES,
-        default=d.subsample_passes,
-        help="trace each level's listed pixels before the next (levels), or all in one pass (single; auto: on GPUs)",
+        default=None,
+        help=f"trace each level's listed pixels before the next (levels), or all in one pass (single; auto: on GPUs)"
+        f" (default {d.subsample_passes})",
     )
     p.add_argument(
         "--ray-segments",
         type=int,
-        default=d.ray_segments,
-        help="trace each ray of a pass too small to fill a GPU as up to N segments side by side "
-        "(1: whole rays; 0: auto, 8 on GPUs; runtime/segments.py)",
+        default=None,
+        help=f"trace each ray of a pass too small to fill a GPU as up to N segments side by side "
+        f"(1: whole rays; 0: auto, 8 on GPUs; runtime/segments.py) (default {d.ray_segments})",
     )
     p.add_argument("--max-level", type=int, default=None, help="deepest level used")
     p.add_argument("--max-uploads", type=int, default=None, help="bricks uploaded per frame at most")
@@ -289,7 +324,7 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--filter",
         choices=FILTERS,
-        default="auto",
+        default=None,
         help="3D-image trilinear filtering, software, or auto: images on GPUs, software on CPUs",
     )
     p.add_argument("--cache-mb", type=float, default=256.0, help="brick pool size in MB")
@@ -301,7 +336,10 @@ def add_render_parser(sub, parent: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--pixel", default=None, metavar="X,Y", help="print the cone's steps for this pixel")
     p.add_argument(
-        "--preset", action=PresetAction, choices=sorted(PRESETS), help="measured settings (runtime/presets.py)"
+        "--preset",
+        choices=sorted(PRESETS),
+        default=None,
+        help="measured settings and filter (runtime/presets.py); options given override it, in any order",
     )
     p.set_defaults(func=run_render)
 

@@ -59,7 +59,7 @@ def frames(ctx, path: Path, settings: RenderSettings, gpu: bool, specialized: bo
     "settings",
     [
         RenderSettings(density_scale=20.0, light=(0.5, 0.8, 0.3)),
-        RenderSettings(density_scale=20.0, **{k: v for k, v in preset("fast").items() if k != "filter"}),
+        preset("fast").settings(density_scale=20.0),
     ],
     ids=["defaults lit", "fast preset (subsampled)"],
 )

@@ -74,7 +74,7 @@ def test_presets_and_scene_loader() -> None:
     from gv.runtime.presets import PRESETS
 
     assert set(api.PRESET_NAMES) == {"fast", "balanced", "accurate"}
-    assert api.preset("fast") == PRESETS["fast"]
+    assert api.preset("fast") is PRESETS["fast"]
     with pytest.raises(GvInputError, match="unknown preset"):
         api.preset("fastest")
     scene, _ = api.load_scene({"camera": {"fov": 30.0}, "volume": [{"file": "a.gvo"}]})

@@ -34,6 +34,7 @@ from gv.format.channels import BrickLayout
 from gv.pipelines.cli_render import build_parser
 from gv.pipelines.reference import reference_gvo
 from gv.runtime.camera import Camera
+from gv.runtime.cli import settings_from
 from gv.runtime.instances import Instance
 from gv.runtime.renderer import Renderer
 from gv.runtime.segments import ray_segments
@@ -219,8 +220,8 @@ def test_the_setting_and_its_auto() -> None:
         with pytest.raises(GvInputError, match=f"ray-segments {bad}: must be in 0..16"):
             RenderSettings(ray_segments=bad)
     parse = build_parser().parse_args
-    assert parse(["render", "f.gvo"]).ray_segments == 1
-    assert parse(["render", "f.gvo", "--ray-segments", "0"]).ray_segments == 0
+    assert settings_from(parse(["render", "f.gvo"])).ray_segments == 1
+    assert settings_from(parse(["render", "f.gvo", "--ray-segments", "0"])).ray_segments == 0
 
 
 # ---- the stability matrix's extremes, split (tests/test_stability.py) ------------------------

@@ -20,6 +20,7 @@ from gv.cl.programs import build
 from gv.errors import GvInputError
 from gv.pipelines.cli_render import build_parser
 from gv.runtime.camera import Camera
+from gv.runtime.cli import settings_from
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.subsample import FILL_TILE, fill_levels_size, fitted_stride
@@ -261,11 +262,11 @@ def test_fitting_leaves_a_cpu_frame_as_asked(ctx, blob_file) -> None:
 
 def test_the_fast_preset_fits_and_the_option_undoes_it() -> None:
     parse = build_parser().parse_args
-    assert parse(["render", "f.gvo", "--preset", "fast"]).subsample_fit is True
-    assert parse(["render", "f.gvo", "--preset", "fast", "--no-subsample-fit"]).subsample_fit is False
-    assert parse(["render", "f.gvo"]).subsample_fit is False
-    assert parse(["render", "f.gvo"]).subsample_passes == "auto"
-    assert parse(["render", "f.gvo", "--subsample-passes", "single"]).subsample_passes == "single"
+    assert settings_from(parse(["render", "f.gvo", "--preset", "fast"])).subsample_fit is True
+    assert settings_from(parse(["render", "f.gvo", "--no-subsample-fit", "--preset", "fast"])).subsample_fit is False
+    assert settings_from(parse(["render", "f.gvo"])).subsample_fit is False
+    assert settings_from(parse(["render", "f.gvo"])).subsample_passes == "auto"
+    assert settings_from(parse(["render", "f.gvo", "--subsample-passes", "single"])).subsample_passes == "single"
     with pytest.raises(SystemExit):
         parse(["render", "f.gvo", "--subsample-passes", "twice"])
 

@@ -19,7 +19,7 @@ import pytest
 from test_render_scenes import build_full_tree
 
 from gv.errors import GvInputError
-from gv.pipelines.cli_render import build_parser, main
+from gv.pipelines.cli_render import main
 from gv.pipelines.cli_tradeoff import preset_table
 from gv.pipelines.reference import image_errors, march, pixel_average, reference_gvo, reference_hypertexture
 from gv.pipelines.sweep_config import FileScene, SweepConfig, default_scenes, knob_values, load_config
@@ -166,21 +166,6 @@ def test_config_errors_name_the_file_line_and_key(tmp_path) -> None:
         assert str(err.value).startswith(f"{bad}:{line}: ") and words in str(err.value), text
 
 
-def test_preset_option() -> None:
-    parse = build_parser().parse_args
-    fast = PRESETS["fast"]
-    a = parse(["render", "f.gvo", "--preset", "fast"])
-    keys = ("step_factor", "lod_bias", "opacity_cutoff", "level_filter", "filter")
-    keys += ("subsample", "subsample_tolerance", "subsample_depth_tolerance", "subsample_fit", "ray_segments")
-    assert set(fast) == set(keys)
-    assert tuple(getattr(a, k) for k in keys) == tuple(fast[k] for k in keys)
-    b = parse(["render", "f.gvo", "--step-factor", "0.3", "--preset", "accurate", "--lod-bias", "3"])
-    assert (b.step_factor, b.lod_bias) == (0.3, 3.0)
-    assert b.opacity_cutoff == PRESETS["accurate"]["opacity_cutoff"]
-    with pytest.raises(SystemExit):
-        parse(["render", "f.gvo", "--preset", "fastest"])
-
-
 def test_presets_order_accuracy(ctx, tmp_path) -> None:
     """On a bake the presets were not chosen on (depth 4, 48x48, another view), accuracy
     still comes in the presets' order."""
@@ -195,8 +180,8 @@ def test_presets_order_accuracy(ctx, tmp_path) -> None:
     ref = reference_hypertexture(p, cam, 48, 48, density_scale=10.0, dt=0.005)
     psnr = {}
     for name, values in PRESETS.items():
-        s = RenderSettings(density_scale=10.0, **{k: v for k, v in values.items() if k != "filter"})
-        with Renderer(ctx, tmp_path / "t.gvo", filter=str(values["filter"])) as r:
+        s = values.settings(density_scale=10.0)
+        with Renderer(ctx, tmp_path / "t.gvo", **values.pool) as r:
             psnr[name] = image_errors(r.render_until_converged(cam, 48, 48, s).rgba, ref.rgba)["psnr"]
     assert psnr["fast"] < psnr["balanced"] < psnr["accurate"]
     assert psnr["fast"] > 25.0
