@@ -182,18 +182,11 @@ class Pipeline:
             raise GvInputError(f"max_frames {max_frames}: must be at least 1")
         settings = settings or self.settings
         inputs, frame, cos = self._slot_inputs(camera, width, height)
-        if frames is None:
-            result = self.renderer.render_until_converged(
-                camera, width, height, settings, max_frames=max_frames, **inputs
-            )
-            history = result.history
-        else:
-            history = []
-            for _ in range(frames):
-                result = self.renderer.render(camera, width, height, settings, **inputs)
-                history.append(result.stats)
+        result = self.renderer.render_frames(
+            camera, width, height, settings, frames=frames, max_frames=max_frames, **inputs
+        )
         self._slot_outputs(frame, result, cos)
-        return Image(result.rgba, result.depth, result.stats, history)
+        return Image(result.rgba, result.depth, result.stats, result.history)
 
     def add_instance(
         self, model_matrix: np.ndarray, *, color=(1.0, 1.0, 1.0), shading: str = "emissive", opacity: float = 1.0
@@ -247,8 +240,7 @@ class Pipeline:
         eye = depthconv.to_eye(window_depth, "gl", near=near, far=far)
         limit = np.where(np.isfinite(eye), eye / cos, np.inf).astype(np.float32)
         settings = settings or self.settings
-        for _ in range(frames):
-            result = self.renderer.render(camera, w, h, settings, depth_limit=limit)
+        result = self.renderer.render_frames(camera, w, h, settings, frames=frames, depth_limit=limit)
         out_eye = np.where(np.isfinite(result.depth), result.depth * cos, np.inf)
         out_depth = depthconv.from_eye(out_eye, "gl", near=near, far=far).astype(np.float32)
         compositor.blend(fbo, result.rgba, out_depth)

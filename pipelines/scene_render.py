@@ -108,15 +108,10 @@ def render_scene(
         with Renderer(ctx, path, cache_mb=scene.render.cache_mb, filter=scene.render.filter) as r:
             r.set_instances(instances, bvh=len(instances) > 1)
             inputs = {"depth_limit": ray, "color_in": rgba}
-            if scene.render.frames is None:
-                result = r.render_until_converged(
-                    camera, w, h, scene.settings, max_frames=scene.render.max_frames, **inputs
-                )
-                count = len(result.history)
-            else:
-                for _ in range(scene.render.frames):
-                    result = r.render(camera, w, h, scene.settings, **inputs)
-                count = scene.render.frames
+            result = r.render_frames(
+                camera, w, h, scene.settings, frames=scene.render.frames, max_frames=scene.render.max_frames, **inputs
+            )
+            count = len(result.history)
             if not scene.render.allow_bad_bricks:
                 r.check_bricks_read("; nothing written (render.allow_bad_bricks = true draws such bricks as missing)")
         frames.append(count)

@@ -201,17 +201,10 @@ def run_render(args: argparse.Namespace) -> int:
             if not args.quiet:
                 print(s.line(), file=sys.stderr)
 
-        if args.frames is not None:
-            history = []
-            for _ in range(args.frames):
-                result = r.render(camera, args.width, args.height, settings)
-                history.append(result.stats)
-                progress(result.stats)
-        else:
-            result = r.render_until_converged(
-                camera, args.width, args.height, settings, max_frames=args.max_frames, progress=progress
-            )
-            history = result.history
+        result = r.render_frames(
+            camera, args.width, args.height, settings, frames=args.frames, max_frames=args.max_frames, progress=progress
+        )
+        history = result.history
         view = view_report(r, history)  # before the trace frame, which may load more
         if not args.allow_bad_bricks:
             r.check_bricks_read(BAD_BRICKS_HINT)

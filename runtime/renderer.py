@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -115,7 +116,7 @@ class FrameResult:
     depth: np.ndarray
     stats: FrameStats
     trace: np.ndarray | None = None  # TRACE_DTYPE records of the --pixel ray
-    history: list[FrameStats] = field(default_factory=list)  # render_until_converged: every frame
+    history: list[FrameStats] = field(default_factory=list)  # render_frames: every frame's stats
 
 
 def check_image_size(width: int, height: int) -> None:
@@ -446,27 +447,34 @@ class Renderer:
         """The last frame's (RGBA float4, depth float) buffers on the device, row-major."""
         return self._rgba, self._depth
 
-    def render_until_converged(
+    def render_frames(
         self,
         camera: Camera,
         width: int,
         height: int,
         settings: RenderSettings | None = None,
         *,
+        frames: int | None = None,
         max_frames: int = 100,
-        progress=None,
+        progress: Callable[[FrameStats], None] | None = None,
         download: bool = True,
         depth_limit: np.ndarray | cl.Buffer | None = None,
         color_in: np.ndarray | cl.Buffer | None = None,
     ) -> FrameResult:
-        """Render until a frame requests nothing, the cache can take nothing more, or ``max_frames``.
+        """Render exactly ``frames`` frames or, where None, until the view is settled (a frame
+        requests nothing, or the cache can take nothing more) or ``max_frames``: the one loop of
+        gv-render, the pipeline and scene files. The last frame's result, ``history`` every
+        frame's stats; ``progress`` is called with each.
 
-        The result's ``stats.converged`` says which: False with requests left and
+        The result's ``stats.converged`` says why it stopped: False with requests left and
         ``stats.settled`` means the pool is too small for this view at full detail: the image is
         then the finest the pool holds (each ray at the finest level resident on its path;
         ``stats.complete_level`` the deepest level complete).
         """
-        if max_frames < 1:  # refused before a frame: rendering one anyway would hide the mistake
+        # refused before a frame: rendering one anyway would hide the mistake
+        if frames is not None and frames < 1:
+            raise GvInputError(f"frames {frames}: must be at least 1")
+        if frames is None and max_frames < 1:
             raise GvInputError(f"max_frames {max_frames}: must be at least 1")
         history: list[FrameStats] = []
         while True:
@@ -476,10 +484,19 @@ class Renderer:
             history.append(result.stats)
             if progress is not None:
                 progress(result.stats)
-            s = result.stats
-            if s.settled or len(history) >= max_frames:
+            if frames is not None:
+                done = len(history) >= frames
+            else:
+                done = result.stats.settled or len(history) >= max_frames
+            if done:
                 result.history = history
                 return result
+
+    def render_until_converged(
+        self, camera: Camera, width: int, height: int, settings: RenderSettings | None = None, **kwargs
+    ) -> FrameResult:
+        """``render_frames`` until settled (or ``max_frames``, 100 by default)."""
+        return self.render_frames(camera, width, height, settings, frames=None, **kwargs)
 
     def close(self) -> None:
         self.gvo.close()
