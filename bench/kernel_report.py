@@ -67,7 +67,7 @@ def compiler_report(ctx, renderer: Renderer, out: Path | None) -> None:
         # the build a GPU draws the presets' frames with (runtime/specialize.py)
         ("render_specialized", "render.cl", renderer.cache.defines() | spec),
         ("render_split_specialized", "render.cl", renderer.cache.defines() | {"GV_SPLIT_RAYS": 1} | spec),
-        ("render_fill", "render_fill.cl", fill_defines("gpu")),
+        ("render_fill", "render_fill.cl", fill_defines(local_counters=True)),
     ]
     for build_name, source, defines in builds:
         options = [*_options(defines), "-cl-nv-verbose"]

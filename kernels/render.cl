@@ -1142,19 +1142,3 @@ __kernel void render(__constant gv_render_params *P, __constant gv_volume *V, __
         atomic_add(&counters[5], missed);
 #endif
 }
-
-/* After uploads: the zero-block masks of the slots filled. */
-__kernel void set_zero_masks(__global uint2 *zmask, __global const uint *slots, __global const uint2 *masks, uint n)
-{
-    uint i = get_global_id(0);
-    if (i < n)
-        zmask[slots[i]] = masks[i];
-}
-
-/* After uploads and evictions: point nodes at their new slots (GV_NONE when evicted). */
-__kernel void set_slots(__global gv_rnode *nodes, __global const uint *node_ids, __global const uint *slots, uint n)
-{
-    uint i = get_global_id(0);
-    if (i < n)
-        nodes[node_ids[i]].slot = slots[i];
-}

@@ -266,7 +266,7 @@ class BrickCache:
         self._staging_host = mapped
         self._staging_host[:] = 0
         self._staging = cl.Buffer(context, mf.READ_ONLY, n_staging)
-        program = build(ctx, "render.cl", self.defines())
+        program = build(ctx, "cache.cl")  # the node table's kernels, nothing of the tracer
         self.set_slots_kernel = cl.Kernel(program, "set_slots")
         self.set_zero_masks_kernel = cl.Kernel(program, "set_zero_masks")
         if self.scatter or self.zero_blocks:  # one batch's slots, read by both kernels
@@ -346,11 +346,6 @@ class BrickCache:
             "GV_COLOR_TYPE": TYPE_CODES[self.color.type] if self.color else 0,
             "GV_PATH_LEVELS": self.gvo.max_depth + 1,  # a ray's node path, levels 0..deepest (render.cl)
         }
-        if self.ctx.info.kind == "gpu":
-            d["GV_LOCAL_COUNTERS"] = 1
-        else:
-            d["GV_HALF_BITS"] = 1  # halves decoded with integer operations (kernels/render_sample.h)
-            d["GV_SPREAD_LIST"] = 1  # the subsampled frame's listed rays over every thread (render.cl)
         if self.zero_blocks:
             d["GV_ZERO_BLOCKS"] = 1
         if self.filter == "sw":

@@ -2,15 +2,17 @@
 
     ctx = get_context()
     r = Renderer(ctx, "sphere.gvo", cache_mb=64, filter="hw")
-    result = r.render_until_converged(orbit(3.0), 256, 256, RenderSettings(density_scale=20))
+    result = r.render_frames(orbit(3.0), 256, 256, RenderSettings(density_scale=20))  # until settled
     write_image("sphere.exr", result.rgba, result.depth)
 
-Each ``render`` call draws one frame with what is resident, then serves that frame's brick
-requests (compacted on the device, read by the producer, uploaded into LRU slots), so the
-next frame is finer. ``rgba`` is premultiplied linear RGBA (H, W, 4) float32; ``depth`` is the
-world distance along the unit ray where opacity first reached ``depth_threshold`` (the
-occluder's distance where it never did and one was given; else +inf). Without instances the
-object is drawn once, model space = world space.
+What the device decides once is the renderer's ``plan`` (runtime/plan.py DevicePlan). Each
+``render`` call makes a frame plan (its stride, build and named passes), walks it, drawing one
+frame with what is resident, then serves that frame's brick requests (compacted on the device,
+read by the producer, uploaded into LRU slots), so the next frame is finer. ``rgba`` is
+premultiplied linear RGBA (H, W, 4) float32; ``depth`` is the world distance along the unit ray
+where opacity first reached ``depth_threshold`` (the occluder's distance where it never did and
+one was given; else +inf). Without instances the object is drawn once, model space = world
+space.
 """
 
 from __future__ import annotations
@@ -34,12 +36,14 @@ from gv.runtime.cache import BrickCache
 from gv.runtime.camera import Camera
 from gv.runtime.compact import Compactor
 from gv.runtime.instances import Instance, InstanceSet
+from gv.runtime.passes import ClearList, CountListed, Fill, TraceRays
+from gv.runtime.plan import DevicePlan, FramePlan, frame_plan
 from gv.runtime.producer import Producer
-from gv.runtime.segments import RaySegments, ray_segments, split_pays
+from gv.runtime.segments import RaySegments
 from gv.runtime.settings import RenderSettings
-from gv.runtime.specialize import RenderBuilds, frame_defines, specializes
+from gv.runtime.specialize import RenderPrograms
 from gv.runtime.structs import PARAMS_DTYPE, TRACE_DTYPE, TRACE_FIELDS, TRACE_MAX
-from gv.runtime.subsample import Subsampler, fitted_stride, round_up, single_listed_pass
+from gv.runtime.subsample import Subsampler
 
 MAX_SIDE = 16384  # pixels per image side
 MAX_PIXELS = 1 << 26  # 64 Mpixels: 1 GiB of float RGBA
@@ -179,9 +183,7 @@ class Renderer:
             raise
         self.producer = Producer(self.gvo)
         self.compactor = Compactor(self.ctx, self.cache.n_nodes, self.timer)
-        self._builds = RenderBuilds(self.ctx, self.cache.defines())
-        self.kernel = self._builds.kernel  # every frame's settings
-        self._specialize = specializes(specialize, self.ctx.info.kind)
+        self.use_plan(DevicePlan.of(self.ctx, self.cache, specialize))
         self.local_size = self._within_device_limit(shape[0], shape[1])
         c, mf = self.ctx.context, cl.mem_flags
         layout = self.gvo.layout
@@ -198,21 +200,27 @@ class Renderer:
         self.frame = 0
         self.instances = InstanceSet(self.ctx, self.gvo.origin, self.gvo.size, self.occupied[:2])
         self._none = cl.Buffer(c, mf.READ_ONLY, 16)  # stands for an absent depth limit or colour input
-        self._fill: Subsampler | None = None
-        self._segments: RaySegments | None = None
-        self._compute_units = int(self.ctx.device.max_compute_units)  # for subsample_fit
         # the last frame's requests: the nodes whose bricks it missed and the samples that
         # asked for each (those of the frontier, whose parent was resident; 1 for the rest)
         self.last_requests: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.uint32), np.zeros(0, np.uint32))
 
+    def use_plan(self, plan: DevicePlan) -> None:
+        """Draw with device plan ``plan`` (made with the renderer: runtime/plan.py); another
+        one draws, e.g., with a GPU's build flags on a CPU (tests/test_gpu_build.py)."""
+        self.plan = plan
+        self.programs = RenderPrograms(self.ctx, self.cache.defines() | plan.defines())  # render.cl's one owner
+        self.kernel = self.programs.kernel()  # every frame's settings
+        self._fill: Subsampler | None = None
+        self._segments: RaySegments | None = None
+
     def _subsampler(self) -> Subsampler:
         if self._fill is None:  # built on the first subsampled frame
-            self._fill = Subsampler(self.ctx, self.timer)
+            self._fill = Subsampler(self.ctx, self.timer, self.plan.local_counters)
         return self._fill
 
     def _split(self) -> RaySegments:
         if self._segments is None:  # built on the first frame that splits its rays
-            self._segments = RaySegments(self.ctx, self.cache.defines(), self._compute_units, self.local_size)
+            self._segments = RaySegments(self.ctx, self.programs, self.plan.compute_units, self.local_size)
         return self._segments
 
     def _within_device_limit(self, w: int, h: int) -> tuple[int, int]:
@@ -329,58 +337,28 @@ class Renderer:
         params["has_limit"], params["has_color_in"] = depth_limit is not None, color_in is not None
         inst_buf, bvh_buf, n_bvh = self.instances.device_buffers(np.asarray(camera.position, dtype=np.float64))
         params["n_bvh"] = n_bvh
-        spec = frame_defines(settings, traced_pixel=pixel is not None, bvh=n_bvh > 0) if self._specialize else {}
-        kernel = self._builds(spec) if spec else self.kernel
+        plan = frame_plan(
+            self.plan,
+            settings,
+            width,
+            height,
+            self.local_size,
+            traced_pixel=pixel is not None,
+            bvh=n_bvh > 0,
+            subsampler=self._subsampler,
+        )
         self.timer.record("write_params", cl.enqueue_copy(q, self._params, params.tobytes()))
         clear = cl.enqueue_fill_buffer(q, self._counters, np.zeros(1, np.uint32), 0, 4 * COUNTERS)
         self.timer.record("clear_counters", clear)
         cache = self.cache
-        args = (
+        rays_args = (
             *(self._params, self._volume, cache.nodes, *cache.pool_args(), cache.zero_masks, inst_buf, bvh_buf),
             *(limit_buf, color_buf, self._rgba, self._depth, cache.slot_time, cache.requests, self._counters),
             self._trace,
         )
-
-        # a ray traced for --pixel is traced whole: its trace is one ray's
-        segments = 1 if pixel is not None else ray_segments(settings.ray_segments, self.ctx.info.kind)
-
-        def launch_rays(gsize: tuple[int, int], listed: cl.Buffer | None, stride: int) -> None:
-            name = "render" if listed is None else "render_list"  # a frame's first pass / its listed pixels
-            pass_args = (
-                *args,
-                self._none if listed is None else listed,
-                np.uint32(stride),
-                np.uint32(listed is not None),
-            )
-            rays = None if listed is not None else -(-width // stride) * -(-height // stride)
-            if segments > 1 and split_pays(rays, self._compute_units):
-                self._split().launch(self.timer, name, pass_args, segments, spec)
-            else:
-                self.timer.launch(name, kernel, gsize, self.local_size, *pass_args)
-
-        lw, lh = self.local_size
-        kind = self.ctx.info.kind
-        single = single_listed_pass(settings.subsample_passes, kind)
-        frame_stride = settings.subsample
-        if settings.subsample_fit:
-            frame_stride = fitted_stride(frame_stride, width, height, kind, self._compute_units, single)
-        if frame_stride == 1:
-            launch_rays((round_up(width, lw), round_up(height, lh)), None, 1)
-        else:
-            inputs = (limit_buf, color_buf, depth_limit is not None, color_in is not None)
-            self._subsampler().frame(
-                launch_rays,
-                self.local_size,
-                width,
-                height,
-                frame_stride,
-                settings.subsample_tolerance,
-                settings.subsample_depth_tolerance,
-                (self._rgba, self._depth),
-                inputs,
-                debug,
-                single_pass=single,
-            )
+        given = (depth_limit is not None, color_in is not None)
+        fill_args = (self._rgba, self._depth, limit_buf, color_buf, *(np.uint32(v) for v in (*given, width, height)))
+        self._walk(plan, settings, rays_args, fill_args, debug)
         requested, counts = self.compactor.run(cache.requests)
         self.last_requests = (requested, counts)
         shape = (height, width) if download else (0, 0)
@@ -407,7 +385,7 @@ class Renderer:
         levels = self.gvo.nodes["level"][requested] if len(requested) else np.zeros(0, np.int64)
         complete = min(wanted, int(levels.min()) - 1) if len(levels) else wanted
         q.finish()
-        rays = width * height if frame_stride == 1 else self._subsampler().rays()
+        rays = plan.first_rays + (self._subsampler().listed_rays() if plan.stride > 1 else 0)
         stats = FrameStats(
             frame=self.frame,
             requests=len(requested),
@@ -424,11 +402,32 @@ class Renderer:
             bytes_read=bytes_read,
             bytes_uploaded=uploads * cache.raw_size,
             rays=rays,
-            subsample=frame_stride,
+            subsample=plan.stride,
             kernels={name: (n, sec) for name, n, sec in self.timer.report()},
         )
         stats.wall_s = time.perf_counter() - start
         return FrameResult(rgba, depth, stats, trace)
+
+    def _walk(self, plan: FramePlan, s: RenderSettings, rays_args: tuple, fill_args: tuple, debug: int) -> None:
+        """Enqueue the frame's passes in order: ``rays_args`` are the render kernel's arguments
+        but a pass's own, ``fill_args`` the fill kernels' (runtime/subsample.py)."""
+        kernel = self.programs.kernel(plan.defines)
+        for p in plan.passes:
+            if isinstance(p, TraceRays):
+                listed = self._subsampler().list_for(0) if p.listed else self._none
+                pass_args = (*rays_args, listed, np.uint32(p.stride), np.uint32(p.listed))
+                if p.segments > 1:
+                    self._split().launch(self.timer, p.name, pass_args, p.segments, plan.defines)
+                else:
+                    self.timer.launch(p.name, kernel, p.global_size, self.local_size, *pass_args)
+                if p.listed:
+                    self._subsampler().keep_count(p.count_slot)
+            elif isinstance(p, ClearList):
+                self._subsampler().clear()
+            elif isinstance(p, Fill):
+                self._subsampler().fill(p, fill_args, s.subsample_tolerance, s.subsample_depth_tolerance, debug)
+            elif isinstance(p, CountListed):
+                self._subsampler().read_counts(p.lists)
 
     def check_bricks_read(self, hint: str = "") -> None:
         """Raise GvoFormatError (exit code 2) if a brick of the file failed to read so far.

@@ -22,7 +22,7 @@ import pyopencl as cl
 
 from gv.cl.device import GvContext
 from gv.cl.timing import KernelTimer
-from gv.runtime.specialize import RenderBuilds
+from gv.runtime.specialize import RenderPrograms
 from gv.runtime.structs import SEGMENT_DTYPE
 from gv.runtime.subsample import round_up
 
@@ -52,13 +52,13 @@ class RaySegments:
     """The work items of a split pass and the buffers of their segments, for one renderer."""
 
     def __init__(
-        self, ctx: GvContext, defines: dict[str, object], compute_units: int, local_size: tuple[int, int]
+        self, ctx: GvContext, programs: RenderPrograms, compute_units: int, local_size: tuple[int, int]
     ) -> None:
-        """``defines``: the render kernel's build (runtime/cache.py BrickCache.defines);
-        ``local_size``: its work groups, whose pixels a split pass's groups take in a row."""
+        """``programs``: the renderer's builds of the render kernel; ``local_size``: its work
+        groups, whose pixels a split pass's groups take in a row."""
         self.ctx = ctx
-        self._builds = RenderBuilds(ctx, defines | {"GV_SPLIT_RAYS": 1})
-        self.kernel = self._builds.kernel
+        self._programs = programs
+        self.kernel = programs.kernel(split=True)
         # the split build holds more per work item: its groups may have to be smaller
         most = self.kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.device)
         self.local = (min(local_size[0] * local_size[1], most), 1)
@@ -70,7 +70,7 @@ class RaySegments:
     ) -> None:
         """The two launches of a split pass: the segments, then their compositing per ray;
         ``spec``: the frame's defines (runtime/specialize.py frame_defines)."""
-        kernel = self._builds(spec)
+        kernel = self._programs.kernel(spec, split=True)
         for resolve in (0, 1):
             timer.launch(
                 "render_resolve" if resolve else name,

@@ -41,20 +41,20 @@ def frame_defines(settings: RenderSettings, *, traced_pixel: bool, bvh: bool) ->
     return d
 
 
-class RenderBuilds:
-    """The kernel ``render`` of kernels/render.cl built with ``defines`` and, frame by frame,
-    with each frame's defines too: each build made once (gv/cl/programs.py caches the programs
-    per context, this the kernels of one renderer)."""
+class RenderPrograms:
+    """Every build of kernels/render.cl for one renderer, each made once (gv/cl/programs.py
+    caches the programs per context, this the kernels): ``defines`` (the pool's and the
+    device's flags), with a frame's defines (frame_defines) or not, whole or split rays."""
 
     def __init__(self, ctx: GvContext, defines: dict[str, object]) -> None:
         self.ctx = ctx
         self.defines = defines
-        self.kernel = cl.Kernel(build(ctx, "render.cl", defines), "render")  # every frame's settings
-        self._kernels: dict[tuple[tuple[str, int], ...], cl.Kernel] = {(): self.kernel}
+        self._kernels: dict[tuple[tuple[str, int], ...], cl.Kernel] = {}
 
-    def __call__(self, spec: dict[str, int] | None = None) -> cl.Kernel:
-        """The build for a frame's defines (frame_defines; None or empty: the one build)."""
-        key = tuple(sorted((spec or {}).items()))
+    def kernel(self, spec: dict[str, int] | None = None, *, split: bool = False) -> cl.Kernel:
+        """The ``render`` kernel for a frame's defines (None or empty: every frame's build);
+        ``split``: the build that traces rays as segments (runtime/segments.py)."""
+        key = tuple(sorted(((spec or {}) | ({"GV_SPLIT_RAYS": 1} if split else {})).items()))
         if key not in self._kernels:
             self._kernels[key] = cl.Kernel(build(self.ctx, "render.cl", self.defines | dict(key)), "render")
         return self._kernels[key]

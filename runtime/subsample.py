@@ -21,14 +21,13 @@ the image is then read and written once, not at each level.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 import pyopencl as cl
 
 from gv.cl.device import GvContext
 from gv.cl.programs import build
 from gv.cl.timing import KernelTimer
+from gv.runtime.passes import ClearList, CountListed, Fill, Pass, TraceRays
 from gv.runtime.settings import SUBSAMPLES
 
 SUBSAMPLE_LEVELS = range(max(SUBSAMPLES).bit_length() - 1)  # fill passes of the largest stride
@@ -54,11 +53,11 @@ PIXELS_PER_COMPUTE_UNIT = 2800
 FIRST_PASS_RAYS_PER_COMPUTE_UNIT = 1024
 
 
-def fill_defines(kind: str) -> dict[str, int]:
-    """The build of kernels/render_fill.cl on a device of ``kind``: GPUs gather a work group's
-    pixels to trace before one global atomic (GV_LOCAL_COUNTERS); on CPUs the barriers cost
-    more than the atomics they save."""
-    return {"GV_FILL_TILE": FILL_TILE} | ({"GV_LOCAL_COUNTERS": 1} if kind == "gpu" else {})
+def fill_defines(local_counters: bool) -> dict[str, int]:
+    """The build of kernels/render_fill.cl: with ``local_counters`` (GPUs, runtime/plan.py) a
+    work group's pixels to trace are gathered before one global atomic; on CPUs the barriers
+    cost more than the atomics they save."""
+    return {"GV_FILL_TILE": FILL_TILE} | ({"GV_LOCAL_COUNTERS": 1} if local_counters else {})
 
 
 def fitted_stride(stride: int, width: int, height: int, kind: str, compute_units: int, single_pass: bool) -> int:
@@ -84,10 +83,6 @@ def fill_levels_size(width: int, height: int, tile: int | None = None) -> tuple[
     return tiles, (FILL_ITEMS, FILL_ITEMS)
 
 
-# launch_rays(global size, pixel list (or None: a grid), grid stride)
-RayLauncher = Callable[[tuple[int, int], "cl.Buffer | None", int], None]
-
-
 def round_up(n: int, m: int) -> int:
     return -(-n // m) * m
 
@@ -98,12 +93,13 @@ def single_listed_pass(passes: str, kind: str) -> bool:
 
 
 class Subsampler:
-    """The fill kernel and the list of pixels to trace, for one renderer."""
+    """The fill kernels and the list of pixels to trace, for one renderer: the passes of a
+    subsampled frame (``passes``) and what its fills, clears and counts enqueue."""
 
-    def __init__(self, ctx: GvContext, timer: KernelTimer) -> None:
+    def __init__(self, ctx: GvContext, timer: KernelTimer, local_counters: bool) -> None:
         self.ctx = ctx
         self.timer = timer
-        program = build(ctx, "render_fill.cl", fill_defines(ctx.info.kind))
+        program = build(ctx, "render_fill.cl", fill_defines(local_counters))
         self.kernel = cl.Kernel(program, "fill_level")
         # every level at once, where the frame's listed pixels are traced in one pass (and
         # the device takes a tile's work group and its local memory)
@@ -119,71 +115,70 @@ class Subsampler:
         # the frame's other results (no round trip of its own)
         self._listed = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, 4 * len(SUBSAMPLE_LEVELS))
         self._counts = np.zeros(len(SUBSAMPLE_LEVELS), dtype=np.uint32)
-        self._first_pass = 0
-        self._levels = 0
         self._counted = 0  # counts in _counts the last frame left
 
-    def _list_for(self, pixels: int) -> cl.Buffer:
+    def list_for(self, pixels: int) -> cl.Buffer:
+        """The list of pixels to trace, for a frame of ``pixels`` at most."""
         if self._list is None or self._pixels < pixels:
             self._list = cl.Buffer(self.ctx.context, cl.mem_flags.READ_WRITE, 4 * (1 + pixels))
             self._pixels = pixels
         return self._list
 
-    def frame(
-        self,
-        launch_rays: RayLauncher,
-        local: tuple[int, int],
-        width: int,
-        height: int,
-        stride: int,
-        tolerance: float,
-        depth_tolerance: float,
-        images: tuple[cl.Buffer, cl.Buffer],
-        inputs: tuple[cl.Buffer, cl.Buffer, bool, bool],
-        debug_pixel: int,
-        single_pass: bool = False,
-    ) -> None:
-        """Enqueue the passes of one frame of ``stride`` (> 1) into ``images`` (RGBA, depth);
-        ``rays()``, once the queue is finished, tells how many pixels were traced.
-        ``single_pass``: every level filled first, then one pass traces all the pixels listed
+    def passes(self, local: tuple[int, int], width: int, height: int, stride: int, single_pass: bool) -> list[Pass]:
+        """The passes of one frame of ``stride`` (> 1): the first rays, then, level by level,
+        the fills and the listed pixels' rays. ``single_pass``: every level filled first, in one
+        launch where the device can, then one pass traces all the pixels listed
         (kernels/render_fill.cl); else a pass traces each level's before the next is filled."""
+        self.list_for(width * height)
         lw, lh = local
-        q = self.ctx.queue
-        rgba, depth = images
-        limit, color_in, has_limit, has_color_in = inputs
         cols, rows = -(-width // stride), -(-height // stride)  # the first pass's rays
-        launch_rays((round_up(cols, lw), round_up(rows, lh)), None, stride)
-        self._first_pass = cols * rows
-        listed = self._list_for(width * height)
-        fill_args = (*(rgba, depth, limit, color_in), *(np.uint32(v) for v in (has_limit, has_color_in, width, height)))
-        tail_args = (np.float32(tolerance), np.float32(depth_tolerance), np.uint32(debug_pixel), listed)
+        out: list[Pass] = [TraceRays("render", (round_up(cols, lw), round_up(rows, lh)), stride, cols * rows)]
 
-        def trace_listed(cols: int, rows: int, count: int) -> None:
+        def trace_listed(cols: int, rows: int, slot: int) -> TraceRays:
             # at most cols * rows pixels are listed: a launch that large, its surplus idle
-            launch_rays((round_up(cols, lw), round_up(-(-cols * rows // round_up(cols, lw)), lh)), listed, 1)
-            cl.enqueue_copy(q, self._listed, listed, byte_count=4, dst_offset=4 * count)  # where its count goes
+            size = (round_up(cols, lw), round_up(-(-cols * rows // round_up(cols, lw)), lh))
+            return TraceRays("render_list", size, 1, None, slot)
 
-        clear = cl.enqueue_fill_buffer
-        self._levels = stride.bit_length() - 1
+        levels = stride.bit_length() - 1
         if single_pass and self.all_levels is not None:
-            self.timer.record("clear_list", clear(q, listed, np.zeros(1, np.uint32), 0, 4))
-            log_stride = np.uint32(self._levels)
-            self.timer.launch("render_fill", self.all_levels, *fill_levels_size(width, height), *fill_args,
-                              log_stride, *tail_args)  # fmt: skip
-            trace_listed(width, height, 0)
+            out += [ClearList(), Fill(0, levels, *fill_levels_size(width, height)), trace_listed(width, height, 0)]
         else:
-            for level in range(self._levels):
+            for level in range(levels):
                 h = stride >> (level + 1)
                 cols, rows = -(-width // h), -(-height // h)
                 if level == 0 or not single_pass:
-                    self.timer.record("clear_list", clear(q, listed, np.zeros(1, np.uint32), 0, 4))
-                level_size = (round_up(cols, 8), round_up(rows, 8))
-                self.timer.launch("render_fill", self.kernel, level_size, (8, 8), *fill_args, np.uint32(h), *tail_args)
+                    out.append(ClearList())
+                out.append(Fill(h, levels, (round_up(cols, 8), round_up(rows, 8)), (8, 8)))
                 if h == 1 or not single_pass:
-                    trace_listed(cols, rows, 0 if single_pass else level)
-        cl.enqueue_copy(q, self._counts, self._listed, is_blocking=False)
-        self._counted = 1 if single_pass else self._levels
+                    out.append(trace_listed(cols, rows, 0 if single_pass else level))
+        out.append(CountListed(1 if single_pass else levels))
+        return out
 
-    def rays(self) -> int:
-        """Pixels traced by the last frame (after the queue has finished it)."""
-        return self._first_pass + int(self._counts[: self._counted].sum())
+    def clear(self) -> None:
+        q = self.ctx.queue
+        assert self._list is not None
+        self.timer.record("clear_list", cl.enqueue_fill_buffer(q, self._list, np.zeros(1, np.uint32), 0, 4))
+
+    def fill(self, p: Fill, frame_args: tuple, tolerance: float, depth_tolerance: float, debug_pixel: int) -> None:
+        """Enqueue fill pass ``p``; ``frame_args``: RGBA, depth, depth limit, colour in, whether
+        each input is given, width, height."""
+        tail = (np.float32(tolerance), np.float32(depth_tolerance), np.uint32(debug_pixel), self._list)
+        if p.half == 0:
+            assert self.all_levels is not None
+            self.timer.launch(p.name, self.all_levels, p.global_size, p.local_size, *frame_args, np.uint32(p.levels),
+                              *tail)  # fmt: skip
+        else:
+            self.timer.launch(p.name, self.kernel, p.global_size, p.local_size, *frame_args, np.uint32(p.half), *tail)
+
+    def keep_count(self, slot: int) -> None:
+        """After a listed pass: its count, copied where ``rays`` reads it."""
+        assert self._list is not None
+        cl.enqueue_copy(self.ctx.queue, self._listed, self._list, byte_count=4, dst_offset=4 * slot)
+
+    def read_counts(self, lists: int) -> None:
+        cl.enqueue_copy(self.ctx.queue, self._counts, self._listed, is_blocking=False)
+        self._counted = lists
+
+    def listed_rays(self) -> int:
+        """Pixels the last frame's listed passes traced (after the queue has finished it)."""
+        return int(self._counts[: self._counted].sum())

@@ -3,25 +3,24 @@
 GPUs build render.cl with per-work-group counters (GV_LOCAL_COUNTERS), halves read by
 vload_half rather than decoded with integer operations (no GV_HALF_BITS), the subsampled
 frame's list packed into the first work groups (no GV_SPREAD_LIST) and no zero-block jumps
-(runtime/cache.py ``defines``), and draw each frame with a build for its settings
+(runtime/plan.py DevicePlan), and draw each frame with a build for its settings
 (runtime/specialize.py). CI has no GPU, so these paths are built on PoCL too, and every frame,
 counter and request must agree with the CPU build's.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
-import pyopencl as cl
 import pytest
 
-from gv.cl.programs import build
 from gv.runtime.camera import Camera
+from gv.runtime.plan import DevicePlan
 from gv.runtime.presets import preset
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
-from gv.runtime.specialize import frame_defines
 from gv.tools.hypertexture import HypertextureParams, bake
 from gv.tools.noise import FractalParams
 
@@ -36,10 +35,10 @@ def torus(ctx, tmp_path_factory) -> Path:
     return path
 
 
-def gpu_kernel(ctx, r: Renderer, spec: dict[str, int] | None = None) -> cl.Kernel:
-    """The GPU build; ``spec``: with a frame's defines, as GPUs draw it (runtime/specialize.py)."""
-    defines = {k: v for k, v in r.cache.defines().items() if k not in CPU_ONLY}
-    return cl.Kernel(build(ctx, "render.cl", defines | {"GV_LOCAL_COUNTERS": 1} | (spec or {})), "render")
+def gpu_plan(r: Renderer, specialized: bool) -> DevicePlan:
+    """The renderer's device plan with a GPU's build flags; ``specialized``: a build for each
+    frame's settings, as GPUs draw them (runtime/specialize.py)."""
+    return dataclasses.replace(r.plan, local_counters=True, half_bits=False, spread_list=False, specialize=specialized)
 
 
 def frames(ctx, path: Path, settings: RenderSettings, gpu: bool, specialized: bool = False) -> list:
@@ -48,8 +47,8 @@ def frames(ctx, path: Path, settings: RenderSettings, gpu: bool, specialized: bo
     cam = Camera((2.2, 1.3, 2.6), (0.0, 0.0, 0.0), fov=40)
     with Renderer(ctx, path, filter="sw", zero_blocks=False, cache_mb=64, specialize=False) as r:
         if gpu:
-            spec = frame_defines(settings, traced_pixel=False, bvh=False) if specialized else None
-            r.kernel = gpu_kernel(ctx, r, spec)
+            r.use_plan(gpu_plan(r, specialized))
+            assert not set(CPU_ONLY) & set(r.programs.defines) and r.programs.defines["GV_LOCAL_COUNTERS"] == 1
         out = [r.render(cam, 45, 37, settings) for _ in range(12)]
     assert out[-1].stats.converged
     return out

@@ -345,9 +345,8 @@ def test_spread_and_packed_lists_trace_the_same_rays(ctx, blob_file, shape) -> N
     results = {}
     for spread in (True, False):
         with Renderer(ctx, blob_file, local_size=shape) as r:
-            defines = {k: v for k, v in r.cache.defines().items() if k != "GV_SPREAD_LIST"}
-            defines |= {"GV_SPREAD_LIST": 1} if spread else {}
-            r.kernel = cl.Kernel(build(ctx, "render.cl", defines), "render")
+            r.use_plan(dataclasses.replace(r.plan, spread_list=spread))
+            assert ("GV_SPREAD_LIST" in r.programs.defines) == spread
             results[spread] = frame(r, CAM, 41, 33, s)
     spread, packed = results[True], results[False]
     assert spread.stats.rays == packed.stats.rays and spread.stats.steps == packed.stats.steps
