@@ -22,6 +22,13 @@ iDepth), "write" moves the frame into the storage (an output slot, oColor / oDep
   frame noise of the render is larger than most transfers, so a difference of totals would
   not show them).
 The "none" row is the frame alone.
+
+Then the slots as ``Pipeline.render`` drives them (``--pipeline-only``: these rows alone), CL
+buffers plugged into iColor, iDepth, oColor, oDepth and all four, one frame a call: "slots ms"
+is the call's wall time outside ``Renderer.render`` (the slots' reads, conversions and writes;
+a host depth limit, as older code made one, is uploaded inside the frame and not counted),
+median of ``--render-repeat``. Run it with another checkout's package on ``PYTHONPATH`` to
+compare the two.
 """
 
 from __future__ import annotations
@@ -107,6 +114,57 @@ def median_s(fn, repeat: int) -> tuple[float, float]:
     return statistics.median(times), statistics.median(parts)
 
 
+def pipeline_rows(ctx, path: Path, cam, w: int, h: int, settings, repeat: int) -> list[dict]:
+    """CL buffers in the slots of a Pipeline: the wall time of a render call outside its frame."""
+    from gv.pipelines.io_slots import Slot
+    from gv.pipelines.pipeline import Pipeline
+
+    mf = cl.mem_flags
+    rows = []
+    with Pipeline(path, device=ctx, cache_mb=256, settings=settings) as gv:
+        gv.render(cam, w, h)  # converged, then one frame a call
+        colour, ray = (cl.Buffer(ctx.context, mf.READ_WRITE, n) for n in (16 * w * h, 4 * w * h))
+        rgba_dev, ray_dev = gv.renderer.device_images()
+        cl.enqueue_copy(ctx.queue, colour, rgba_dev)
+        cl.enqueue_copy(ctx.queue, ray, ray_dev)
+        out_colour, out_ray = (cl.Buffer(ctx.context, mf.READ_WRITE, n) for n in (16 * w * h, 4 * w * h))
+        inputs = {Slot.I_COLOR: CLBuffer(colour), Slot.I_DEPTH: CLBuffer(ray, depth=RAY)}
+        outputs = {Slot.O_COLOR: CLBuffer(out_colour), Slot.O_DEPTH: CLBuffer(out_ray, depth=RAY)}
+        configs: dict[str, dict] = {"none": {}}
+        configs |= {slot.name: {slot: store} for slot, store in (*inputs.items(), *outputs.items())}
+        configs["all four"] = {**inputs, **outputs}
+        inside = [0.0]
+        frame = gv.renderer.render
+
+        def timed_frame(*a, **k):
+            t = time.perf_counter()
+            out = frame(*a, **k)
+            inside[0] += time.perf_counter() - t
+            return out
+
+        gv.renderer.render = timed_frame  # type: ignore[method-assign]
+        for name, slots in configs.items():
+            for slot in Slot:
+                gv.reset_io(slot)
+            for slot, store in slots.items():
+                gv.set_io(slot, store)
+            gv.render(cam, w, h, frames=1)  # builds the conversions
+            outside, total = [], []
+            for _ in range(repeat):
+                inside[0] = 0.0
+                t = time.perf_counter()
+                gv.render(cam, w, h, frames=1)
+                ctx.queue.finish()
+                total.append(time.perf_counter() - t)
+                outside.append(total[-1] - inside[0])
+            row = {"case": f"pipeline {name}", "storage": "CL buffer", "channel": name, "direction": "pipeline"}
+            row |= {"size": f"{w}x{h}", "slots_s": statistics.median(outside)}
+            row["with_render_s"] = statistics.median(total)
+            rows.append(row)
+            print(f"  pipeline {name}: slots {1e3 * row['slots_s']:.3f} ms", flush=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default=None)
@@ -116,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=20, help="timed repeats of a transfer alone (median)")
     ap.add_argument("--render-repeat", type=int, default=5, help="timed repeats with rendering (median)")
     ap.add_argument("--depth", type=int, default=4, help="octree depth of the sample sphere")
+    ap.add_argument("--pipeline-only", action="store_true", help="only the slots as Pipeline.render drives them")
     args = ap.parse_args(argv)
     if args.quick:
         args.size, args.repeat, args.render_repeat = 64, 5, 2
@@ -133,7 +192,9 @@ def main(argv: list[str] | None = None) -> int:
         factor = (1.0 / np.abs(dirs @ fwd)).astype(np.float32)  # ‖v_e‖/|v_e3| for unit rays
         mf = cl.mem_flags
         frame = Frame(ctx, w, h, cl.Buffer(ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=factor))
+        rows = pipeline_rows(ctx, path, cam, w, h, settings, args.render_repeat)
         with Renderer(ctx, path, cache_mb=256) as r:
+            storages_alone = () if args.pipeline_only else storages(ctx, w, h, tmp, gl)
             r.render_until_converged(cam, w, h, settings, download=False)
             rgba_dev, ray_dev = r.device_images()
             # the frame's side: colour and eye depth of a real frame, and buffers to read into
@@ -149,11 +210,11 @@ def main(argv: list[str] | None = None) -> int:
                 r.render(cam, w, h, settings, download=False)
 
             render_s, _ = median_s(render_only, args.render_repeat)
-            rows = [
+            rows.append(
                 {"case": "none (render only)", "storage": "none", "channel": "", "direction": "",
                  "size": f"{w}x{h}", "seconds": render_s, "with_render_s": render_s, "fps": 1 / render_s}
-            ]  # fmt: skip
-            for name, channel, store in storages(ctx, w, h, tmp, gl):
+            )  # fmt: skip
+            for name, channel, store in storages_alone:
                 src = colour if channel == "color" else eye
                 for direction in ("read", "write"):
                     row = {"case": f"{name} {channel} {direction}", "storage": name, "channel": channel,
@@ -211,7 +272,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'storage':<32}{'channel':<8}{'dir':<7}{'alone ms':>10}{'+render ms':>12}{'in frame':>10}")
         for row in rows:
             head = f"{row['storage']:<32}{row['channel']:<8}{row['direction']:<7}"
-            if "skipped" in row:
+            if row["direction"] == "pipeline":
+                print(f"{row['storage'] + ' ' + row['channel']:<47}{1e3 * row['with_render_s']:12.3f}"
+                      f"{1e3 * row['slots_s']:10.3f}  (slots, outside the frame)")  # fmt: skip
+            elif "skipped" in row:
                 print(f"{head}  skipped: {row['skipped']}")
             elif row["storage"] == "none":
                 print(f"{head}{'':>10}{1e3 * row['with_render_s']:12.3f}")

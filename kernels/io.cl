@@ -57,3 +57,29 @@ __kernel void depth_out(__global const float *src, __global float *dst, int conv
     size_t i = get_global_id(0);
     dst[i] = gv_depth_from_eye(src[i], convention, zn, zf, ray_factor[i]);
 }
+
+/* The renderer's own depth (distance along each unit ray) and eye depth, both ways, for the
+ * slots' storages on the device (pipelines/pipeline.py): no round trip through the host. */
+__kernel void ray_from_eye(__global const float *eye, __global float *ray, __global const float *ray_factor)
+{
+    size_t i = get_global_id(0);
+    ray[i] = gv_depth_from_eye(eye[i], GV_DEPTH_RAY, 0.0f, 0.0f, ray_factor[i]);
+}
+
+__kernel void eye_from_ray(__global const float *ray, __global float *eye, __global const float *ray_factor)
+{
+    size_t i = get_global_id(0);
+    eye[i] = gv_eye_depth(ray[i], GV_DEPTH_RAY, 0.0f, 0.0f, ray_factor[i]);
+}
+
+/* ‖v_e‖/|v_e3| of each pixel's camera ray (the ray_factor of the conversions above), from the
+ * camera's half extents: a ray through (px, py) of the image plane has direction fwd + px·right
+ * + py·up with right and up orthogonal to fwd, so its factor is √(1 + (px·|right|)² +
+ * (py·|up|)²); 1 everywhere for an orthographic camera (right = up = 0 here). */
+__kernel void ray_factor(__global float *factor, int width, int height, float right, float up)
+{
+    int x = get_global_id(0), y = get_global_id(1);
+    float px = ((float)x + 0.5f) / (float)width * 2.0f - 1.0f;
+    float py = 1.0f - ((float)y + 0.5f) / (float)height * 2.0f;
+    factor[y * width + x] = sqrt(1.0f + px * right * px * right + py * up * py * up);
+}

@@ -22,6 +22,7 @@ import numpy as np
 import pyopencl as cl
 
 from gv.cl.device import GvContext, get_context
+from gv.cl.programs import build
 from gv.errors import GvInputError
 from gv.pipelines.io_slots import Slot, SlotTable
 from gv.pipelines.storage import Frame, Storage
@@ -30,6 +31,27 @@ from gv.runtime.image_io import write_image
 from gv.runtime.presets import pool_for, settings_for
 from gv.runtime.renderer import FrameStats, Renderer
 from gv.runtime.settings import RenderSettings
+
+
+def _frame(ctx: GvContext, camera: Camera, width: int, height: int) -> Frame:
+    """The slots' side of a frame, its rays' factors (eye depth to ray distance) made on the device."""
+    factor = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, 4 * width * height)
+    frame = Frame(ctx, width, height, factor)
+    _, _, right, up = camera.basis(width, height)
+    lengths = (0.0, 0.0) if camera.orthographic else (float(np.linalg.norm(right)), float(np.linalg.norm(up)))
+    k = cl.Kernel(build(ctx, "io.cl"), "ray_factor")
+    frame.timer.launch("ray_factor", k, (width, height), None, factor, np.int32(width), np.int32(height),
+                       *(np.float32(v) for v in lengths))  # fmt: skip
+    return frame
+
+
+def _convert_depth(frame: Frame, kernel: str, src: cl.Buffer) -> cl.Buffer:
+    """Eye depth into the renderer's (the distance along each unit ray), "ray_from_eye", or
+    back, "eye_from_ray": a new frame buffer, by a kernel of kernels/io.cl."""
+    out = frame.buffer("depth")
+    k = cl.Kernel(build(frame.ctx, "io.cl"), kernel)
+    frame.timer.launch(kernel, k, (frame.pixels,), None, src, out, frame.ray_factor)
+    return out
 
 
 @dataclass
@@ -105,7 +127,10 @@ class Pipeline:
         """The seed's resetIO: see gv.pipelines.io_slots."""
         self.slots.reset(slot)
 
-    def _slot_inputs(self, camera: Camera, width: int, height: int) -> tuple[dict, Frame | None, np.ndarray]:
+    def _slot_inputs(self, camera: Camera, width: int, height: int) -> tuple[dict, Frame | None]:
+        """The renderer's inputs from the slots plugged, as device buffers: the colour behind the
+        volume, and the depth that stops the rays turned from eye depth into the distance along
+        each ray by a kernel (kernels/io.cl); nothing goes through the host."""
         colour_src, depth_src = self.slots.source("color"), self.slots.source("depth")
         colour_dst, depth_dst = self.slots.target("color"), self.slots.target("depth")
         for storage, channel in (
@@ -116,38 +141,31 @@ class Pipeline:
         ):
             if storage is not None:
                 storage.check(channel, width, height)  # before any device work
-        cos = eye_depth_per_distance(camera, width, height)
         if not (colour_src or depth_src or colour_dst or depth_dst):
-            return {}, None, cos
-        factor = (1.0 / cos).astype(np.float32)
-        mf = cl.mem_flags
-        frame = Frame(
-            self.ctx, width, height, cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=factor)
-        )
+            return {}, None
+        frame = _frame(self.ctx, camera, width, height)
         inputs: dict = {}
         if colour_src is not None:
             buf = frame.buffer("color")
             colour_src.read(frame, "color", buf)
             inputs["color_in"] = buf
         if depth_src is not None:
-            buf = frame.buffer("depth")
-            depth_src.read(frame, "depth", buf)  # eye depth
-            eye = np.zeros((height, width), np.float32)
-            cl.enqueue_copy(self.ctx.queue, eye, buf)
-            inputs["depth_limit"] = np.where(np.isfinite(eye), eye / cos, np.inf).astype(np.float32)
-        return inputs, frame, cos
+            eye = frame.buffer("depth")
+            depth_src.read(frame, "depth", eye)
+            inputs["depth_limit"] = _convert_depth(frame, "ray_from_eye", eye)
+        return inputs, frame
 
-    def _slot_outputs(self, frame: Frame | None, result, cos: np.ndarray) -> None:
+    def _slot_outputs(self, frame: Frame | None, result) -> None:
+        """The last frame's colour and depth into the output slots, from the renderer's own
+        device buffers (the depth turned into eye depth by a kernel first)."""
         if frame is None:
             return
         colour_dst, depth_dst = self.slots.target("color"), self.slots.target("depth")
-        mf = cl.mem_flags
+        rgba, ray = self.renderer.device_images()
         if colour_dst is not None:
-            host = np.ascontiguousarray(result.rgba, dtype=np.float32)
-            colour_dst.write(frame, "color", cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host))
+            colour_dst.write(frame, "color", rgba)
         if depth_dst is not None:
-            eye = np.where(np.isfinite(result.depth), result.depth * cos, np.inf).astype(np.float32)
-            depth_dst.write(frame, "depth", cl.Buffer(self.ctx.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=eye))
+            depth_dst.write(frame, "depth", _convert_depth(frame, "eye_from_ray", ray))
         # the slots' io.cl conversions of this call join the last frame's per-kernel stats
         for name, launches, seconds in frame.timer.report():
             result.stats.kernels[name] = (launches, seconds)
@@ -181,11 +199,11 @@ class Pipeline:
         if frames is None and max_frames < 1:
             raise GvInputError(f"max_frames {max_frames}: must be at least 1")
         settings = settings or self.settings
-        inputs, frame, cos = self._slot_inputs(camera, width, height)
+        inputs, frame = self._slot_inputs(camera, width, height)
         result = self.renderer.render_frames(
             camera, width, height, settings, frames=frames, max_frames=max_frames, **inputs
         )
-        self._slot_outputs(frame, result, cos)
+        self._slot_outputs(frame, result)
         return Image(result.rgba, result.depth, result.stats, result.history)
 
     def add_instance(

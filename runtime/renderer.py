@@ -292,8 +292,9 @@ class Renderer:
     def _buffers(self, width: int, height: int) -> None:
         if self._size != (width, height):
             c, mf = self.ctx.context, cl.mem_flags
-            self._rgba = cl.Buffer(c, mf.WRITE_ONLY, 16 * width * height)
-            self._depth = cl.Buffer(c, mf.WRITE_ONLY, 4 * width * height)
+            # read and written: the frame's fills read them, the I/O slots take them as they are
+            self._rgba = cl.Buffer(c, mf.READ_WRITE, 16 * width * height)
+            self._depth = cl.Buffer(c, mf.READ_WRITE, 4 * width * height)
             self._size = (width, height)
 
     def render(

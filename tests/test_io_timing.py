@@ -33,6 +33,8 @@ def test_pipeline_stats_hold_the_slot_conversions(sphere) -> None:
         launches, seconds = kernels[name]
         assert launches > 0 and seconds >= 0.0
     assert kernels["color_out_u8"][0] == kernels["depth_out"][0] == 1  # written once per render call
+    # the depths turned between eye depth and the rays' distance on the device, once each way
+    assert kernels["ray_from_eye"][0] == kernels["eye_from_ray"][0] == 1
 
 
 def test_every_io_kernel_is_timed_by_name(ctx) -> None:
@@ -60,3 +62,19 @@ def test_every_io_kernel_is_timed_by_name(ctx) -> None:
     assert {name for name, _, _ in report} == names
     assert all(launches == 1 and seconds >= 0.0 for _, launches, seconds in report)
     assert len(names) == 8 or not ctx.supports_images
+
+
+@pytest.mark.parametrize("ortho", [None, 2.0], ids=["perspective", "orthographic"])
+def test_the_ray_factors_made_on_the_device_are_the_hosts(ctx, ortho) -> None:
+    """The slots' eye depth / ray distance factors (kernels/io.cl ray_factor) against the host's
+    camera rays, within float32 rounding."""
+    from gv.pipelines.pipeline import _frame
+    from gv.runtime.camera import eye_depth_per_distance
+
+    cam = Camera((0.3, 1.0, 4.0), (0.0, 0.2, 0.0), fov=70.0, ortho_height=ortho)
+    frame = _frame(ctx, cam, 37, 23)
+    got = np.zeros(37 * 23, np.float32)
+    cl.enqueue_copy(ctx.queue, got, frame.ray_factor)
+    want = 1.0 / eye_depth_per_distance(cam, 37, 23).ravel()
+    np.testing.assert_allclose(got, want, rtol=2e-6)
+    assert ortho is not None or want.max() > 1.2  # the corners' rays are far off the axis
