@@ -92,3 +92,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 @pytest.fixture(scope="session")
 def ctx() -> GvContext:
     return get_context()
+
+
+# the fixtures several test files draw with (a test file's own fixture of the name wins)
+from helpers.views import blob_file, slab_file, sphere  # noqa: E402, F401

@@ -15,12 +15,12 @@ from __future__ import annotations
 import numpy as np
 import pyopencl as cl
 import pytest
+from helpers.stability import RATIOS
 
 from gv.cl.programs import build
 from gv.errors import GvInputError
 from gv.runtime import depth
 
-RATIOS = [1e-1, 1e-3, 1e-5, 1e-7]
 CODES = {"gl": 0, "reversed": 1, "eye": 2, "ray": 3, "exr": 4}
 ULP = 2.0**-24
 

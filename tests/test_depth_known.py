@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from test_render_scenes import build_full_tree, unit_cube_chords
+from helpers.trees import build_full_tree, unit_cube_chords
 
 from gv.pipelines.scene import load_scene
 from gv.pipelines.scene_render import render_scene, scene_camera

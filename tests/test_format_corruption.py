@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.damage import fix_header_crc, fix_table_crc, sections
 
 from gv.errors import GvoFormatError
 from gv.format.layout import BRICK_RECORD_DTYPE, HEADER_DTYPE, HEADER_SIZE
@@ -22,18 +23,6 @@ def good(tmp_path_factory) -> Path:
     return path
 
 
-def header(path: Path) -> np.ndarray:
-    return np.frombuffer(path.read_bytes()[:HEADER_SIZE], dtype=HEADER_DTYPE, count=1)[0]
-
-
-def sections(path: Path) -> dict[str, tuple[int, int]]:
-    h = header(path)
-    return {
-        name: (int(h[f"{name}_offset"]), int(h[f"{name}_size"]))
-        for name in ("data", "node_table", "brick_table", "provenance")
-    }
-
-
 def open_and_read_all(path: Path) -> None:
     with GvoFile(path) as f:
         for b in range(len(f.bricks)):
@@ -44,20 +33,6 @@ def write_variant(tmp_path: Path, data: bytes, name: str = "bad.gvo") -> Path:
     p = tmp_path / name
     p.write_bytes(data)
     return p
-
-
-def fix_header_crc(data: bytearray) -> None:
-    data[HEADER_SIZE - 4 : HEADER_SIZE] = (zlib.crc32(bytes(data[: HEADER_SIZE - 4])) & 0xFFFFFFFF).to_bytes(
-        4, "little"
-    )
-
-
-def fix_table_crc(data: bytearray, name: str) -> None:
-    h = np.frombuffer(bytes(data[:HEADER_SIZE]), dtype=HEADER_DTYPE, count=1)[0].copy()
-    off, size = int(h[f"{name}_offset"]), int(h[f"{name}_size"])
-    h[f"{name}_crc"] = zlib.crc32(bytes(data[off : off + size])) & 0xFFFFFFFF
-    data[:HEADER_SIZE] = h.tobytes()
-    fix_header_crc(data)
 
 
 def test_good_file_opens(good: Path) -> None:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_format_corruption import fix_header_crc, fix_table_crc, sections
+from helpers.damage import fix_header_crc, fix_table_crc, sections
 
 from gv.errors import EXIT_BAD_INPUT, EXIT_OK
 from gv.format.layout import BRICK_RECORD_DTYPE, EMPTY, HEADER_DTYPE, HEADER_SIZE, NONE, TERMINAL

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers.views import SETTINGS, grid, matrix
 
 from gv.errors import GvInputError
 from gv.runtime.camera import Camera
@@ -12,21 +13,6 @@ from gv.runtime.instances import Instance, build_bvh, decompose, world_boxes
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.tools.sample import bake_sphere
-
-SETTINGS = RenderSettings(density_scale=6.0, step_factor=0.25, opacity_cutoff=1.0)
-
-
-def matrix(translate=(0.0, 0.0, 0.0), scale=1.0, angle=0.0) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    m = np.eye(4)
-    m[:3, :3] = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]) * scale
-    m[:3, 3] = translate
-    return m
-
-
-@pytest.fixture(scope="module")
-def sphere(tmp_path_factory):
-    return bake_sphere(tmp_path_factory.mktemp("inst") / "s.gvo", depth=3, radius=0.7, shell=0.3)
 
 
 def render(ctx, path, camera, size, instances=None, bvh=True, settings=SETTINGS):
@@ -47,16 +33,6 @@ def test_scaled_instance_renders_like_a_bigger_bake(ctx, sphere, tmp_path, s: fl
     hit = np.isfinite(baked.depth)
     assert np.array_equal(np.isfinite(scaled.depth), hit)
     np.testing.assert_allclose(scaled.depth[hit], baked.depth[hit], rtol=1e-3)
-
-
-def grid(n: int, spacing: float) -> list[Instance]:
-    """n³ rotated instances; their boxes overlap (a rotated cube of edge 0.9 reaches 0.64 from
-    its centre, beyond half the spacing), and so do the BVH's sibling boxes."""
-    offsets = (np.arange(n) - (n - 1) / 2) * spacing
-    out = []
-    for k, (x, y, z) in enumerate(np.array(np.meshgrid(offsets, offsets, offsets)).reshape(3, -1).T):
-        out.append(Instance(matrix((x, y, z), 0.45 * spacing, 0.3 * k), color=(1.0, 0.5 + 0.02 * k, 0.3)))
-    return out
 
 
 def test_bvh_matches_the_reference_loop_on_27_instances(ctx, sphere) -> None:

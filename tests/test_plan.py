@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from test_subsample import blob_file  # noqa: F401  (a fixture)
 
 from gv.runtime.passes import ClearList, CountListed, Fill, TraceRays
 from gv.runtime.plan import frame_plan
@@ -21,7 +20,7 @@ def names(plan) -> list[str]:
 
 
 @pytest.fixture
-def renderer(ctx, blob_file):  # noqa: F811
+def renderer(ctx, blob_file):
     with Renderer(ctx, blob_file) as r:
         yield r
 

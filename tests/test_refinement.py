@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from test_render_scenes import bricks_above
+from helpers.trees import bricks_above
 
 from gv.format.builder import OctreeBuilder
 from gv.format.channels import BrickLayout, Channel

@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from helpers.damage import damage_bricks
 
 from gv.runtime.image_io import read_image
 from gv.tools.sample import bake_sphere
@@ -124,19 +125,6 @@ def test_missing_and_corrupt_files_exit_2(sphere, tmp_path) -> None:
     bad.write_bytes(bytes(data))
     res = gv_render(str(bad))
     assert res.returncode == 2 and "header_crc" in res.stderr and res.stderr.count("\n") == 1
-
-
-def damage_bricks(src, dst, *, every: bool = False) -> None:
-    """A copy of src whose root brick (read by most views), or every brick, fails its checksum."""
-    from gv.format.reader import GvoFile
-
-    with GvoFile(src) as f:
-        offsets = f.bricks["offset"] if every else [f.bricks["offset"][int(f.nodes["brick"][0])]]
-        offsets = [int(o) for o in offsets]
-    data = bytearray(src.read_bytes())
-    for offset in offsets:
-        data[offset] ^= 0xFF
-    dst.write_bytes(bytes(data))
 
 
 def test_unreadable_brick_exits_2_and_writes_nothing(sphere, tmp_path) -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_render_scenes import build_full_tree
+from helpers.trees import build_full_tree
 
 from gv.pipelines.compare import FAILURE, PASS, compare_files
 from gv.runtime.camera import Camera, orbit
@@ -213,6 +213,7 @@ def test_golden_images_run_after_known_answer_renders() -> None:
 
 def test_run_order_puts_unlisted_files_between_and_slow_tests_last(tmp_path) -> None:
     shutil.copy2(Path(__file__).with_name("conftest.py"), tmp_path / "conftest.py")
+    shutil.copytree(Path(__file__).with_name("helpers"), tmp_path / "helpers")  # the conftest's fixtures
     (tmp_path / "pytest.ini").write_text("[pytest]\naddopts = --strict-markers\nmarkers = slow: slow\n")
     files = {
         "test_aaa.py": "def test_a(): pass\n",

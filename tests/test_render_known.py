@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pyopencl as cl
 import pytest
-from test_render_scenes import build_full_tree, build_level2_blocks, unit_cube_chords
+from helpers.trees import build_full_tree, build_level2_blocks, unit_cube_chords
 
 from gv.cl.device import POCL_PLATFORM
 from gv.cl.programs import build_source

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_render_scenes import build_full_tree, dense_lattice, reference_march
+from helpers.trees import build_full_tree, dense_lattice, reference_march
 
 from gv.runtime.camera import Camera
 from gv.runtime.renderer import Renderer

@@ -99,7 +99,7 @@ def test_bad_scene_exit_2_with_file_and_line(scene_dir: Path) -> None:
 
 
 def test_unreadable_brick_fails_the_scene_unless_allowed(scene_dir: Path) -> None:
-    from test_render_cli import damage_bricks
+    from helpers.damage import damage_bricks
 
     good = scene_dir / "good.gvo"
     (scene_dir / "v.gvo").rename(good)

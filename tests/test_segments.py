@@ -20,12 +20,9 @@ import math
 
 import numpy as np
 import pytest
-import test_instances
-import test_stability
-import test_subsample
-from test_instances import grid, matrix
-from test_render_scenes import DENSITY32, build_full_tree
-from test_subsample import CAM, frame
+from helpers import stability
+from helpers.trees import DENSITY32, build_full_tree
+from helpers.views import CAM, frame, grid, matrix
 
 import gv.runtime.segments as segments_module
 from gv.errors import GvInputError
@@ -41,7 +38,6 @@ from gv.runtime.segments import ray_segments
 from gv.runtime.settings import RenderSettings
 
 # the scenes of the subsampling and instancing tests
-blob_file, slab_file, sphere = test_subsample.blob_file, test_subsample.slab_file, test_instances.sphere
 
 
 @pytest.fixture(autouse=True)
@@ -224,7 +220,7 @@ def test_the_setting_and_its_auto() -> None:
     assert settings_from(parse(["render", "f.gvo", "--ray-segments", "0"])).ray_segments == 0
 
 
-# ---- the stability matrix's extremes, split (tests/test_stability.py) ------------------------
+# ---- the stability matrix's extremes, split (tests/stability.py) ------------------------
 
 
 @pytest.mark.parametrize("scale", [1e-4, 1e4])
@@ -235,13 +231,13 @@ def test_split_images_are_invariant_under_scale(ctx, tmp_path, scale: float) -> 
 
     def view(s: float, path, origin: np.ndarray):
         cam = Camera(tuple(origin + s * np.array([1.3, 1.1, 2.0])), tuple(origin + s * 0.5), fov=45)
-        settings = RenderSettings(density_scale=test_stability.SIGMA / s, opacity_cutoff=1.0, ray_segments=4)
-        res = test_stability.render(ctx, path, cam, 24, s=settings)
+        settings = RenderSettings(density_scale=stability.SIGMA / s, opacity_cutoff=1.0, ray_segments=4)
+        res = stability.render(ctx, path, cam, 24, s=settings)
         assert res.stats.kernels["render_resolve"][0] >= 1
         return res
 
-    a = view(1.0, *test_stability.scaled_tree(tmp_path / "unit.gvo", 1.0))
-    b = view(scale, *test_stability.scaled_tree(tmp_path / "scaled.gvo", scale))
+    a = view(1.0, *stability.scaled_tree(tmp_path / "unit.gvo", 1.0))
+    b = view(scale, *stability.scaled_tree(tmp_path / "scaled.gvo", scale))
     assert a.rgba[..., 3].max() > 0.3
     assert np.abs(a.rgba - b.rgba).max() < 2e-4
     hit = np.isfinite(a.depth)
@@ -253,10 +249,10 @@ def test_a_split_volume_far_from_the_origin(ctx, tmp_path) -> None:
     images = []
     for off in (0.0, 1e5):
         origin = np.array([off, -off, 0.5 * off]) + np.array([0.3, 0.2, 0.1])
-        path = test_stability.offset_tree(tmp_path / f"o{off:g}.gvo", origin)
+        path = stability.offset_tree(tmp_path / f"o{off:g}.gvo", origin)
         cam = Camera(tuple(origin + np.array([1.3, 1.1, 2.0])), tuple(origin + 0.5), fov=45)
-        s = RenderSettings(density_scale=test_stability.SIGMA, opacity_cutoff=1.0, ray_segments=4)
-        images.append(test_stability.render(ctx, path, cam, 24, s=s))
+        s = RenderSettings(density_scale=stability.SIGMA, opacity_cutoff=1.0, ray_segments=4)
+        images.append(stability.render(ctx, path, cam, 24, s=s))
     assert all("render_resolve" in im.stats.kernels for im in images)
     assert np.abs(images[0].rgba - images[1].rgba).max() < 2e-4
     assert np.array_equal(np.isfinite(images[0].depth), np.isfinite(images[1].depth))
@@ -266,12 +262,12 @@ def test_a_split_volume_far_from_the_origin(ctx, tmp_path) -> None:
 def test_a_split_camera_inside_or_on_a_brick_corner(ctx, tmp_path, eye) -> None:
     """The ray's extent starts at the camera: the first segment from there, the reference's
     alpha within the whole rays' bound (2e-3)."""
-    path = build_full_tree(tmp_path / "blob.gvo", test_stability.blob, depth=2, res=4)
+    path = build_full_tree(tmp_path / "blob.gvo", stability.blob, depth=2, res=4)
     cam = Camera(eye, (0.95, 0.3, 0.8), fov=70)
-    s = dataclasses.replace(test_stability.FINEST, ray_segments=8)
-    res = test_stability.render(ctx, path, cam, 24, s=s)
+    s = dataclasses.replace(stability.FINEST, ray_segments=8)
+    res = stability.render(ctx, path, cam, 24, s=s)
     assert "render_resolve" in res.stats.kernels
-    ref = reference_gvo(path, cam, 24, 24, density_scale=test_stability.SIGMA, dt=1.0 / 16 / 16)
+    ref = reference_gvo(path, cam, 24, 24, density_scale=stability.SIGMA, dt=1.0 / 16 / 16)
     assert np.abs(res.rgba[..., 3] - ref.rgba[..., 3]).max() < 2e-3
 
 
@@ -286,7 +282,7 @@ def test_a_split_opaque_cube_keeps_its_exact_depth(ctx, tmp_path, sigma: float) 
     cam = Camera((0.5, 0.5, 2.0), (0.5, 0.5, 0.0), ortho_height=2.0)
     with Renderer(ctx, path) as r:
         res = r.render(cam, 16, 16, RenderSettings(density_scale=sigma, opacity_cutoff=1.0, ray_segments=4))
-    test_stability.assert_finite(res)
+    stability.assert_finite(res)
     assert "render_resolve" in res.stats.kernels
     inside = np.zeros((16, 16), dtype=bool)
     inside[4:12, 4:12] = True

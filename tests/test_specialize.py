@@ -13,18 +13,14 @@ import dataclasses
 
 import numpy as np
 import pytest
-import test_instances
-import test_subsample
-from test_instances import grid
-from test_subsample import CAM
+from helpers import views
+from helpers.views import CAM, grid
 
 import gv.runtime.segments as segments_module
 from gv.runtime.camera import Camera
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.specialize import frame_defines, specializes
-
-blob_file, sphere = test_subsample.blob_file, test_instances.sphere
 
 BASE = RenderSettings(density_scale=6.0, step_factor=0.5)
 
@@ -84,7 +80,7 @@ def test_the_pixel_ray_keeps_its_trace(ctx, blob_file) -> None:
 
 @pytest.mark.parametrize("bvh", [False, True])
 def test_instances_are_the_same_with_its_own_build(ctx, sphere, bvh) -> None:
-    s = dataclasses.replace(test_instances.SETTINGS, level_filter="nearest")
+    s = dataclasses.replace(views.SETTINGS, level_filter="nearest")
     cam = Camera((1.5, 1.1, 4.2), (0.0, 0.0, 0.0), fov=40.0)  # the whole grid in view
     plain, own = both_builds(ctx, sphere, s, cam=cam, instances=grid(2, 1.2), bvh=bvh)
     assert_same(plain, own)

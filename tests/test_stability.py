@@ -35,8 +35,8 @@ import math
 
 import numpy as np
 import pytest
-from test_depth import RATIOS
-from test_render_scenes import DENSITY32, build_full_tree
+from helpers.stability import FINEST, RATIOS, SIGMA, assert_finite, blob, offset_tree, render, scaled_tree
+from helpers.trees import DENSITY32, build_full_tree
 
 from gv.format.builder import OctreeBuilder
 from gv.format.channels import BrickLayout
@@ -46,32 +46,10 @@ from gv.runtime.camera import Camera, orbit
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 
-SIGMA = 4.0
-FINEST = RenderSettings(density_scale=SIGMA, opacity_cutoff=1.0, lod_bias=1e-3, step_factor=0.25)
-
-
-def blob(p: np.ndarray) -> np.ndarray:
-    r2 = np.sum((p - np.array([0.45, 0.55, 0.5])) ** 2, axis=-1)
-    return np.exp(-r2 / 0.06) * (0.75 + 0.25 * np.sin(9.0 * p[..., 0]) * np.cos(7.0 * p[..., 1]))
-
-
-def assert_finite(res) -> None:
-    assert np.isfinite(res.rgba).all(), "NaN/Inf in the image"
-    assert not np.isnan(res.depth).any(), "NaN in the depth"
-    assert (res.depth[np.isinf(res.depth)] > 0).all(), "-inf depth"
-    assert (res.rgba[..., 3] >= 0).all() and (res.rgba[..., 3] <= 1 + 1e-6).all()
-
 
 @pytest.fixture(scope="module")
 def blob_file(tmp_path_factory):
     return build_full_tree(tmp_path_factory.mktemp("stab") / "blob.gvo", blob, depth=2, res=4)
-
-
-def render(ctx, path, cam, w, h=None, s=FINEST, **kw):
-    with Renderer(ctx, path, **kw) as r:
-        res = r.render_until_converged(cam, w, h or w, s)
-    assert_finite(res)
-    return res
 
 
 def against_reference(ctx, path, cam, w, h=None) -> np.ndarray:
@@ -110,21 +88,6 @@ def test_rendered_depth_survives_every_convention(ctx, blob_file, convention, ra
 # ---- scale of the volume -----------------------------------------------------------------------
 
 
-def scaled_tree(path, scale: float):
-    origin = tuple(scale * np.array([2.0, -3.0, 0.5]))
-    with OctreeBuilder(path, BrickLayout(4, 1, (DENSITY32,)), origin=origin, size=scale, codec="none") as b:
-        frontier = [b.root]
-        while frontier:
-            nxt = []
-            for node in frontier:
-                local = (b.voxel_centers(node) - np.asarray(origin)) / scale
-                b.set_brick(node, {"density": blob(local).astype(np.float32)})
-                if b.level(node) < 2:
-                    nxt.extend(b.subdivide(node))
-            frontier = nxt
-        return b.finish({"tool": "test"}), np.asarray(origin)
-
-
 @pytest.mark.parametrize("scale", [1e-4, 1e-2, 1e2, 1e4])
 def test_image_is_invariant_under_scale(ctx, tmp_path, scale) -> None:
     def view(s: float, origin: np.ndarray):
@@ -140,19 +103,6 @@ def test_image_is_invariant_under_scale(ctx, tmp_path, scale) -> None:
     hit = np.isfinite(a.depth)
     assert np.array_equal(hit, np.isfinite(b.depth))
     assert np.abs(b.depth[hit] / scale - a.depth[hit]).max() < 1e-5 * np.abs(a.depth[hit]).max()
-
-
-def offset_tree(path, origin: np.ndarray):
-    with OctreeBuilder(path, BrickLayout(4, 1, (DENSITY32,)), origin=tuple(origin), size=1.0, codec="none") as b:
-        frontier = [b.root]
-        while frontier:
-            nxt = []
-            for node in frontier:
-                b.set_brick(node, {"density": blob(b.voxel_centers(node) - origin).astype(np.float32)})
-                if b.level(node) < 2:
-                    nxt.extend(b.subdivide(node))
-            frontier = nxt
-        return b.finish({"tool": "test"})
 
 
 @pytest.mark.parametrize(

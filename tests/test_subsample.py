@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 import pyopencl as cl
 import pytest
-from test_render_scenes import build_full_tree
+from helpers.views import BASE, CAM, frame
 
 from gv.cl.programs import build
 from gv.errors import GvInputError
@@ -24,30 +24,6 @@ from gv.runtime.cli import settings_from
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.subsample import FILL_TILE, fill_levels_size, fitted_stride
-
-
-def blob(p: np.ndarray) -> np.ndarray:
-    r2 = np.sum((p - np.array([0.45, 0.55, 0.5])) ** 2, axis=-1)
-    return np.where(r2 < 0.12, np.exp(-r2 / 0.06) * (0.8 + 0.2 * np.sin(9.0 * p[..., 0])), 0.0)
-
-
-@pytest.fixture(scope="module")
-def blob_file(tmp_path_factory):
-    return build_full_tree(tmp_path_factory.mktemp("sub") / "blob.gvo", blob, depth=2, res=4)
-
-
-@pytest.fixture(scope="module")
-def slab_file(tmp_path_factory):
-    return build_full_tree(tmp_path_factory.mktemp("slab") / "slab.gvo", lambda p: np.full(p.shape[:-1], 0.5), depth=1)
-
-
-CAM = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=45)
-BASE = {"density_scale": 6.0, "step_factor": 0.5}
-
-
-def frame(r: Renderer, cam: Camera, w: int, h: int, s: RenderSettings, **kw):
-    r.render_until_converged(cam, w, h, s, **kw)
-    return r.render(cam, w, h, s, **kw)
 
 
 @pytest.mark.parametrize("stride", [2, 4, 8])

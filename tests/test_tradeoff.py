@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_render_scenes import build_full_tree
+from helpers.trees import build_full_tree
 
 from gv.errors import GvInputError
 from gv.pipelines.cli_render import main

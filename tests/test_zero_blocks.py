@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pyopencl as cl
 import pytest
-from test_render_scenes import DENSITY32, build_full_tree
+from helpers.trees import DENSITY32, build_full_tree
 
 from gv.format.builder import OctreeBuilder
 from gv.format.channels import BrickLayout
