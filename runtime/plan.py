@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from gv.cl.device import GvContext
 from gv.runtime.passes import Pass, TraceRays
@@ -24,6 +25,9 @@ from gv.runtime.segments import ray_segments, split_pays
 from gv.runtime.settings import RenderSettings
 from gv.runtime.specialize import frame_defines, specializes
 from gv.runtime.subsample import Subsampler, fitted_stride, round_up, single_listed_pass
+
+if TYPE_CHECKING:
+    from gv.runtime.cache import BrickCache
 
 
 @dataclass(frozen=True)
@@ -39,7 +43,7 @@ class DevicePlan:
     spread_list: bool  # a subsampled frame's listed rays spread over every thread (CPUs; render.cl)
 
     @classmethod
-    def of(cls, ctx: GvContext, cache, specialize: bool | None) -> DevicePlan:
+    def of(cls, ctx: GvContext, cache: BrickCache, specialize: bool | None) -> DevicePlan:
         """The plan of ``ctx``'s device for a renderer whose brick cache is ``cache``
         (runtime/cache.py BrickCache, which resolved the filter, uploads and zero blocks)."""
         kind = ctx.info.kind
