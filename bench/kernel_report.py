@@ -67,7 +67,7 @@ def compiler_report(ctx, renderer: Renderer, out: Path | None) -> None:
         # the build a GPU draws the presets' frames with (runtime/specialize.py)
         ("render_specialized", "render.cl", renderer.cache.defines() | spec),
         ("render_split_specialized", "render.cl", renderer.cache.defines() | {"GV_SPLIT_RAYS": 1} | spec),
-        ("render_fill", "render_fill.cl", fill_defines("gpu")),
+        ("render_fill", "render_fill.cl", fill_defines(local_counters=True)),
     ]
     for build_name, source, defines in builds:
         options = [*_options(defines), "-cl-nv-verbose"]
@@ -117,17 +117,16 @@ def main(argv: list[str] | None = None) -> int:
                 return 0
             # whole rays: the report times the longest ray's steps
             plans = {
-                "fast traced": dict(PRESETS["fast"], subsample=1),
-                "accurate": dict(PRESETS["accurate"], ray_segments=1),
+                "fast traced": dict(PRESETS["fast"].knobs, subsample=1),
+                "accurate": dict(PRESETS["accurate"].knobs, ray_segments=1),
             }
             if args.passes:
-                plans["fast"] = dict(PRESETS["fast"])
+                plans["fast"] = dict(PRESETS["fast"].knobs)
             for width, height in sizes:
                 for view in FULL.views[: args.views]:
                     cam = orbit(*view)
-                    for name, preset in plans.items():
-                        knobs = {k: v for k, v in preset.items() if k != "filter"}
-                        base = RenderSettings(density_scale=FULL.density_scale, **knobs)  # type: ignore[arg-type]
+                    for name, knobs in plans.items():
+                        base = RenderSettings(density_scale=FULL.density_scale, **knobs)
                         r.render_until_converged(cam, width, height, base)
                         cells, by_pass = [], {k: [] for k in RENDER_KERNELS}
                         for cap in CAPS:

@@ -14,39 +14,16 @@ import dataclasses
 import numpy as np
 import pyopencl as cl
 import pytest
-from test_render_scenes import build_full_tree
+from helpers.views import BASE, CAM, frame
 
 from gv.cl.programs import build
 from gv.errors import GvInputError
 from gv.pipelines.cli_render import build_parser
 from gv.runtime.camera import Camera
+from gv.runtime.cli import settings_from
 from gv.runtime.renderer import Renderer
 from gv.runtime.settings import RenderSettings
 from gv.runtime.subsample import FILL_TILE, fill_levels_size, fitted_stride
-
-
-def blob(p: np.ndarray) -> np.ndarray:
-    r2 = np.sum((p - np.array([0.45, 0.55, 0.5])) ** 2, axis=-1)
-    return np.where(r2 < 0.12, np.exp(-r2 / 0.06) * (0.8 + 0.2 * np.sin(9.0 * p[..., 0])), 0.0)
-
-
-@pytest.fixture(scope="module")
-def blob_file(tmp_path_factory):
-    return build_full_tree(tmp_path_factory.mktemp("sub") / "blob.gvo", blob, depth=2, res=4)
-
-
-@pytest.fixture(scope="module")
-def slab_file(tmp_path_factory):
-    return build_full_tree(tmp_path_factory.mktemp("slab") / "slab.gvo", lambda p: np.full(p.shape[:-1], 0.5), depth=1)
-
-
-CAM = Camera((1.6, 1.1, 1.9), (0.5, 0.5, 0.5), fov=45)
-BASE = {"density_scale": 6.0, "step_factor": 0.5}
-
-
-def frame(r: Renderer, cam: Camera, w: int, h: int, s: RenderSettings, **kw):
-    r.render_until_converged(cam, w, h, s, **kw)
-    return r.render(cam, w, h, s, **kw)
 
 
 @pytest.mark.parametrize("stride", [2, 4, 8])
@@ -261,11 +238,11 @@ def test_fitting_leaves_a_cpu_frame_as_asked(ctx, blob_file) -> None:
 
 def test_the_fast_preset_fits_and_the_option_undoes_it() -> None:
     parse = build_parser().parse_args
-    assert parse(["render", "f.gvo", "--preset", "fast"]).subsample_fit is True
-    assert parse(["render", "f.gvo", "--preset", "fast", "--no-subsample-fit"]).subsample_fit is False
-    assert parse(["render", "f.gvo"]).subsample_fit is False
-    assert parse(["render", "f.gvo"]).subsample_passes == "auto"
-    assert parse(["render", "f.gvo", "--subsample-passes", "single"]).subsample_passes == "single"
+    assert settings_from(parse(["render", "f.gvo", "--preset", "fast"])).subsample_fit is True
+    assert settings_from(parse(["render", "f.gvo", "--no-subsample-fit", "--preset", "fast"])).subsample_fit is False
+    assert settings_from(parse(["render", "f.gvo"])).subsample_fit is False
+    assert settings_from(parse(["render", "f.gvo"])).subsample_passes == "auto"
+    assert settings_from(parse(["render", "f.gvo", "--subsample-passes", "single"])).subsample_passes == "single"
     with pytest.raises(SystemExit):
         parse(["render", "f.gvo", "--subsample-passes", "twice"])
 
@@ -344,9 +321,8 @@ def test_spread_and_packed_lists_trace_the_same_rays(ctx, blob_file, shape) -> N
     results = {}
     for spread in (True, False):
         with Renderer(ctx, blob_file, local_size=shape) as r:
-            defines = {k: v for k, v in r.cache.defines().items() if k != "GV_SPREAD_LIST"}
-            defines |= {"GV_SPREAD_LIST": 1} if spread else {}
-            r.kernel = cl.Kernel(build(ctx, "render.cl", defines), "render")
+            r.use_plan(dataclasses.replace(r.plan, spread_list=spread))
+            assert ("GV_SPREAD_LIST" in r.programs.defines) == spread
             results[spread] = frame(r, CAM, 41, 33, s)
     spread, packed = results[True], results[False]
     assert spread.stats.rays == packed.stats.rays and spread.stats.steps == packed.stats.steps
