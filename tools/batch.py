@@ -33,7 +33,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import Executor, ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -270,8 +270,10 @@ def run_batch(
     jobs: int | None = None,
     device: str | None = None,
     progress: Callable[[AssetResult, int, int], None] | None = None,
+    executor: Executor | None = None,
 ) -> list[AssetResult]:
-    """Bake every asset not already on disk; results in manifest order."""
+    """Bake every asset not already on disk; results in manifest order. The bakes run on
+    ``executor`` (tools/batch_dask.py: a cluster's), by default on ``jobs`` local threads."""
     base = manifest.path.parent
     manifest.output.mkdir(parents=True, exist_ok=True)
     total = len(manifest.assets)
@@ -285,7 +287,7 @@ def run_batch(
                 progress(results[asset.name], len(results), total)
         else:
             todo.append((asset, out))
-    with ThreadPoolExecutor(max_workers=jobs or manifest.jobs) as pool:
+    with executor or ThreadPoolExecutor(max_workers=jobs or manifest.jobs) as pool:
         futures = [pool.submit(_bake, asset, base, out, device) for asset, out in todo]
         for future in as_completed(futures):
             result = future.result()

@@ -22,6 +22,19 @@ def add_parser(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser)
     )
     p.add_argument("manifest", help="manifest .toml")
     p.add_argument("--jobs", type=int, default=None, help="parallel bakes (default: the manifest's batch.jobs)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the bakes as tasks of the Dask scheduler at ADDRESS (tcp://host:8786), or of an embedded "
+        "local cluster with 'local'; the output folder must be shared by every worker",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes of the embedded local Dask cluster (default: the CPU count); implies --scheduler local",
+    )
     p.add_argument("--summary", default=None, help=f"JSON summary path (default: OUTPUT/{SUMMARY_NAME})")
     p.set_defaults(func=run)
 
@@ -47,7 +60,20 @@ def run(args: argparse.Namespace) -> int:
     summary = Path(args.summary) if args.summary else manifest.output / SUMMARY_NAME
     if args.summary:  # the default folder is made by the batch itself
         check_summary(summary)  # before any bake: a bad path wastes no work
-    results = run_batch(manifest, jobs=args.jobs, device=args.device, progress=_printer(args.quiet))
+    if args.workers is not None and args.workers < 1:
+        raise GvInputError(f"--workers must be at least 1, not {args.workers}")
+    if args.scheduler is not None or args.workers is not None:
+        if args.jobs is not None:
+            raise GvInputError("--jobs is for local processes; with --scheduler or --workers give --workers")
+        if args.workers is not None and args.scheduler not in (None, "local"):
+            raise GvInputError("--workers is for the embedded cluster; a scheduler at an address has its own")
+        from gv.tools.batch_dask import dask_client, run_batch_on_cluster
+
+        address = None if args.scheduler in (None, "local") else args.scheduler
+        with dask_client(address, args.workers) as client:
+            results = run_batch_on_cluster(manifest, client, device=args.device, progress=_printer(args.quiet))
+    else:
+        results = run_batch(manifest, jobs=args.jobs, device=args.device, progress=_printer(args.quiet))
     write_summary(results, summary)
     failed = [r for r in results if r.status == "failed"]
     if not args.quiet:
