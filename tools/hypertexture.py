@@ -438,10 +438,13 @@ def bake(
     codec: str = "zstd",
     progress=None,
     provenance: dict | None = None,
+    only=None,
 ) -> BakeSummary:
     """Bake to ``path`` (atomic: nothing is left there on failure). ``progress(level,
     done, total)`` is called as each level's bricks are computed; ``provenance`` adds keys
-    to the file's provenance block."""
+    to the file's provenance block. ``only(level, coords)``, if given, says before each level
+    which of its nodes to bake (a boolean mask); the others are stored empty, so that
+    tools/split_bake.py can bake a file's subtrees in parts."""
     import os
     import time
 
@@ -465,6 +468,10 @@ def bake(
         for level in range(baker.depth + 1):
             stats = LevelStats()
             summary.levels.append(stats)
+            if only is not None:
+                keep = np.asarray(only(level, coords), dtype=bool)
+                builder.set_empties(nodes[~keep])
+                nodes, coords = nodes[keep], coords[keep]
             kinds = baker.classify(level, coords) if len(coords) else np.zeros(0, dtype=np.int64)
             builder.set_empties(nodes[kinds == EMPTY])
             builder.set_terminals(nodes[kinds == TERMINAL], core)
