@@ -119,7 +119,7 @@ def _copy_bricks(files: list[GvoFile], nodes: np.ndarray, source: np.ndarray, wr
     raw_size = writer.layout.raw_size
     for start in range(0, len(owners), CHUNK_BRICKS):
         chunk = owners[start : start + CHUNK_BRICKS]
-        raws = np.empty((len(chunk), raw_size), dtype=np.uint8)
+        raws = np.zeros((len(chunk), raw_size), dtype=np.uint8)
         for row, (part, node) in enumerate(chunk):
             f = files[int(part)]
             raws[row] = np.frombuffer(f.raw_brick(int(f.nodes["brick"][node])), dtype=np.uint8)
