@@ -48,7 +48,8 @@ def merge_parts(
     try:
         nodes, source = _merged_nodes(files, level)
         first = files[0]
-        with GvoWriter(path, first.layout, origin=first.origin, size=first.size, codec=codec) as writer:
+        x, y, z = first.origin
+        with GvoWriter(path, first.layout, origin=(x, y, z), size=first.size, codec=codec) as writer:
             _copy_bricks(files, nodes, source, writer)
             return writer.finish(nodes, first.provenance)
     finally:
