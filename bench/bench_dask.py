@@ -104,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{split.seconds:.2f} s (parts {split.bake_seconds:.2f} s, merge {split.merge_seconds:.2f} s; "
                 f"{load()}): "
                 f"{single_s / split.seconds:.2f}x; {split.bricks} bricks, {split.bytes / 2**20:.1f} MiB; "
-                f"same bytes: {same}"
+                f"same bytes: {same}; the parts' bakes: {sum(split.part_seconds):.2f} s in all, the longest "
+                f"{max(split.part_seconds):.2f} s"
             )
             report["split"] = {
                 "resolution": args.resolution,
@@ -115,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                 "split_s": split.seconds,
                 "parts_s": split.bake_seconds,
                 "merge_s": split.merge_seconds,
+                "part_s": split.part_seconds,
                 "speedup": single_s / split.seconds,
                 "bricks": split.bricks,
                 "bytes": split.bytes,

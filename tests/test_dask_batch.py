@@ -123,7 +123,8 @@ def test_a_rerun_after_a_killed_batch_bakes_only_what_is_missing(tmp_path: Path,
     present = {p.name: stamp(str(p)) for p in out.glob("*.gvo")}
     assert 1 <= len(present) < 5, present
 
-    results = run_batch_on_cluster(load_manifest(manifest_path), client)
+    with dask_client(client.scheduler.address) as by_address:  # as `--scheduler ADDRESS` connects
+        results = run_batch_on_cluster(load_manifest(manifest_path), by_address)
     status = {Path(r.output).name: r.status for r in results}
     assert status == {name: "cached" if name in present else "baked" for name in status}
     for r in results:

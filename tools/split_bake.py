@@ -56,19 +56,20 @@ class SplitSummary:
     seconds: float
     bake_seconds: float  # from the first part submitted to the last part done
     merge_seconds: float
+    part_seconds: list[float]  # each part's bake, on its worker
     bytes: int
     bricks: int
 
 
 def bake_part(
     params: HypertextureParams, depth: int, codec: str, only: SubtreeRange, path: str, device: str | None
-) -> tuple[str, int]:
-    """One part (run on a worker): the part's path and its brick count."""
+) -> tuple[str, float]:
+    """One part (run on a worker): the part's path and its bake's seconds."""
     from gv.cl.device import get_context
     from gv.tools.hypertexture import bake
 
     summary = bake(get_context(device), params, path, depth=depth, codec=codec, only=only)
-    return path, summary.bricks
+    return path, summary.seconds
 
 
 def split_bake(
@@ -90,7 +91,7 @@ def split_bake(
     if not 0 <= level <= depth:
         raise GvInputError(f"the split level must be in 0..{depth} (the depth), got {level}")
     if parts is None:
-        parts = PARTS_PER_WORKER * max(1, len(client.scheduler_info().get("workers", {})))
+        parts = PARTS_PER_WORKER * max(1, len(client.nthreads()))
     if parts < 1:
         raise GvInputError(f"parts must be at least 1, got {parts}")
     out = check_output_path(path, "output")
@@ -122,5 +123,13 @@ def split_bake(
     with GvoFile(merged) as f:
         bricks = len(f.bricks)
     return SplitSummary(
-        str(merged), parts, level, t_merged - t0, t_baked - t0, t_merged - t_baked, merged.stat().st_size, bricks
+        str(merged),
+        parts,
+        level,
+        t_merged - t0,
+        t_baked - t0,
+        t_merged - t_baked,
+        [t for _, t in done],
+        merged.stat().st_size,
+        bricks,
     )

@@ -104,7 +104,7 @@ def _check_part(f: GvoFile, first: GvoFile, levels: np.ndarray, above: int, leve
         fail("another provenance")
     if np.any(np.diff(levels.astype(np.int64)) < 0):
         fail("nodes are not breadth first")
-    if int(np.searchsorted(levels, level)) != above or not np.array_equal(f.nodes[:above], first.nodes[:above]):
+    if int(np.searchsorted(levels, level)) != above or f.nodes[:above].tobytes() != first.nodes[:above].tobytes():
         fail(f"the levels above {level} differ")
     has_child = f.nodes["child"] != NONE
     if not np.array_equal(f.nodes["child"][has_child], 1 + 8 * np.arange(int(has_child.sum()))):
