@@ -1,7 +1,8 @@
 """Bakes on a Dask cluster: a batch on 1 and on N local workers, and one bake split across them.
 
-    python bench/bench_dask.py [--device pocl|nvidia|P:D] [--workers 2] [--assets 8]
-                               [--asset-resolution 256] [--resolution 1024] [--level 3]
+    python bench/bench_dask.py [--device pocl|nvidia|P:D] [--workers 2] [--assets 8] [--repeat 1]
+                               [--asset-resolution 256] [--bake-threads N] [--resolution 1024]
+                               [--level 3]
                                [--skip-batch] [--skip-split] [--json OUT.json]
 
 1. Batch: ``--assets`` hypertexture tori (seeds 0..n-1, ``--asset-resolution``) baked by
@@ -20,6 +21,7 @@ import argparse
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -52,12 +54,17 @@ def batch_manifest(folder: Path, assets: int, resolution: int) -> Path:
 
 
 def time_batch(tmp: Path, workers: int, args: argparse.Namespace) -> float:
-    manifest = batch_manifest(tmp / f"batch-{workers}", args.assets, args.asset_resolution)
+    folder = tmp / f"batch-{workers}"
+    shutil.rmtree(folder, ignore_errors=True)  # no cache: every asset is baked
+    manifest = batch_manifest(folder, args.assets, args.asset_resolution)
     cmd = [sys.executable, "-m", "gv.tools.cli", "batch", str(manifest), "--workers", str(workers), "-q"]
     if args.device:
         cmd += ["--device", args.device]
+    env = dict(os.environ)
+    if args.bake_threads:  # PoCL's threads a bake: 1 shows how the batch spreads over cores (as over machines)
+        env["POCL_MAX_PTHREAD_COUNT"] = str(args.bake_threads)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True)
+    subprocess.run(cmd, check=True, env=env)
     return time.perf_counter() - t0
 
 
@@ -69,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--asset-resolution", type=int, default=256)
     ap.add_argument("--resolution", type=int, default=1024)
     ap.add_argument("--level", type=int, default=3)
+    ap.add_argument("--bake-threads", type=int, default=None, help="PoCL threads a batch's bake (default: all)")
+    ap.add_argument("--repeat", type=int, default=1, help="batch runs of each size, alternated; the best counts")
     ap.add_argument("--skip-batch", action="store_true")
     ap.add_argument("--skip-split", action="store_true")
     ap.add_argument("--json", default=None)
@@ -84,10 +93,16 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         if not args.skip_batch:
-            one = time_batch(tmp, 1, args)
-            print(f"batch of {args.assets} tori at {args.asset_resolution}^3, 1 worker: {one:.2f} s ({load()})")
-            many = time_batch(tmp, args.workers, args)
-            print(f"batch, {args.workers} workers: {many:.2f} s ({load()}): {one / many:.2f}x")
+            ones, manys = [], []
+            for _ in range(args.repeat):
+                ones.append(time_batch(tmp, 1, args))
+                what = f"batch of {args.assets} tori at {args.asset_resolution}^3"
+                print(f"{what}, 1 worker: {ones[-1]:.2f} s ({load()})")
+                manys.append(time_batch(tmp, args.workers, args))
+                print(f"batch, {args.workers} workers: {manys[-1]:.2f} s ({load()}): {ones[-1] / manys[-1]:.2f}x")
+            one, many = min(ones), min(manys)
+            print(f"batch, best of {args.repeat}: 1 worker {one:.2f} s, {args.workers} workers {many:.2f} s: ", end="")
+            print(f"{one / many:.2f}x")
             report["batch"] = {"assets": args.assets, "one_worker_s": one, "workers_s": many, "speedup": one / many}
         if not args.skip_split:
             params = HypertextureParams()

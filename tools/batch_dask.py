@@ -76,7 +76,7 @@ class DaskExecutor(Executor):
     def submit(self, fn, /, *args, **kwargs) -> Future:
         asset, _base, output = args[0], args[1], args[2]
         task = self.client.submit(
-            bake_unless_done, fn, *args, key=f"bake-{asset.name}-{Path(output).stem}", pure=False, retries=RETRIES
+            bake_unless_done, fn, *args, key=f"bake-{Path(output).stem}", pure=False, retries=RETRIES
         )
         done: Future = Future()
 
