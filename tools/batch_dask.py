@@ -28,13 +28,17 @@ from gv.tools.batch import AssetResult, Manifest, _is_complete, run_batch
 
 RETRIES = 2  # a task that raises (not a failed bake: that is a result) is tried this many more times
 CONNECT_TIMEOUT_S = 10
+POCL_THREADS = "POCL_MAX_PTHREAD_COUNT"
 
 
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None) -> Iterator:
     """A ``distributed.Client`` of the scheduler at ``scheduler`` or, without one, of an
     embedded ``LocalCluster`` of ``workers`` processes (default: the CPU count), one
-    thread each (a task's work is a bake, which uses the cores itself)."""
+    thread each (a task's work is a bake, which uses the cores itself). The embedded
+    workers share the machine's cores: each one's PoCL gets its share of them
+    (``POCL_MAX_PTHREAD_COUNT``, unless set), as bakes that each spread over every core run
+    slower side by side than one after the other (bench/RESULTS.md)."""
     try:
         from distributed import Client, LocalCluster
     except ImportError as e:  # pragma: no cover - the cluster extra is not installed
@@ -52,6 +56,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     n = workers or os.cpu_count() or 1
     if n < 1:
         raise GvInputError(f"--workers must be at least 1, not {n}")
+    env = {} if POCL_THREADS in os.environ else {POCL_THREADS: str(max(1, (os.cpu_count() or 1) // n))}
     with (
         LocalCluster(
             n_workers=n,
@@ -59,6 +64,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             processes=True,
             scheduler_kwargs={"dashboard": False},
             silence_logs=logging.ERROR,
+            env=env,
         ) as cluster,
         Client(cluster) as client,
     ):
