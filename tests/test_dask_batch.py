@@ -17,8 +17,6 @@ from gv.format.verify import verify
 from gv.tools.batch import AssetResult, load_manifest, run_batch, write_summary
 from gv.tools.batch_dask import dask_client, run_batch_on_cluster
 
-pytestmark = pytest.mark.slow
-
 
 def manifest_text(count: int, depth: int, broken: bool = False) -> str:
     text = '[batch]\noutput = "out"\n'
@@ -47,6 +45,7 @@ def client():
         yield c
 
 
+@pytest.mark.slow  # a LocalCluster's start and its bakes
 def test_cluster_batch_gives_the_local_outputs_and_summary(tmp_path: Path) -> None:
     text = manifest_text(3, 2, broken=True)
     local = load_manifest(write_manifest(tmp_path / "local", text))
@@ -74,6 +73,7 @@ def test_cluster_batch_gives_the_local_outputs_and_summary(tmp_path: Path) -> No
     assert {r.status for r in local_results} == {"baked", "failed"}
 
 
+@pytest.mark.slow  # a LocalCluster's start and its bakes
 def test_a_worker_killed_mid_batch(tmp_path: Path, client) -> None:
     manifest = load_manifest(write_manifest(tmp_path, manifest_text(6, 4)))
     killed: list[str] = []
@@ -108,6 +108,7 @@ def test_a_worker_killed_mid_batch(tmp_path: Path, client) -> None:
         assert stamp(next(r.output for r in results if r.name == name)) == before
 
 
+@pytest.mark.slow  # a LocalCluster's start and its bakes
 def test_a_rerun_after_a_killed_batch_bakes_only_what_is_missing(tmp_path: Path, client) -> None:
     manifest_path = write_manifest(tmp_path, manifest_text(5, 4))
     out = tmp_path / "out"
@@ -131,3 +132,16 @@ def test_a_rerun_after_a_killed_batch_bakes_only_what_is_missing(tmp_path: Path,
         assert verify(r.output).ok
         if r.status == "cached":
             assert stamp(r.output) == present[Path(r.output).name]
+
+
+@pytest.mark.parametrize(
+    "flags", [["--workers", "2", "--jobs", "2"], ["--workers", "0"], ["--scheduler", "tcp://h:1", "--workers", "2"]]
+)
+def test_contradictory_cluster_options_are_refused_before_any_bake(tmp_path: Path, flags: list[str]) -> None:
+    manifest = write_manifest(tmp_path, manifest_text(1, 1))
+    proc = subprocess.run(
+        [sys.executable, "-m", "gv.tools.cli", "batch", str(manifest), *flags], capture_output=True, text=True
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "--" in proc.stderr
+    assert not (tmp_path / "out").exists()

@@ -15,9 +15,8 @@ from gv.tools.hypertexture import HypertextureParams, bake
 from gv.tools.noise import FractalParams
 from gv.tools.split_bake import SubtreeRange, split_bake
 
-pytestmark = pytest.mark.slow
 
-
+@pytest.mark.slow  # a LocalCluster's start and its bakes
 @pytest.mark.parametrize(("level", "parts"), [(2, 5), (4, 3)])
 def test_split_bake_is_byte_for_byte_the_single_bake(tmp_path: Path, ctx, level: int, parts: int) -> None:
     params = HypertextureParams(max_depth=4, normals=level == 4)
