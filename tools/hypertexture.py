@@ -610,6 +610,7 @@ def bake(
     memory_mb: int = DEFAULT_MEMORY_MB,
     workers: int = DEFAULT_WORKERS,
     views: tuple[View, ...] = (),
+    only=None,
 ) -> BakeSummary:
     """Bake to ``path`` (atomic: nothing is left there on failure). ``progress(level,
     done, total)`` is called as each level's bricks are computed; ``provenance`` adds keys
@@ -617,7 +618,10 @@ def bake(
     tools/bake_budget.py; a budget too small is refused before anything is written);
     ``workers`` threads compress bricks and prepare node bounds: the bytes do not depend on it.
     ``views``, if given, refine each node only to the level its nearest view resolves
-    (View.levels), ``depth`` still the deepest; elsewhere coarser bricks are leaves."""
+    (View.levels), ``depth`` still the deepest; elsewhere coarser bricks are leaves.
+    ``only(level, coords)``, if given, says before each level which of its nodes to bake (a
+    boolean mask); the others are stored empty, so that tools/split_bake.py can bake a file's
+    subtrees in parts."""
     import os
     import time
 
@@ -655,6 +659,10 @@ def bake(
             for level in range(baker.depth + 1):
                 stats = LevelStats()
                 summary.levels.append(stats)
+                if only is not None:  # a part of a split bake: the other nodes are another part's
+                    keep = np.asarray(only(level, coords), dtype=bool)
+                    builder.set_empties(nodes[~keep])
+                    nodes, coords = nodes[keep], coords[keep]
                 nodes, coords = _bake_level(baker, builder, encoder, level, nodes, coords, plan, stats, progress, views)
             provenance = {
                 "tool": "gv-bake hypertexture",
