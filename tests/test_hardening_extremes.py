@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_hardening_files import CUBE_OBJ
-from test_output_safety import NO_DEVICE, one_line_exit_2, run_cli
+from helpers.cli import NO_DEVICE, one_line_exit_2, run_cli
+from helpers.meshes import CUBE_OBJ
 
 from gv.errors import GvoFormatError
 from gv.format.reader import GvoFile

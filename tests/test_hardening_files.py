@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
-from test_output_safety import NO_DEVICE, files, one_line_exit_2, run_cli
+from helpers.cli import NO_DEVICE, files, one_line_exit_2, run_cli
+from helpers.meshes import CUBE_OBJ
 
 from gv.atomic import STALE_TEMP_SECONDS, remove_stale_temps, write_text
 from gv.errors import GvInputError
@@ -20,29 +21,6 @@ from gv.pipelines.scene import load_scene
 from gv.pipelines.scene_render import output_images
 from gv.tools.batch import check_summary, load_manifest
 from gv.tools.sample import bake_sphere
-
-CUBE_OBJ = """\
-v 0 0 0
-v 1 0 0
-v 1 1 0
-v 0 1 0
-v 0 0 1
-v 1 0 1
-v 1 1 1
-v 0 1 1
-f 1 3 2
-f 1 4 3
-f 5 6 7
-f 5 7 8
-f 1 2 6
-f 1 6 5
-f 2 3 7
-f 2 7 6
-f 3 4 8
-f 3 8 7
-f 4 1 5
-f 4 5 8
-"""
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_hardening_reader import declared_bomb, rebuild, steal_brick_owner, zstd_rle_frame
+from helpers.hostile import declared_bomb, rebuild, steal_brick_owner, zstd_rle_frame
 
 from gv.tools.sample import bake_sphere
 

@@ -15,9 +15,9 @@ import typing
 from pathlib import Path
 
 import pytest
+from helpers.cli import NO_DEVICE, one_line_exit_2, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_output_safety import NO_DEVICE, one_line_exit_2, run_cli
 
 from gv.errors import GvInputError
 from gv.params import from_dict
