@@ -26,28 +26,26 @@ step() {  # step SECONDS NAME COMMAND...
     echo "== $name: rc=$rc in $((SECONDS - t0))s"
     summary+=("$name rc=$rc $((SECONDS - t0))s")
 }
-old_py() {  # the old code's interpreter set-up, for one command
-    PYTHONPATH=/tmp/gvold:/tmp/gvpy python3 "$@"
-}
+old_py=(env PYTHONPATH=/tmp/gvold:/tmp/gvpy python3)  # the old code's interpreter (timeout runs it)
 have_old() { [ -d /tmp/gvold ]; }
-wip_py() { PYTHONPATH=/tmp/gvwip:/tmp/gvpy python3 "$@"; }
+wip_py=(env PYTHONPATH=/tmp/gvwip:/tmp/gvpy python3)
 have_wip() { [ -d /tmp/gvwip ]; }
 {
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-step "${GV_TESTS_S:-80}" tests python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection
+step "${GV_TESTS_S:-150}" tests python3 -m pytest -q -p no:cacheprovider -p gv.testing --gpu-selection
 cd "$here/bench" || exit 1
-have_old && step 30 bake_old old_py "$old/bench/bench_bake.py" --device nvidia --resolution 512
+have_old && step 30 bake_old "${old_py[@]}" "$old/bench/bench_bake.py" --device nvidia --resolution 512
 step 30 bake python3 bench_bake.py --device nvidia --resolution 512
 step 70 bake_2048 python3 bench_bake.py --device nvidia --resolution 2048
 step 40 bake_closeup python3 bench_bake.py --device nvidia --for-scene closeup_torus.toml
-have_old && step 25 render_old old_py "$old/bench/bench_render.py" --device nvidia --frames 20 --filters hw
+have_old && step 25 render_old "${old_py[@]}" "$old/bench/bench_render.py" --device nvidia --frames 20 --filters hw
 step 25 render python3 bench_render.py --device nvidia --frames 20 --filters hw
-have_wip && step 30 render_wip wip_py "$wip/bench/bench_render.py" --device nvidia --frames 20 --filters hw
+have_wip && step 30 render_wip "${wip_py[@]}" "$wip/bench/bench_render.py" --device nvidia --frames 20 --filters hw
 step 80 out_of_core python3 bench_out_of_core.py --device nvidia --size 1920x1080
 step 45 forest python3 bench_instancing.py --device nvidia --counts 1000000 --object torus --depth 5 \
     --cache-mb 1024 --frames 10
 if [ -n "${GV_PRESETS:-}" ]; then  # the presets too (a longer call)
-    have_old && step 35 presets_old old_py "$old/bench/bench_presets.py" --device nvidia --sizes 1920x1080 --frames 5
+    have_old && step 35 presets_old "${old_py[@]}" "$old/bench/bench_presets.py" --device nvidia --sizes 1920x1080 --frames 5
     step 35 presets python3 bench_presets.py --device nvidia --sizes 1920x1080 --frames 5
 fi
 echo "== summary"

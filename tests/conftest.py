@@ -68,11 +68,19 @@ GPU_FILES = [
     "test_render_golden.py",  # the tolerance between devices that gv.testing states
     "test_bake_pipeline.py",  # the bake's device encoding, bit for bit the host's
 ]
-GPU_DESELECT = ["default_is_pocl", "cli_reports_missing", "no_platform"]
+# (run_after, run_order: checks of the CPU suite's own order, which collect every file)
+GPU_DESELECT = ["default_is_pocl", "cli_reports_missing", "no_platform", "run_after", "run_order"]
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--gpu-selection", action="store_true", help="only the tests the GPU machine runs (GPU_FILES)")
+
+
+def pytest_ignore_collect(collection_path, config: pytest.Config) -> bool | None:
+    # not even imported: the GPU machine lacks the libraries of the other files
+    if config.getoption("--gpu-selection") and collection_path.suffix == ".py":
+        return collection_path.name.startswith("test_") and collection_path.name not in GPU_FILES
+    return None
 
 
 def gpu_selected(item: pytest.Item) -> bool:

@@ -40,11 +40,19 @@ def psnr(a: np.ndarray, b: np.ndarray) -> float:
     return 10 * np.log10(1 / mse) if mse else 100.0
 
 
+# The software filter: it reads a brick's bytes wherever its slot is, so pools of different
+# sizes draw the same bits. Hardware filtering (3D images, the GPU default) has weights that
+# depend on where a brick lands in the image pool: there pools agree to NVIDIA's 8-bit
+# weights, not bit for bit. What this file tests (fallbacks, orders, settling) is the same
+# with either.
+FILTER = "sw"
+
+
 def converge(ctx, path, view, settings=SETTINGS, **pool):
     """A renderer's converged result and the working set of its last frame (bricks sampled and
     their ancestors), rendered from a cold cache; the renderer stays open for more frames."""
     dist, az, el, w = view
-    r = Renderer(ctx, path, **pool)
+    r = Renderer(ctx, path, filter=FILTER, **pool)
     res = r.render_until_converged(orbit(dist, az, el), w, w, settings)
     return r, res, len(r.cache.working_set(r.frame))
 
@@ -110,7 +118,7 @@ def test_a_pool_that_holds_the_view_converges_to_full_detail_bit_for_bit(ctx, to
 def test_cold_first_frame_is_the_whole_object_at_a_coarse_level(ctx, torus, references) -> None:
     full, _, levels = references["outside"]
     dist, az, el, w = VIEWS["outside"]
-    with Renderer(ctx, torus) as r:
+    with Renderer(ctx, torus, filter=FILTER) as r:
         first = r.render(orbit(dist, az, el), w, w, SETTINGS)
     assert first.stats.uploads > 0  # the coarse levels, before it was drawn
     assert whole(first.rgba, full.rgba, levels, 1)
@@ -128,7 +136,7 @@ def test_bricks_arrive_coarse_to_fine_and_keep_their_ancestors(ctx, torus, refer
     _, ws, _ = references["near"]
     dist, az, el, w = VIEWS["near"]
     settings = RenderSettings(**{**SETTINGS.__dict__, "max_uploads": 25})
-    with Renderer(ctx, torus, cache_bricks=ws // 3) as r:
+    with Renderer(ctx, torus, filter=FILTER, cache_bricks=ws // 3) as r:
         levels = r.gvo.nodes["level"].astype(np.int64)
         seen_levels = []
         for _ in range(40):
@@ -152,7 +160,7 @@ def test_bricks_arrive_coarse_to_fine_and_keep_their_ancestors(ctx, torus, refer
 def test_the_most_wanted_coarsest_brick_is_served_first(ctx, torus) -> None:
     dist, az, el, w = VIEWS["outside"]
     cam = orbit(dist, az, el)
-    with Renderer(ctx, torus) as r:
+    with Renderer(ctx, torus, filter=FILTER) as r:
         r.render(cam, w, w, SETTINGS)
         nodes, counts = r.last_requests
         levels = r.gvo.nodes["level"][nodes]
@@ -163,7 +171,7 @@ def test_the_most_wanted_coarsest_brick_is_served_first(ctx, torus) -> None:
     capped = np.minimum(counts, REQUEST_CAP)
     best = capped[top].max()
     expected = int(nodes[top][capped[top] == best].min())
-    with Renderer(ctx, torus) as r:
+    with Renderer(ctx, torus, filter=FILTER) as r:
         levels = r.cache.brick_levels
         preloaded = {int(n) for n in np.flatnonzero((levels >= 0) & (levels <= 1))}  # levels 0 and 1
         first = r.render(cam, w, w, RenderSettings(**{**SETTINGS.__dict__, "max_uploads": 1}))
@@ -174,7 +182,7 @@ def test_the_most_wanted_coarsest_brick_is_served_first(ctx, torus) -> None:
 def fill_pool(ctx, torus):
     """A renderer whose pool holds exactly levels 0-2 and four level-3 bricks under the level-2
     brick with the most brick children, loaded at frame 1; returns it with those nodes."""
-    r = Renderer(ctx, torus, cache_bricks=45)
+    r = Renderer(ctx, torus, filter=FILTER, cache_bricks=45)
     nodes = r.gvo.nodes
     level = nodes["level"].astype(np.int64)
     bricks = nodes["brick"] != NONE
@@ -267,11 +275,11 @@ def test_a_pool_smaller_than_the_coarsest_level_is_refused(torus, tmp_path, opti
 def test_upload_budgets_bound_every_frame_and_reach_the_same_image(ctx, torus, references) -> None:
     full, _, _ = references["far"]
     dist, az, el, w = VIEWS["far"]
-    with Renderer(ctx, torus) as r:
+    with Renderer(ctx, torus, filter=FILTER) as r:
         raw = r.cache.raw_size
     for budget in ({"max_uploads": 30}, {"max_upload_bytes": 20 * raw + raw // 2}):
         settings = RenderSettings(**{**SETTINGS.__dict__, **budget})
-        with Renderer(ctx, torus) as r:
+        with Renderer(ctx, torus, filter=FILTER) as r:
             res = r.render_until_converged(orbit(dist, az, el), w, w, settings)
         most = 30 if "max_uploads" in budget else 20
         assert all(s.uploads <= most + (9 if s.frame == 1 else 0) for s in res.history)
@@ -293,7 +301,7 @@ def test_one_small_pool_serves_every_stop_of_a_flight(ctx, torus) -> None:
     """A pool of 5 % of the file's bricks: at each camera stop the image settles within 8 frames,
     whole, as close to full detail as the deepest max-level render that fits, then stays put."""
     w = 32
-    with Renderer(ctx, torus, cache_bricks=250) as r:
+    with Renderer(ctx, torus, filter=FILTER, cache_bricks=250) as r:
         assert r.cache.capacity < 0.06 * len(r.gvo.bricks)
         for cam in STOPS:
             res = r.render_until_converged(cam, w, w, SETTINGS, max_frames=8)
@@ -302,7 +310,7 @@ def test_one_small_pool_serves_every_stop_of_a_flight(ctx, torus) -> None:
             assert again.stats.uploads == 0 and again.stats.evictions == 0
             refs = {}
             for level in [*range(DEPTH), None]:
-                with Renderer(ctx, torus) as big:
+                with Renderer(ctx, torus, filter=FILTER) as big:
                     settings = RenderSettings(**{**SETTINGS.__dict__, "max_level": level})
                     ref = big.render_until_converged(cam, w, w, settings)
                     refs[level] = (ref.rgba, len(big.cache.working_set(big.frame)))
