@@ -25,8 +25,8 @@ than 0.004, the test fails if more than 2 % of the pixels fail or one channel di
 than 0.012 (the warning thresholds are the same, so a check passes or fails). This is the tolerance for a
 reference made on another device (PoCL against an NVIDIA GPU, whose hardware trilinear
 weights are 8-bit). On one device the render is deterministic: the same file, settings and
-device give the same bytes on every run, in the pixels and in the PNG file (an EXR file's
-header also holds the time it was written, OpenEXR's ``capDate``; its pixels are the same)
+device give the same bytes on every run, in the pixels and in the PNG and EXR files (whose
+headers carry no time of writing: SOURCE_DATE_EPOCH's date, or 1970)
 (tests/test_testing_plugin.py), so ``thresholds=EXACT`` may be asked for there.
 
 Every comparison is ``gv-render compare``'s (gv.pipelines.compare), on the files written.

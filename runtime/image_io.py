@@ -34,6 +34,17 @@ def to_png_pixels(rgba: np.ndarray) -> np.ndarray:
     return np.rint(out * 255.0).astype(np.uint8)
 
 
+def file_date() -> str:
+    """The date written into image headers: SOURCE_DATE_EPOCH's (reproducible builds), else 1970."""
+    import time
+
+    try:
+        seconds = int(os.environ.get("SOURCE_DATE_EPOCH", "0"))
+    except ValueError:
+        seconds = 0
+    return time.strftime("%Y:%m:%d %H:%M:%S", time.gmtime(max(seconds, 0)))
+
+
 def write_image(path: str | os.PathLike[str], rgba: np.ndarray, depth: np.ndarray | None = None) -> Path:
     import OpenImageIO as oiio
 
@@ -53,6 +64,9 @@ def write_image(path: str | os.PathLike[str], rgba: np.ndarray, depth: np.ndarra
         if depth is not None:
             spec.z_channel = 4
         spec.attribute("compression", "zip")
+        # OpenEXR stamps the time of writing (capDate) unless told a date: the same render must
+        # give the same bytes, so the date is that of SOURCE_DATE_EPOCH, or the epoch
+        spec.attribute("DateTime", file_date())
     else:
         pixels = to_png_pixels(rgba)
         spec = oiio.ImageSpec(w, h, 4, "uint8")

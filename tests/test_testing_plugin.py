@@ -4,6 +4,7 @@ files and message, the scene path; and the determinism the plugin's docstring pr
 
 from __future__ import annotations
 
+import time
 from importlib.metadata import entry_points
 from pathlib import Path
 
@@ -166,9 +167,9 @@ def test_the_same_file_settings_and_device_give_the_same_bytes(tmp_path, sphere,
     first, second = images
     assert first.rgba.tobytes() == second.rgba.tobytes() and first.depth.tobytes() == second.depth.tobytes()
     assert first.save(tmp_path / "a.png").read_bytes() == second.save(tmp_path / "b.png").read_bytes()
-    # an EXR's header holds the time it was written (capDate): its pixels are what must agree
-    a, b = read_image(first.save(tmp_path / "a.exr"))[0], read_image(second.save(tmp_path / "b.exr"))[0]
-    assert a.tobytes() == b.tobytes()
+    # an EXR's header carries no time of writing: the files too are the same bytes
+    time.sleep(1.1)  # a header stamped with the time would differ now
+    assert first.save(tmp_path / "a.exr").read_bytes() == second.save(tmp_path / "b.exr").read_bytes()
     ref, out = tmp_path / "ref.exr", tmp_path / "out"
     check_image(first.rgba, ref, out, name="run", depth=first.depth, regen=True)
     assert check_image(second.rgba, ref, out, name="run", depth=second.depth, thresholds=EXACT).status == 0
