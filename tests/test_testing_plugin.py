@@ -168,8 +168,9 @@ def test_the_same_file_settings_and_device_give_the_same_bytes(tmp_path, sphere,
     assert first.rgba.tobytes() == second.rgba.tobytes() and first.depth.tobytes() == second.depth.tobytes()
     assert first.save(tmp_path / "a.png").read_bytes() == second.save(tmp_path / "b.png").read_bytes()
     # an EXR's header carries no time of writing: the files too are the same bytes
-    time.sleep(1.1)  # a header stamped with the time would differ now
-    assert first.save(tmp_path / "a.exr").read_bytes() == second.save(tmp_path / "b.exr").read_bytes()
+    a = first.save(tmp_path / "a.exr").read_bytes()
+    time.sleep(1.1)  # a header stamped with the time of writing would differ now
+    assert second.save(tmp_path / "b.exr").read_bytes() == a
     ref, out = tmp_path / "ref.exr", tmp_path / "out"
     check_image(first.rgba, ref, out, name="run", depth=first.depth, regen=True)
     assert check_image(second.rgba, ref, out, name="run", depth=second.depth, thresholds=EXACT).status == 0
