@@ -75,7 +75,7 @@ MUTATIONS = [
     ),
     Mutation(
         "blend_swapped",
-        "kernels/render.cl",
+        "kernels/render_march.h",
         "sm.d = GV_LERP(sa.d, sb.d, frac);",
         "sm.d = GV_LERP(sb.d, sa.d, frac);",
         ("tests/test_level_blend.py", "tests/test_render_reference.py"),
@@ -99,7 +99,7 @@ MUTATIONS = [
     ),
     Mutation(
         "no_step_correction",
-        "kernels/render.cl",
+        "kernels/render_march.h",
         "float trans = sigma > 0.0f ? exp(-sigma * ds) : 1.0f;",
         "float trans = sigma > 0.0f ? 1.0f - fmin(sigma * ds, 1.0f) : 1.0f;",
         ("tests/test_render_known.py",),
