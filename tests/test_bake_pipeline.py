@@ -164,6 +164,7 @@ def test_for_view_refines_only_where_the_view_resolves(ctx, tmp_path) -> None:
     assert far[0] < View((4.0, 0.0, 0.0), 40.0, 32).levels(lo, edge, 1.0, 8)[0] and close[0] == 16
 
 
+@pytest.mark.slow
 def test_for_scene_uses_each_instance_in_object_space(ctx, tmp_path) -> None:
     from gv.tools.hypertexture import View
 

@@ -183,6 +183,7 @@ options = { depth = 1 }
 """
 
 
+@pytest.mark.slow
 def test_csg_meshes_are_part_of_the_hash(tmp_path: Path) -> None:
     (tmp_path / "recipes" / "parts").mkdir(parents=True)
     recipe = 'result = "part"\n[solids.part]\nop = "difference"\nof = ["box", "hole"]\n'

@@ -74,6 +74,7 @@ def test_cluster_batch_gives_the_local_outputs_and_summary(tmp_path: Path) -> No
 
 
 @pytest.mark.slow  # a LocalCluster's start and its bakes
+@pytest.mark.slow
 def test_a_worker_killed_mid_batch(tmp_path: Path, client) -> None:
     manifest = load_manifest(write_manifest(tmp_path, manifest_text(6, 4)))
     killed: list[str] = []
@@ -109,6 +110,7 @@ def test_a_worker_killed_mid_batch(tmp_path: Path, client) -> None:
 
 
 @pytest.mark.slow  # a LocalCluster's start and its bakes
+@pytest.mark.slow
 def test_a_rerun_after_a_killed_batch_bakes_only_what_is_missing(tmp_path: Path, client) -> None:
     manifest_path = write_manifest(tmp_path, manifest_text(5, 4))
     out = tmp_path / "out"

@@ -222,6 +222,7 @@ def rotated(axis, degrees: float) -> np.ndarray:
 
 
 @pytest.mark.parametrize("step_factor", [1.0, 8.0])
+@pytest.mark.slow
 def test_runs_keep_the_image_and_cross_fewer_nodes(ctx, torus, step_factor) -> None:
     """Views from above and below and a rotated instance: rays head into every octant."""
     s = RenderSettings(step_factor=step_factor, lod_bias=0.25, light=(0.3, 0.8, 0.5))

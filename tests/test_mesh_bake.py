@@ -115,6 +115,7 @@ def test_colour_follows_the_surface(tmp_path: Path, name: str) -> None:
     assert cols[:, :3].std(axis=0).max() > 0.05  # not a constant
 
 
+@pytest.mark.slow
 def test_all_formats_load_alike(tmp_path: Path) -> None:
     cube = trimesh.load_mesh(str(SAMPLES / "cube.obj"), process=False)
     volumes = []
@@ -239,6 +240,7 @@ def open_tube(path: Path, segments: int = 200) -> None:
     trimesh.Trimesh(v, faces, process=False).export(str(path))
 
 
+@pytest.mark.slow
 def test_refusals_exit_2(tmp_path: Path) -> None:
     out = tmp_path / "x.gvo"
     tube = tmp_path / "tube.obj"

@@ -246,6 +246,7 @@ def gv_render(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "gv.pipelines.cli_render", *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_cli_warns_once_when_the_pool_is_too_small_and_strict_detail_fails(torus, tmp_path) -> None:
     out = tmp_path / "small.png"
     base = (str(torus), "--width", "32", "--height", "32", "--camera", "orbit:3.2,20,35", "--cache-bricks", "30")

@@ -62,6 +62,7 @@ def decoded(shot: bytes, tmp: Path) -> np.ndarray:
     return read_image(path)[0]
 
 
+@pytest.mark.slow
 def test_the_report_in_chromium(report, tmp_path) -> None:
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM)

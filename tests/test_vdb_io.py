@@ -254,6 +254,7 @@ def test_surface_export_is_a_level_set_of_the_same_sphere(tmp_path: Path) -> Non
     assert "level set" in printed.stdout and "surface" in printed.stdout
 
 
+@pytest.mark.slow
 def test_refusals_exit_2_and_leave_nothing(fog, tmp_path: Path) -> None:
     out = tmp_path / "x.gvo"
     res = gv_bake("vdb", str(fog["vdb"]), "--grid", "nope", "-o", str(out))
