@@ -63,6 +63,7 @@ def bake_mesh(
     repaired (``gv.tools.mesh_repair``), turned into a signed distance and baked down to
     ``depth``, with the mesh's own colour where it has one, else ``color`` (linear RGBA).
     Returns the bake report (``gv.tools.mesh_bake.BakeReport``)."""
+    from gv.tools.cli_mesh import check_scale
     from gv.tools.mesh_bake import DEFAULT_COLOUR
     from gv.tools.mesh_bake import bake_mesh as bake
     from gv.tools.mesh_io import load_mesh
@@ -70,6 +71,7 @@ def bake_mesh(
 
     mesh = load_mesh(mesh_file)
     fixed = repair(mesh.vertices, mesh.faces, merge_tolerance=merge_tolerance, max_hole=max_hole)
+    check_scale(fixed.vertices, fixed.faces, brick_res, depth)  # refused as gv-bake mesh refuses it
     colour = tuple(color) if color is not None else DEFAULT_COLOUR
     prov = _provenance("gv-bake mesh", input=Path(mesh_file).name, depth=depth, brick_res=brick_res)
     return bake(
@@ -98,23 +100,23 @@ def bake_csg(
 ):
     """Bake a CSG recipe (TOML, see ``gv.tools.csg_recipe``) to ``path`` as ``gv-bake csg``
     does; surfaces of solids without a ``color`` take ``color``. Returns the bake report."""
-    from gv.tools.csg_build import build, face_colours, manifold_arrays
+    from gv.tools.cli_mesh import check_scale
+    from gv.tools.csg_build import build, colour_mesh, manifold_arrays
     from gv.tools.csg_recipe import load_recipe
     from gv.tools.mesh_bake import DEFAULT_COLOUR
     from gv.tools.mesh_bake import bake_mesh as bake
-    from gv.tools.mesh_io import Mesh
 
     colour = tuple(color) if color is not None else DEFAULT_COLOUR
     colours: dict[int, tuple] = {}
     solid, _ = build(load_recipe(recipe_file), merge_tolerance=merge_tolerance, max_hole=max_hole, colours=colours)
     vertices, faces = manifold_arrays(solid)
-    colour_mesh = Mesh(vertices, faces, "face", face_rgba=face_colours(solid, colours, colour)) if colours else None
+    check_scale(vertices, faces, brick_res, depth)  # refused as gv-bake csg refuses it, before any bake
     prov = _provenance("gv-bake csg", recipe=Path(recipe_file).name, depth=depth, brick_res=brick_res)
     return bake(
         _output(path),
         vertices,
         faces,
-        colour_mesh=colour_mesh,
+        colour_mesh=colour_mesh(solid, vertices, faces, colours, colour),
         depth=depth,
         brick_res=brick_res,
         codec=codec,

@@ -123,3 +123,15 @@ def test_mesh_and_csg_bake_as_their_commands_do(tmp_path: Path) -> None:
     assert same_octree(tmp_path / "csg.gvo", tmp_path / "csg_cli.gvo")
     with GvoFile(tmp_path / "csg.gvo") as f:
         assert f.provenance["tool"] == "gv-bake csg"
+
+
+def test_bake_mesh_refuses_what_gv_bake_mesh_refuses(tmp_path) -> None:
+    """A flat quad has no inside: refused before any bake, as by the command, and nothing written."""
+    from gv.errors import GvInputError
+    from gv.pipelines import bake_mesh
+
+    quad = tmp_path / "quad.obj"
+    quad.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n")
+    with pytest.raises(GvInputError, match="no inside"):
+        bake_mesh(tmp_path / "quad.gvo", quad, depth=2)
+    assert not (tmp_path / "quad.gvo").exists()

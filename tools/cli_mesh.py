@@ -216,8 +216,7 @@ def _bake_hypertexture(args: argparse.Namespace, vertices, faces, t0: float) -> 
 
 
 def run_csg(args: argparse.Namespace) -> int:
-    from gv.tools.csg_build import build, face_colours, manifold_arrays
-    from gv.tools.mesh_io import Mesh
+    from gv.tools.csg_build import build, colour_mesh, manifold_arrays
 
     t0 = time.perf_counter()
     recipe = csg_recipe.load_recipe(args.recipe)
@@ -226,10 +225,7 @@ def run_csg(args: argparse.Namespace) -> int:
     colours: dict[int, tuple] = {}
     solid, log = build(recipe, merge_tolerance=args.merge_tolerance, max_hole=args.max_hole, colours=colours)
     vertices, faces = manifold_arrays(solid)
-    colour_mesh = None
-    if colours:  # faces of solids without a colour take --color
-        rgba = face_colours(solid, colours, args.color)
-        colour_mesh = Mesh(vertices, faces, "face", face_rgba=rgba)
+    coloured = colour_mesh(solid, vertices, faces, colours, args.color)  # faces of solids without a colour take --color
     _say(
         args,
         f"{args.recipe}: {len(recipe.solids)} solids, result {recipe.result!r}: "
@@ -238,4 +234,4 @@ def run_csg(args: argparse.Namespace) -> int:
     for line in log:
         _say(args, f"  {line}")
     source = {"recipe": Path(args.recipe).name, "recipe_sha256": _digest(args.recipe), "volume": solid.volume()}
-    return _bake(args, vertices, faces, colour_mesh, "gv-bake csg", source, t0)
+    return _bake(args, vertices, faces, coloured, "gv-bake csg", source, t0)

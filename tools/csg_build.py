@@ -100,3 +100,14 @@ def face_colours(m: mf.Manifold, colours: dict[int, tuple], default: tuple) -> n
         if int(original) in colours:
             rgba[runs[r] : runs[r + 1], :3] = colours[int(original)]
     return rgba
+
+
+def colour_mesh(m: mf.Manifold, vertices, faces, colours: dict[int, tuple], default: tuple):
+    """The mesh (``m``'s arrays, from manifold_arrays) whose faces carry the solids' colours
+    (``default`` where a solid has none), for the bake to colour the surface; None when no
+    solid has a colour (the bake's own colour then)."""
+    from gv.tools.mesh_io import Mesh
+
+    if not colours:
+        return None
+    return Mesh(vertices, faces, "face", face_rgba=face_colours(m, colours, default))
